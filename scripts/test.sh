@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# The whole test suite, from a fresh machine: installs the reference tools the tests use, then checks
+# formatting, lints and runs every test in release mode (the numerics are too slow in debug).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+start=$(date +%s)
+bash scripts/setup-tools.sh
+export PATH="$PWD/.venv/bin:$PWD/node_modules/.bin:$PATH"
+echo "== cargo fmt --check"
+cargo fmt --all --check
+echo "== cargo clippy"
+cargo clippy --workspace --all-targets -- -D warnings
+echo "== cargo test --release"
+cargo test --workspace --release
+echo "== test suite done in $(( $(date +%s) - start )) s"

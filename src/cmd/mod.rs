@@ -1,0 +1,39 @@
+//! One file per subcommand: its clap `Args` and a `run` that builds, runs and reports. Domain logic
+//! lives in the library crates; these files only parse, wire and print (DESIGN.md §4).
+
+pub mod batch;
+pub mod body;
+pub mod dataset;
+pub mod demo;
+pub mod eval;
+pub mod farm;
+pub mod garment;
+pub mod model;
+pub mod preview;
+pub mod run;
+pub mod simulate;
+pub mod train;
+pub mod uv;
+
+use drape_stages::pipeline::CancelToken;
+
+/// What every subcommand gets from the top level.
+pub struct Ctx {
+    /// `--quiet`: no progress bar, no summary tables; errors still go to stderr.
+    pub quiet: bool,
+    /// Cancelled by Ctrl-C; pass it to every graph run.
+    pub cancel: CancelToken,
+}
+
+/// Arguments of a subcommand that is not built yet: accept anything, so that `drape X --help` and
+/// `drape X ...` both reach `not_built` and say so instead of failing on a parse error.
+#[derive(clap::Args, Debug)]
+pub struct Pending {
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
+    pub rest: Vec<String>,
+}
+
+/// The error of a subcommand that a later issue fills: never a silent success.
+pub fn not_built(command: &str, what: &str) -> anyhow::Result<()> {
+    anyhow::bail!("`drape {command}` is not built yet ({what}); nothing was done")
+}

@@ -1,0 +1,87 @@
+//! `drape`: the command-line interface. Parse, build the graph, run, report; nothing else lives here.
+
+mod cmd;
+mod progress;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use drape_stages::pipeline::{CancelToken, PipelineError};
+
+#[derive(Parser, Debug)]
+#[command(name = "drape", version, about, long_about = None, propagate_version = true)]
+struct Cli {
+    /// No progress bar and no summary; errors are still printed.
+    #[arg(long, short, global = true)]
+    quiet: bool,
+
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run the demo graph on the embedded defaults (a synthetic sequence through the staged runtime).
+    Demo(cmd::demo::Args),
+    /// Drape a motion end to end into USD, glTF and PC2 caches.
+    Run(cmd::run::Args),
+    /// Drape many sequences × garments × samples from a job file, resumably.
+    Batch(cmd::batch::Args),
+    /// Body model: build the default body from MakeHuman assets, pose it on a motion.
+    Body(cmd::body::Args),
+    /// Garment templates: make the built-in ones, register your own OBJ.
+    Garment(cmd::garment::Args),
+    /// UV atlas images: encode a frame, measure round trips.
+    Uv(cmd::uv::Args),
+    /// Network configs and checkpoints: parameter counts, inspection.
+    Model(cmd::model::Args),
+    /// Simulate cloth on a motion (the reference simulator for ground truth).
+    Simulate(cmd::simulate::Args),
+    /// Simulate many sequences into a training data set.
+    Dataset(cmd::dataset::Args),
+    /// Train the pyramid networks on a data set.
+    Train(cmd::train::Args),
+    /// Evaluate drapes against ground truth (V2V, Chamfer, collisions, ...).
+    Eval(cmd::eval::Args),
+    /// Split a batch into render-farm tasks.
+    Farm(cmd::farm::Args),
+    /// Render posed or draped frames to a PNG contact sheet.
+    Preview(cmd::preview::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let cancel = CancelToken::new();
+    {
+        // Ctrl-C cancels the running graph; stages stop and sinks discard partial output.
+        let cancel = cancel.clone();
+        if let Err(e) = ctrlc::set_handler(move || cancel.cancel()) {
+            eprintln!("warning: Ctrl-C will not cancel cleanly: {e}");
+        }
+    }
+    let ctx = cmd::Ctx { quiet: cli.quiet, cancel };
+    let result = match cli.command {
+        Command::Demo(a) => cmd::demo::run(a, &ctx),
+        Command::Run(a) => cmd::run::run(a, &ctx),
+        Command::Batch(a) => cmd::batch::run(a, &ctx),
+        Command::Body(a) => cmd::body::run(a, &ctx),
+        Command::Garment(a) => cmd::garment::run(a, &ctx),
+        Command::Uv(a) => cmd::uv::run(a, &ctx),
+        Command::Model(a) => cmd::model::run(a, &ctx),
+        Command::Simulate(a) => cmd::simulate::run(a, &ctx),
+        Command::Dataset(a) => cmd::dataset::run(a, &ctx),
+        Command::Train(a) => cmd::train::run(a, &ctx),
+        Command::Eval(a) => cmd::eval::run(a, &ctx),
+        Command::Farm(a) => cmd::farm::run(a, &ctx),
+        Command::Preview(a) => cmd::preview::run(a, &ctx),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            // 130 is the shell's code for "ended by SIGINT", what scripts expect after Ctrl-C.
+            let cancelled = err.downcast_ref::<PipelineError>().is_some_and(|e| matches!(e, PipelineError::Cancelled));
+            ExitCode::from(if cancelled { 130 } else { 1 })
+        }
+    }
+}
