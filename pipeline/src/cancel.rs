@@ -24,7 +24,13 @@ struct Inner {
 impl CancelToken {
     pub fn new() -> Self {
         let (tx, rx) = crossbeam_channel::bounded(0);
-        Self { inner: Arc::new(Inner { flag: AtomicBool::new(false), trigger: Mutex::new(Some(tx)), wake: rx }) }
+        Self {
+            inner: Arc::new(Inner {
+                flag: AtomicBool::new(false),
+                trigger: Mutex::new(Some(tx)),
+                wake: rx,
+            }),
+        }
     }
 
     /// Ask every stage to stop. Idempotent; safe from a signal-handler thread.
@@ -52,6 +58,8 @@ impl Default for CancelToken {
 
 impl std::fmt::Debug for CancelToken {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("CancelToken").field("cancelled", &self.is_cancelled()).finish()
+        f.debug_struct("CancelToken")
+            .field("cancelled", &self.is_cancelled())
+            .finish()
     }
 }

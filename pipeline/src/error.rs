@@ -41,9 +41,17 @@ impl Error for StageError {
 pub enum PipelineError {
     /// A stage returned an error. `frame` is the frame it was working on, if any (None in set-up or
     /// in a sink's finish).
-    Stage { stage: String, frame: Option<FrameMeta>, error: StageError },
+    Stage {
+        stage: String,
+        frame: Option<FrameMeta>,
+        error: StageError,
+    },
     /// A stage panicked; the panic was caught and turned into this error.
-    Panic { stage: String, frame: Option<FrameMeta>, message: String },
+    Panic {
+        stage: String,
+        frame: Option<FrameMeta>,
+        message: String,
+    },
     /// The run was cancelled through its [`crate::CancelToken`] (Ctrl-C) before it finished.
     Cancelled,
     /// The graph was assembled wrongly (zero workers, zero capacity, no sink).

@@ -19,7 +19,12 @@ pub struct FrameMeta {
 
 impl FrameMeta {
     pub fn new(sequence: u32, frame: u32, time: f64) -> Self {
-        Self { sequence, frame, time, last: false }
+        Self {
+            sequence,
+            frame,
+            time,
+            last: false,
+        }
     }
 
     /// The same frame, marked (or not) as the last of its sequence.

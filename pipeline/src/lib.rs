@@ -31,6 +31,9 @@ mod metrics;
 mod reorder;
 mod stage;
 
+#[cfg(test)]
+mod graph_tests;
+
 pub use cancel::CancelToken;
 pub use error::{PipelineError, StageError};
 pub use frame::FrameMeta;
