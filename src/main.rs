@@ -59,7 +59,10 @@ fn main() -> ExitCode {
             eprintln!("warning: Ctrl-C will not cancel cleanly: {e}");
         }
     }
-    let ctx = cmd::Ctx { quiet: cli.quiet, cancel };
+    let ctx = cmd::Ctx {
+        quiet: cli.quiet,
+        cancel,
+    };
     let result = match cli.command {
         Command::Demo(a) => cmd::demo::run(a, &ctx),
         Command::Run(a) => cmd::run::run(a, &ctx),
@@ -80,7 +83,9 @@ fn main() -> ExitCode {
         Err(err) => {
             eprintln!("error: {err:#}");
             // 130 is the shell's code for "ended by SIGINT", what scripts expect after Ctrl-C.
-            let cancelled = err.downcast_ref::<PipelineError>().is_some_and(|e| matches!(e, PipelineError::Cancelled));
+            let cancelled = err
+                .downcast_ref::<PipelineError>()
+                .is_some_and(|e| matches!(e, PipelineError::Cancelled));
             ExitCode::from(if cancelled { 130 } else { 1 })
         }
     }

@@ -8,3 +8,5 @@ pub use drape_formats as formats;
 pub use drape_model as model;
 pub use drape_pipeline as pipeline;
 pub use drape_sim as sim;
+
+pub mod demo;

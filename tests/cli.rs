@@ -1,0 +1,105 @@
+//! End-to-end checks of the `drape` binary: version, unbuilt subcommands, the demo run, Ctrl-C.
+
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn drape() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_drape"))
+}
+
+#[test]
+fn version_is_the_crate_version() {
+    let out = drape().arg("--version").output().unwrap();
+    assert!(out.status.success());
+    assert_eq!(
+        String::from_utf8_lossy(&out.stdout).trim(),
+        format!("drape {}", env!("CARGO_PKG_VERSION"))
+    );
+}
+
+#[test]
+fn unbuilt_subcommands_say_so_and_fail() {
+    // Those a later issue fills; each must fail loudly rather than succeed doing nothing.
+    for cmd in [
+        "run", "batch", "garment", "uv", "simulate", "dataset", "train", "eval", "farm",
+    ] {
+        let out = drape().args([cmd, "--some-flag", "value"]).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(
+            out.status.code(),
+            Some(1),
+            "`drape {cmd}` exited {:?}: {stderr}",
+            out.status
+        );
+        assert!(
+            stderr.contains(&format!("`drape {cmd}` is not built yet")),
+            "{cmd}: {stderr}"
+        );
+    }
+}
+
+#[test]
+fn demo_reports_stages_and_bottleneck_without_a_progress_bar_off_terminal() {
+    let out = drape()
+        .args(["demo", "--frames", "40", "--sequences", "3"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stdout.contains("demo: 120 frames"), "{stdout}");
+    for stage in ["read motion", "pose", "level 0", "level 3", "skin", "stats", "validate"] {
+        assert!(stderr.contains(stage), "summary lacks '{stage}': {stderr}");
+    }
+    assert!(
+        stderr.contains("120 frames in") && stderr.contains("bottleneck: '"),
+        "{stderr}"
+    );
+    // stderr is a pipe here: no progress bar, so no carriage returns or escape sequences.
+    assert!(
+        !stderr.contains('\r') && !stderr.contains('\u{1b}'),
+        "progress bar drawn off a terminal"
+    );
+
+    let quiet = drape().args(["demo", "--frames", "40", "--quiet"]).output().unwrap();
+    assert!(quiet.status.success());
+    assert!(
+        quiet.stdout.is_empty() && quiet.stderr.is_empty(),
+        "--quiet printed something"
+    );
+}
+
+#[test]
+fn ctrl_c_cancels_the_run_with_status_130() {
+    let mut child = drape()
+        .args(["demo", "--frames", "100000000", "--quiet"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(400));
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the demo ended before it could be interrupted"
+    );
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(5),
+            "drape did not stop within 5 s of SIGINT"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut stderr).unwrap();
+    assert_eq!(status.code(), Some(130), "{stderr}");
+    assert!(stderr.contains("cancelled"), "{stderr}");
+}
