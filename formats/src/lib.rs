@@ -2,3 +2,5 @@
 //!
 //! Motion readers (AMASS, BVH, DeepMimic, glTF, CLOTH3D), animation cache writers (USD, glTF/GLB, PC2),
 //! images (EXR, PNG) and preview rendering. A format knows nothing of networks (DESIGN.md §4).
+
+pub mod cache;

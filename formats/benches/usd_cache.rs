@@ -1,0 +1,2 @@
+//! Benchmark placeholder being written (see notes/formats-perf.md).
+fn main() {}

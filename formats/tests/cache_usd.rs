@@ -1,0 +1,247 @@
+//! USD caches checked against Pixar's usd-core (tests/validators/usd_check.py): every sample bit-exact,
+//! topology, UVs, stage metadata, extents, value clips across chunk boundaries, UsdValidation clean.
+
+mod cache_common;
+
+use std::fs;
+use std::path::Path;
+use std::process::Command;
+
+use cache_common::*;
+use drape_formats::cache::{AnimatedMeshWriter, CacheMeta, MeshFrame, UsdCacheOptions, UsdCacheWriter, UsdEncoding};
+
+fn write_cache(path: &Path, meta: &CacheMeta, frames: &[FrameData], opts: UsdCacheOptions) -> Vec<std::path::PathBuf> {
+    let mut w: Box<dyn AnimatedMeshWriter> = Box::new(UsdCacheWriter::create(path, meta, opts).unwrap());
+    for f in frames {
+        w.write_frame(&f.frames()).unwrap();
+    }
+    w.finish().unwrap()
+}
+
+fn check_with_usd_core(encoding: UsdEncoding, clip_frames: Option<usize>, n_frames: usize) {
+    let out = tempfile::tempdir().unwrap();
+    let side_dir = tempfile::tempdir().unwrap();
+    let ext = if encoding == UsdEncoding::Usda { "usda" } else { "usdc" };
+    let stage = out.path().join(format!("cache.{ext}"));
+    let meta = two_mesh_meta(3, 24.0);
+    let frames: Vec<FrameData> = (0..n_frames).map(|f| FrameData::new(&meta, f)).collect();
+    let files = write_cache(&stage, &meta, &frames, UsdCacheOptions { encoding, clip_frames });
+    let chunks = clip_frames.map(|c| n_frames.div_ceil(c));
+    assert_eq!(files.len(), 1 + chunks.map_or(0, |c| c + 1));
+    // Nothing but the final files: no temporaries or spools left behind.
+    let mut want: Vec<String> = files
+        .iter()
+        .map(|f| f.strip_prefix(out.path()).unwrap().display().to_string())
+        .collect();
+    if clip_frames.is_some() {
+        want.push("cache.clips/".into());
+    }
+    want.sort();
+    assert_eq!(list_files(out.path()), want);
+    let side = write_usd_sidecar(side_dir.path(), &stage, &meta, &frames, chunks);
+    let report = run_validator(&python(), "usd_check.py", &[&side]);
+    assert!(report.contains("\"ok\": true"), "{report}");
+    println!("{report}");
+    if let Ok(keep) = std::env::var("DRAPE_KEEP_CACHE") {
+        let _ = Command::new("cp")
+            .arg("-r")
+            .arg(out.path())
+            .arg(side_dir.path())
+            .arg(keep)
+            .status();
+    }
+    // Every chunk is a valid stage on its own too (metadata + its own frames).
+    if let Some(c) = clip_frames {
+        let chunk = &files[2];
+        let script = "import sys\nfrom pxr import Usd\ns = Usd.Stage.Open(sys.argv[1])\nprint(s.GetStartTimeCode(), s.GetEndTimeCode(), len(s.GetPrimAtPath('/Drape/garment').GetAttribute('points').GetTimeSamples()))";
+        let o = Command::new(python()).args(["-c", script]).arg(chunk).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(
+            String::from_utf8_lossy(&o.stdout).trim(),
+            format!("3.0 {}.0 {c}", 3 + c - 1)
+        );
+    }
+}
+
+#[test]
+fn usdc_single_layer_reads_back_bit_exact() {
+    check_with_usd_core(UsdEncoding::Usdc, None, 12);
+}
+
+#[test]
+fn usda_single_layer_reads_back_bit_exact() {
+    check_with_usd_core(UsdEncoding::Usda, None, 12);
+}
+
+#[test]
+fn usdc_value_clips_read_across_chunk_boundaries() {
+    check_with_usd_core(UsdEncoding::Usdc, Some(5), 13);
+}
+
+#[test]
+fn usda_value_clips_read_across_chunk_boundaries() {
+    check_with_usd_core(UsdEncoding::Usda, Some(4), 9);
+}
+
+/// Writes 3 good frames, then `bad`; the error must name file, frame and field; abort leaves nothing.
+fn bad_frame_leaves_nothing(opts: UsdCacheOptions, bad: impl Fn(&mut FrameData), expect: &[&str]) {
+    let out = tempfile::tempdir().unwrap();
+    let stage = out.path().join("cache.usdc");
+    let meta = two_mesh_meta(0, 30.0);
+    let mut w: Box<dyn AnimatedMeshWriter> = Box::new(UsdCacheWriter::create(&stage, &meta, opts).unwrap());
+    for f in 0..3 {
+        w.write_frame(&FrameData::new(&meta, f).frames()).unwrap();
+    }
+    let mut f = FrameData::new(&meta, 3);
+    bad(&mut f);
+    let e = w.write_frame(&f.frames()).unwrap_err().to_string();
+    for x in expect {
+        assert!(e.contains(x), "error '{e}' lacks '{x}'");
+    }
+    w.abort();
+    assert_eq!(list_files(out.path()), Vec::<String>::new());
+}
+
+#[test]
+fn nan_points_error_and_leave_no_file() {
+    let clip = UsdCacheOptions {
+        encoding: UsdEncoding::Usdc,
+        clip_frames: Some(2),
+    };
+    let single = UsdCacheOptions {
+        encoding: UsdEncoding::Usda,
+        clip_frames: None,
+    };
+    for opts in [clip, single] {
+        bad_frame_leaves_nothing(
+            opts,
+            |f| f.points[0][5][2] = f32::NAN,
+            &["cache.usdc", "frame 3", "'points'", "element 5"],
+        );
+    }
+}
+
+#[test]
+fn topology_change_errors_and_leaves_no_file() {
+    let opts = UsdCacheOptions {
+        encoding: UsdEncoding::Usdc,
+        clip_frames: Some(2),
+    };
+    bad_frame_leaves_nothing(
+        opts,
+        |f| f.points[1].push([0.0; 3]),
+        &["frame 3", "'body'", "'points'", "expected 20"],
+    );
+    bad_frame_leaves_nothing(opts, |f| f.normals[0] = None, &["frame 3", "'normals'"]);
+}
+
+#[test]
+fn dropping_an_unfinished_writer_removes_everything() {
+    let out = tempfile::tempdir().unwrap();
+    let meta = two_mesh_meta(0, 30.0);
+    let opts = UsdCacheOptions {
+        encoding: UsdEncoding::Usdc,
+        clip_frames: Some(2),
+    };
+    let mut w = UsdCacheWriter::create(&out.path().join("c.usdc"), &meta, opts).unwrap();
+    for f in 0..5 {
+        w.write_frame(&FrameData::new(&meta, f).frames()).unwrap();
+    }
+    assert!(
+        list_files(out.path()).iter().any(|f| f.ends_with("chunk_00001.usdc")),
+        "chunks complete on the way"
+    );
+    drop(w);
+    assert_eq!(list_files(out.path()), Vec::<String>::new());
+}
+
+#[test]
+fn unwritable_path_is_a_clear_error() {
+    let meta = two_mesh_meta(0, 30.0);
+    for clip_frames in [None, Some(3)] {
+        let opts = UsdCacheOptions {
+            encoding: UsdEncoding::Usdc,
+            clip_frames,
+        };
+        let e = UsdCacheWriter::create(Path::new("/proc/drape-no/cache.usdc"), &meta, opts)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("/proc/drape-no/cache"), "{e}");
+    }
+}
+
+/// A full disk: the child re-runs this test binary under `ulimit -f` with SIGXFSZ ignored, so writes fail
+/// with EFBIG past 256 KiB, exactly as on a full device; the writer must report it and leave nothing.
+#[test]
+fn full_disk_is_an_error_and_leaves_no_file() {
+    if let Ok(dir) = std::env::var("DRAPE_FULL_DISK_CHILD") {
+        let dir = Path::new(&dir);
+        let meta = two_mesh_meta(0, 30.0);
+        let big = CacheMeta {
+            meshes: vec![drape_formats::cache::MeshDesc {
+                topology: grid(100, 100),
+                ..meta.meshes[1].clone()
+            }],
+            ..meta
+        };
+        let pts = frame_points(10_000, 0, 1);
+        for clip_frames in [None, Some(4)] {
+            let stage = dir.join("cache.usdc");
+            let opts = UsdCacheOptions {
+                encoding: UsdEncoding::Usdc,
+                clip_frames,
+            };
+            let mut w: Box<dyn AnimatedMeshWriter> = Box::new(UsdCacheWriter::create(&stage, &big, opts).unwrap());
+            let mut err = None;
+            for _ in 0..200 {
+                if let Err(e) = w.write_frame(&[MeshFrame::points(&pts)]) {
+                    err = Some(e);
+                    break;
+                }
+            }
+            let e = match err {
+                Some(e) => {
+                    w.abort();
+                    e
+                }
+                None => w.finish().unwrap_err(),
+            };
+            assert!(e.to_string().contains("cache"), "{e}");
+            assert!(matches!(e, drape_formats::cache::CacheError::Io { .. }), "{e:?}");
+            assert_eq!(list_files(dir), Vec::<String>::new());
+        }
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let exe = std::env::current_exe().unwrap();
+    let st = Command::new("sh")
+        .args(["-c", "trap '' XFSZ; ulimit -f 512; exec \"$0\" \"$@\""])
+        .arg(exe)
+        .args([
+            "--exact",
+            "full_disk_is_an_error_and_leaves_no_file",
+            "--test-threads=1",
+        ])
+        .env("DRAPE_FULL_DISK_CHILD", dir.path())
+        .status()
+        .unwrap();
+    assert!(st.success(), "child run failed");
+}
+
+#[test]
+fn zero_frames_is_an_error_not_an_empty_cache() {
+    let out = tempfile::tempdir().unwrap();
+    let meta = two_mesh_meta(0, 30.0);
+    let w = UsdCacheWriter::create(
+        &out.path().join("c.usdc"),
+        &meta,
+        UsdCacheOptions {
+            encoding: UsdEncoding::Usdc,
+            clip_frames: None,
+        },
+    );
+    let e = Box::new(w.unwrap()).finish().unwrap_err().to_string();
+    assert!(e.contains("no frame"), "{e}");
+    assert_eq!(fs::read_dir(out.path()).unwrap().count(), 0);
+}
