@@ -6,6 +6,7 @@
 
 mod atomic;
 pub mod error;
+pub mod gltf;
 pub mod mesh;
 pub mod pc2;
 pub mod usd;
@@ -13,6 +14,7 @@ pub mod usd;
 use std::path::Path;
 
 pub use error::{CacheError, CacheResult};
+pub use gltf::{GltfCacheDesc, GltfCacheWriter, Skeleton, SkinnedMeshDesc, Trs};
 pub use mesh::{AnimatedMeshWriter, CacheMeta, MeshDesc, MeshFrame, MeshTopology, UvSet};
 pub use pc2::{Pc2Cache, Pc2Writer, read_pc2, read_pc16};
 pub use usd::{UsdCacheOptions, UsdCacheWriter, UsdEncoding};

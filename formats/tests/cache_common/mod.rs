@@ -85,13 +85,24 @@ pub fn grid(nx: usize, ny: usize) -> MeshTopology {
     let mut values: Vec<[f32; 2]> = (0..nx * ny)
         .map(|k| [(k % nx) as f32 / nx as f32, (k / nx) as f32 / ny as f32])
         .collect();
-    // Seam: corners on column 0 of the first row of faces get their own UVs.
+    // Seam: the first row of faces sees the points of column 0 with their own UVs (u = 1), the second
+    // row with the shared ones, so points (0, 0) and (0, 1) carry two UVs each.
     let seam_base = values.len() as u32;
     values.extend((0..ny).map(|j| [1.0, j as f32 / ny as f32]));
+    let first_row_faces = {
+        // Faces of row 0: count them by walking the same pattern as above.
+        let mut f = 0;
+        for i in 0..nx - 1 {
+            f += if i % 5 == 0 { 2 } else { 1 };
+        }
+        f
+    };
+    let first_row_corners: usize = counts.iter().take(first_row_faces).map(|&c| c as usize).sum();
     let uv_idx: Vec<u32> = idx
         .iter()
-        .map(|&v| {
-            if (v as usize).is_multiple_of(nx) && v as usize / nx < 2 {
+        .enumerate()
+        .map(|(c, &v)| {
+            if c < first_row_corners && (v as usize).is_multiple_of(nx) {
                 seam_base + v / nx as u32
             } else {
                 v
