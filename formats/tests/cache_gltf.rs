@@ -298,3 +298,46 @@ fn inconsistent_skin_is_rejected_at_create() {
     assert_eq!(list_files(out.path()), Vec::<String>::new());
     let _ = Command::new("true").status();
 }
+
+/// The validator run must be able to fail: a GLB whose POSITION data no longer matches its declared
+/// bounds is reported as an error.
+#[test]
+fn gltf_check_detects_a_corrupted_buffer() {
+    let out = tempfile::tempdir().unwrap();
+    let glb = out.path().join("c.glb");
+    let meta = garment_meta();
+    let n = meta.meshes[0].topology.num_points;
+    let mut w = GltfCacheWriter::create(&glb, &GltfCacheDesc { meta, skinned: None }).unwrap();
+    let (p, nm) = garment_frame(n, 0);
+    w.write_posed_frame(
+        &[MeshFrame {
+            points: &p,
+            normals: Some(&nm),
+            velocities: None,
+        }],
+        None,
+    )
+    .unwrap();
+    Box::new(w).finish().unwrap();
+    let mut bytes = fs::read(&glb).unwrap();
+    let jl = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+    let doc: serde_json::Value = serde_json::from_slice(&bytes[20..20 + jl]).unwrap();
+    let acc = &doc["accessors"][doc["meshes"][0]["primitives"][0]["attributes"]["POSITION"]
+        .as_u64()
+        .unwrap() as usize];
+    let view = &doc["bufferViews"][acc["bufferView"].as_u64().unwrap() as usize];
+    let at = 28 + jl + view["byteOffset"].as_u64().unwrap() as usize;
+    bytes[at..at + 4].copy_from_slice(&1000.0f32.to_le_bytes());
+    fs::write(&glb, bytes).unwrap();
+    gltf_validator_package();
+    let o = Command::new("node")
+        .arg(repo_root().join("tests/validators/gltf_check.cjs"))
+        .arg(&glb)
+        .output()
+        .unwrap();
+    let report = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        !o.status.success() && report.contains("ACCESSOR_MAX_MISMATCH"),
+        "{report}"
+    );
+}

@@ -245,3 +245,35 @@ fn zero_frames_is_an_error_not_an_empty_cache() {
     assert!(e.contains("no frame"), "{e}");
     assert_eq!(fs::read_dir(out.path()).unwrap().count(), 0);
 }
+
+/// The reference check must be able to fail: one flipped bit in one expected sample is caught.
+#[test]
+fn usd_check_detects_a_flipped_bit() {
+    let out = tempfile::tempdir().unwrap();
+    let side_dir = tempfile::tempdir().unwrap();
+    let stage = out.path().join("cache.usdc");
+    let meta = two_mesh_meta(0, 30.0);
+    let frames: Vec<FrameData> = (0..3).map(|f| FrameData::new(&meta, f)).collect();
+    write_cache(
+        &stage,
+        &meta,
+        &frames,
+        UsdCacheOptions {
+            encoding: UsdEncoding::Usdc,
+            clip_frames: None,
+        },
+    );
+    let side = write_usd_sidecar(side_dir.path(), &stage, &meta, &frames, None);
+    let bin = side_dir.path().join("samples.bin");
+    let mut b = fs::read(&bin).unwrap();
+    let k = b.len() / 2;
+    b[k] ^= 0x01;
+    fs::write(&bin, b).unwrap();
+    let o = Command::new(python())
+        .arg(repo_root().join("tests/validators/usd_check.py"))
+        .arg(&side)
+        .output()
+        .unwrap();
+    let report = String::from_utf8_lossy(&o.stdout);
+    assert!(!o.status.success() && report.contains("values differ"), "{report}");
+}

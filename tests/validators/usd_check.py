@@ -123,6 +123,10 @@ def main():
         for a in assets:
             layer = Sdf.Layer.FindOrOpen(a.resolvedPath)
             check(layer is not None, f"clip {a.path} does not open")
+            # Each chunk is a valid stage of its own, validators included.
+            clip_errors, _ = validate(Usd.Stage.Open(a.resolvedPath))
+            for e in clip_errors:
+                failures.append(f"UsdValidation error in {a.path}: {e}")
 
     errors, warnings = validate(stage)
     for e in errors:

@@ -20,7 +20,8 @@ pub use pc2::{Pc2Cache, Pc2Writer, read_pc2, read_pc16};
 pub use usd::{UsdCacheOptions, UsdCacheWriter, UsdEncoding};
 
 /// Opens the writer the extension asks for: `.usda`/`.usdc`/`.usd` (clip chunks of `clip_frames` if
-/// given) or `.pc2` (one mesh). glTF needs skeleton data for the body, so it is created directly.
+/// given), `.pc2` (one mesh) or `.glb` (every mesh as morph targets; a skinned body needs
+/// [`GltfCacheWriter::create`] with a [`SkinnedMeshDesc`]).
 pub fn create_writer(
     path: &Path,
     meta: &CacheMeta,
