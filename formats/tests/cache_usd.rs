@@ -52,6 +52,7 @@ fn check_with_usd_core(encoding: UsdEncoding, clip_frames: Option<usize>, n_fram
     }
     // Every chunk is a valid stage on its own too (metadata + its own frames).
     if let Some(c) = clip_frames {
+        let c = c.min(n_frames);
         let chunk = &files[2];
         let script = "import sys\nfrom pxr import Usd\ns = Usd.Stage.Open(sys.argv[1])\nprint(s.GetStartTimeCode(), s.GetEndTimeCode(), len(s.GetPrimAtPath('/Drape/garment').GetAttribute('points').GetTimeSamples()))";
         let o = Command::new(python()).args(["-c", script]).arg(chunk).output().unwrap();
@@ -81,6 +82,11 @@ fn usdc_value_clips_read_across_chunk_boundaries() {
 #[test]
 fn usda_value_clips_read_across_chunk_boundaries() {
     check_with_usd_core(UsdEncoding::Usda, Some(4), 9);
+}
+
+#[test]
+fn one_frame_clip_cache() {
+    check_with_usd_core(UsdEncoding::Usdc, Some(3), 1);
 }
 
 /// Writes 3 good frames, then `bad`; the error must name file, frame and field; abort leaves nothing.

@@ -23,6 +23,7 @@ validator
             numHints: report.issues.numHints,
             codes: [...new Set(msgs.map((m) => `${['error', 'warning', 'info', 'hint'][m.severity]}:${m.code}`))],
             rejected: bad.slice(0, 20),
+            infos: msgs.filter((m) => m.severity >= 2).slice(0, 10),
             info: report.info,
             ok: bad.length === 0,
         };

@@ -350,7 +350,7 @@ impl UsdCacheWriter {
                 ("primPath".into(), Value::String(format!("/{}", self.meta.root_name))),
                 (
                     "times".into(),
-                    Value::Vec2dArray(vec![[range.0, range.0], [range.1, range.1]]),
+                    Value::Vec2dArray(identity_clip_times(range)),
                 ),
             ]),
         )]);
@@ -360,6 +360,12 @@ impl UsdCacheWriter {
         files.extend(self.chunks.iter().map(|c| c.path.clone()));
         Ok(files)
     }
+}
+
+/// Clip samples are authored at stage times, so clip time = stage time; a repeated pair would mean a
+/// jump discontinuity, hence one pair for a one-frame cache.
+fn identity_clip_times(range: (f64, f64)) -> Vec<[f64; 2]> {
+    if range.0 == range.1 { vec![[range.0, range.0]] } else { vec![[range.0, range.0], [range.1, range.1]] }
 }
 
 /// The static attributes of a mesh.
