@@ -348,10 +348,7 @@ impl UsdCacheWriter {
                 ),
                 ("manifestAssetPath".into(), Value::AssetPath(self.clip_rel(&manifest))),
                 ("primPath".into(), Value::String(format!("/{}", self.meta.root_name))),
-                (
-                    "times".into(),
-                    Value::Vec2dArray(identity_clip_times(range)),
-                ),
+                ("times".into(), Value::Vec2dArray(identity_clip_times(range))),
             ]),
         )]);
         let layer = self.layer(range, Specifier::Def, false, true, Some(clips));
@@ -365,7 +362,11 @@ impl UsdCacheWriter {
 /// Clip samples are authored at stage times, so clip time = stage time; a repeated pair would mean a
 /// jump discontinuity, hence one pair for a one-frame cache.
 fn identity_clip_times(range: (f64, f64)) -> Vec<[f64; 2]> {
-    if range.0 == range.1 { vec![[range.0, range.0]] } else { vec![[range.0, range.0], [range.1, range.1]] }
+    if range.0 == range.1 {
+        vec![[range.0, range.0]]
+    } else {
+        vec![[range.0, range.0], [range.1, range.1]]
+    }
 }
 
 /// The static attributes of a mesh.
