@@ -8,7 +8,9 @@ use std::path::Path;
 use std::process::Command;
 
 use cache_common::*;
-use drape_formats::cache::{AnimatedMeshWriter, CacheMeta, MeshFrame, UsdCacheOptions, UsdCacheWriter, UsdEncoding};
+use drape_formats::cache::{
+    AnimatedMeshWriter, CacheError, CacheMeta, MeshDesc, MeshFrame, UsdCacheOptions, UsdCacheWriter, UsdEncoding,
+};
 
 fn write_cache(path: &Path, meta: &CacheMeta, frames: &[FrameData], opts: UsdCacheOptions) -> Vec<std::path::PathBuf> {
     let mut w: Box<dyn AnimatedMeshWriter> = Box::new(UsdCacheWriter::create(path, meta, opts).unwrap());
@@ -177,46 +179,59 @@ fn unwritable_path_is_a_clear_error() {
     }
 }
 
-/// A full disk: the child re-runs this test binary under `ulimit -f` with SIGXFSZ ignored, so writes fail
-/// with EFBIG past 256 KiB, exactly as on a full device; the writer must report it and leave nothing.
+/// Writes 10k-point frames into `dir` until the file system refuses, in single-layer and clip mode;
+/// the error must be an I/O error naming the file, and nothing may be left in `dir`.
+fn fill_until_error(dir: &Path) -> Vec<drape_formats::cache::CacheError> {
+    let meta = two_mesh_meta(0, 30.0);
+    let big = CacheMeta {
+        meshes: vec![MeshDesc {
+            topology: grid(100, 100),
+            ..meta.meshes[1].clone()
+        }],
+        ..meta
+    };
+    let pts = frame_points(10_000, 0, 1);
+    let mut errors = Vec::new();
+    for clip_frames in [None, Some(4)] {
+        let stage = dir.join("cache.usdc");
+        let opts = UsdCacheOptions {
+            encoding: UsdEncoding::Usdc,
+            clip_frames,
+        };
+        let mut w: Box<dyn AnimatedMeshWriter> = Box::new(UsdCacheWriter::create(&stage, &big, opts).unwrap());
+        let err = (0..200).find_map(|_| w.write_frame(&[MeshFrame::points(&pts)]).err());
+        let e = match err {
+            Some(e) => {
+                w.abort();
+                e
+            }
+            None => w.finish().unwrap_err(),
+        };
+        assert!(e.to_string().contains("cache"), "{e}");
+        assert!(matches!(e, CacheError::Io { .. } | CacheError::FrameIo { .. }), "{e:?}");
+        eprintln!("full disk ({clip_frames:?}): {e}");
+        assert_eq!(list_files(dir), Vec::<String>::new());
+        errors.push(e);
+    }
+    errors
+}
+
+/// Unmounts the tiny tmpfs even when an assertion fails.
+struct Mount(std::path::PathBuf);
+
+impl Drop for Mount {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(&self.0).status();
+    }
+}
+
+/// A full disk, two ways. Always: the test binary re-runs itself under `ulimit -f` with SIGXFSZ ignored,
+/// so writes past 512 KiB fail with EFBIG, through the same write path a full device takes. Where this
+/// user may mount (root in CI containers usually may): a 256 KiB tmpfs, real ENOSPC.
 #[test]
 fn full_disk_is_an_error_and_leaves_no_file() {
     if let Ok(dir) = std::env::var("DRAPE_FULL_DISK_CHILD") {
-        let dir = Path::new(&dir);
-        let meta = two_mesh_meta(0, 30.0);
-        let big = CacheMeta {
-            meshes: vec![drape_formats::cache::MeshDesc {
-                topology: grid(100, 100),
-                ..meta.meshes[1].clone()
-            }],
-            ..meta
-        };
-        let pts = frame_points(10_000, 0, 1);
-        for clip_frames in [None, Some(4)] {
-            let stage = dir.join("cache.usdc");
-            let opts = UsdCacheOptions {
-                encoding: UsdEncoding::Usdc,
-                clip_frames,
-            };
-            let mut w: Box<dyn AnimatedMeshWriter> = Box::new(UsdCacheWriter::create(&stage, &big, opts).unwrap());
-            let mut err = None;
-            for _ in 0..200 {
-                if let Err(e) = w.write_frame(&[MeshFrame::points(&pts)]) {
-                    err = Some(e);
-                    break;
-                }
-            }
-            let e = match err {
-                Some(e) => {
-                    w.abort();
-                    e
-                }
-                None => w.finish().unwrap_err(),
-            };
-            assert!(e.to_string().contains("cache"), "{e}");
-            assert!(matches!(e, drape_formats::cache::CacheError::Io { .. }), "{e:?}");
-            assert_eq!(list_files(dir), Vec::<String>::new());
-        }
+        fill_until_error(Path::new(&dir));
         return;
     }
     let dir = tempfile::tempdir().unwrap();
@@ -228,11 +243,32 @@ fn full_disk_is_an_error_and_leaves_no_file() {
             "--exact",
             "full_disk_is_an_error_and_leaves_no_file",
             "--test-threads=1",
+            "--nocapture",
         ])
         .env("DRAPE_FULL_DISK_CHILD", dir.path())
         .status()
         .unwrap();
     assert!(st.success(), "child run failed");
+
+    let tiny = tempfile::tempdir().unwrap();
+    let mounted = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=256k", "tmpfs"])
+        .arg(tiny.path())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if mounted {
+        let _m = Mount(tiny.path().to_path_buf());
+        for e in fill_until_error(tiny.path()) {
+            let os = match &e {
+                CacheError::Io { source, .. } | CacheError::FrameIo { source, .. } => source.raw_os_error(),
+                _ => None,
+            };
+            assert_eq!(os, Some(28), "expected ENOSPC: {e}");
+        }
+    } else {
+        eprintln!("note: cannot mount a tmpfs here; the full disk is covered by the EFBIG run only");
+    }
 }
 
 #[test]

@@ -14,6 +14,16 @@ pub enum CacheError {
         #[source]
         source: std::io::Error,
     },
+    /// An OS-level failure while writing one frame's `field` (disk full mid-sequence, ...).
+    #[error("{path}: frame {frame}, field '{field}': {what}: {source}")]
+    FrameIo {
+        path: PathBuf,
+        frame: u64,
+        field: &'static str,
+        what: &'static str,
+        #[source]
+        source: std::io::Error,
+    },
     /// A value that no cache may hold (NaN or infinite coordinate).
     #[error("{path}: frame {frame}, mesh '{mesh}', field '{field}', element {index}: non-finite value {value}")]
     NonFinite {
@@ -56,6 +66,20 @@ impl CacheError {
             path: path.into(),
             what,
             source,
+        }
+    }
+
+    /// Adds the frame and field to an I/O error raised while writing that frame.
+    pub(crate) fn at_frame(self, frame: u64, field: &'static str) -> Self {
+        match self {
+            CacheError::Io { path, what, source } => CacheError::FrameIo {
+                path,
+                frame,
+                field,
+                what,
+                source,
+            },
+            other => other,
         }
     }
 

@@ -153,7 +153,7 @@ impl AnimatedMeshWriter for Pc2Writer {
         let path = file.final_path().to_path_buf();
         file.out()
             .write_all(bytemuck::cast_slice(frames[0].points))
-            .map_err(|e| CacheError::io(&path, "write", e))?;
+            .map_err(|e| CacheError::io(&path, "write", e).at_frame(self.samples as u64, "points"))?;
         self.samples += 1;
         Ok(())
     }

@@ -368,7 +368,7 @@ impl GltfCacheWriter {
                 let r = out
                     .write_all(bytemuck::cast_slice(&vals))
                     .and_then(|_| out.write_all(bytemuck::cast_slice(&t.scale)));
-                r.map_err(|e| CacheError::io(&self.path, "write pose spool", e))?;
+                r.map_err(|e| CacheError::io(&self.path, "write pose spool", e).at_frame(f, "pose"))?;
             }
         } else if pose.is_some() {
             return Err(CacheError::invalid(
@@ -378,7 +378,7 @@ impl GltfCacheWriter {
             ));
         }
         for (k, fr) in frames.iter().enumerate() {
-            self.morph_frame(k, fr)?;
+            self.morph_frame(k, fr).map_err(|e| e.at_frame(f, "points"))?;
         }
         self.frames += 1;
         Ok(())

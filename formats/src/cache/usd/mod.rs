@@ -88,6 +88,15 @@ enum Field {
 }
 
 impl Field {
+    fn name(self) -> &'static str {
+        match self {
+            Field::Points => "points",
+            Field::Extent => "extent",
+            Field::Normals => "normals",
+            Field::Velocities => "velocities",
+        }
+    }
+
     fn attr(self, samples: Option<usize>) -> AttrSpec {
         let (name, type_name, interpolation) = match self {
             Field::Points => ("points", "point3f[]", None),
@@ -401,11 +410,13 @@ fn topology_attrs(m: &MeshDesc) -> Vec<AttrSpec> {
 impl AnimatedMeshWriter for UsdCacheWriter {
     fn write_frame(&mut self, frames: &[MeshFrame<'_>]) -> CacheResult<()> {
         validate_frames(&self.path, self.frames, &self.meta, frames)?;
-        let time = self.time(self.frames);
+        let (frame, time) = (self.frames, self.time(self.frames));
         if self.current.is_none() {
             let dir = self.clip_dir.clone().expect("clip mode");
             let p = dir.join(format!("chunk_{:05}.{}", self.chunks.len(), self.opts.encoding.ext()));
-            self.current = Some((Encoder::create(self.opts.encoding, &p, self.n_streams())?, time));
+            let enc =
+                Encoder::create(self.opts.encoding, &p, self.n_streams()).map_err(|e| e.at_frame(frame, "chunk"))?;
+            self.current = Some((enc, time));
         }
         let (enc, _) = self.current.as_mut().expect("encoder open");
         let mut stream = 0;
@@ -421,7 +432,8 @@ impl AnimatedMeshWriter for UsdCacheWriter {
                     Field::Normals => f.normals.expect("validated"),
                     Field::Velocities => f.velocities.expect("validated"),
                 };
-                enc.sample(stream, time, v)?;
+                enc.sample(stream, time, v)
+                    .map_err(|e| e.at_frame(frame, field.name()))?;
                 stream += 1;
             }
         }
@@ -429,7 +441,7 @@ impl AnimatedMeshWriter for UsdCacheWriter {
         if let Some(n) = self.opts.clip_frames
             && self.frames.is_multiple_of(n as u64)
         {
-            self.close_chunk()?;
+            self.close_chunk().map_err(|e| e.at_frame(frame, "chunk"))?;
         }
         Ok(())
     }
