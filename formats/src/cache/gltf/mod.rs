@@ -161,7 +161,7 @@ pub struct GltfCacheWriter {
     morph: Vec<MorphMesh>,
     /// Skinned mesh: node JSON pieces ready at create; pose spool (`[frames][J]` × 10 f32).
     skin_mesh: Option<Value>,
-    pose_spool: Option<(PathBuf, BufWriter<File>)>,
+    pose_spool: Option<PoseSpool>,
     frames: usize,
     scratch: Vec<[f32; 3]>,
 }
@@ -211,7 +211,10 @@ impl GltfCacheWriter {
             w.skin_mesh = Some(w.skinned_mesh(s)?);
             let tmp = temp_name(path);
             let f = File::create(&tmp).map_err(|e| CacheError::io(path, "create pose spool", e))?;
-            w.pose_spool = Some((tmp, BufWriter::new(f)));
+            w.pose_spool = Some(PoseSpool {
+                path: tmp,
+                out: Some(BufWriter::new(f)),
+            });
         }
         Ok(w)
     }
@@ -353,7 +356,11 @@ impl GltfCacheWriter {
             for (t, name) in pose.iter().zip(&s.skeleton.joint_names) {
                 check_trs(&self.path, f, name, t)?;
             }
-            let (_, out) = self.pose_spool.as_mut().expect("pose spool");
+            let out = self
+                .pose_spool
+                .as_mut()
+                .and_then(|s| s.out.as_mut())
+                .expect("pose spool open");
             for t in pose {
                 let q = normalized(t.rotation);
                 let vals = [
@@ -484,8 +491,7 @@ impl GltfCacheWriter {
         if !skins.is_empty() {
             doc["skins"] = json!(skins);
         }
-        let bin = std::mem::replace(&mut self.bin, BinSpool::create(&temp_name(&path))?);
-        bin.finish(doc)
+        self.bin.finish(doc)
     }
 
     /// STEP weights for `nf` targets over `nf` keyframes: row f is the unit vector e_f.
@@ -515,54 +521,59 @@ impl GltfCacheWriter {
         samplers: &mut Vec<Value>,
         channels: &mut Vec<Value>,
     ) -> CacheResult<()> {
-        let (tmp, out) = self.pose_spool.take().expect("pose spool");
+        // Dropping `spool` (on every return path) removes its file.
+        let mut spool = self.pose_spool.take().expect("pose spool");
+        let tmp = spool.path.clone();
         let path = self.path.clone();
         let io = |e| CacheError::io(&path, "read pose spool", e);
+        let out = spool.out.take().expect("pose spool open");
         out.into_inner()
             .map_err(|e| CacheError::io(&path, "write pose spool", e.into_error()))?;
         let nj = self.desc.skinned.as_ref().map_or(0, |s| s.skeleton.joint_names.len());
-        let result = (|| {
-            for j in 0..nj {
-                let mut t = Vec::with_capacity(self.frames);
-                let mut r = Vec::with_capacity(self.frames);
-                let mut s = Vec::with_capacity(self.frames);
-                let mut rd = BufReader::new(File::open(&tmp).map_err(io)?);
-                let mut rec = [0u8; 40];
-                for _f in 0..self.frames {
-                    for q in 0..nj {
-                        rd.read_exact(&mut rec).map_err(io)?;
-                        if q == j {
-                            let v: [f32; 10] =
-                                std::array::from_fn(|i| f32::from_le_bytes(rec[4 * i..4 * i + 4].try_into().unwrap()));
-                            t.push([v[0], v[1], v[2]]);
-                            r.push([v[3], v[4], v[5], v[6]]);
-                            s.push([v[7], v[8], v[9]]);
-                        }
+        for j in 0..nj {
+            let mut t = Vec::with_capacity(self.frames);
+            let mut r = Vec::with_capacity(self.frames);
+            let mut s = Vec::with_capacity(self.frames);
+            let mut rd = BufReader::new(File::open(&tmp).map_err(io)?);
+            let mut rec = [0u8; 40];
+            for _f in 0..self.frames {
+                for q in 0..nj {
+                    rd.read_exact(&mut rec).map_err(io)?;
+                    if q == j {
+                        let v: [f32; 10] =
+                            std::array::from_fn(|i| f32::from_le_bytes(rec[4 * i..4 * i + 4].try_into().unwrap()));
+                        t.push([v[0], v[1], v[2]]);
+                        r.push([v[3], v[4], v[5], v[6]]);
+                        s.push([v[7], v[8], v[9]]);
                     }
                 }
-                let outs = [
-                    ("translation", self.bin.floats(&t, "VEC3", None, false)?),
-                    ("rotation", self.bin.floats(&r, "VEC4", None, false)?),
-                    ("scale", self.bin.floats(&s, "VEC3", None, false)?),
-                ];
-                for (p, acc) in outs {
-                    samplers.push(json!({"input": input, "output": acc, "interpolation": "LINEAR"}));
-                    channels.push(json!({"sampler": samplers.len() - 1, "target": {"node": j0 + j, "path": p}}));
-                }
             }
-            Ok(())
-        })();
-        let _ = std::fs::remove_file(&tmp);
-        result
+            let outs = [
+                ("translation", self.bin.floats(&t, "VEC3", None, false)?),
+                ("rotation", self.bin.floats(&r, "VEC4", None, false)?),
+                ("scale", self.bin.floats(&s, "VEC3", None, false)?),
+            ];
+            for (p, acc) in outs {
+                samplers.push(json!({"input": input, "output": acc, "interpolation": "LINEAR"}));
+                channels.push(json!({"sampler": samplers.len() - 1, "target": {"node": j0 + j, "path": p}}));
+            }
+        }
+        drop(spool);
+        Ok(())
     }
 }
 
-impl Drop for GltfCacheWriter {
+/// Frame-major `[frames][J][10]` f32 records (translation, rotation, scale) in a hidden temporary file,
+/// transposed into per-joint channels at `finish`; removed when dropped.
+struct PoseSpool {
+    path: PathBuf,
+    out: Option<BufWriter<File>>,
+}
+
+impl Drop for PoseSpool {
     fn drop(&mut self) {
-        if let Some((tmp, out)) = self.pose_spool.take() {
-            drop(out);
-            let _ = std::fs::remove_file(tmp);
-        }
+        self.out.take();
+        let _ = std::fs::remove_file(&self.path);
     }
 }
 
