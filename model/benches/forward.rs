@@ -1,0 +1,258 @@
+//! Forward time per frame of the pyramid's sampling path (condition encoders, VAE_norm decoder, every
+//! level's decoder and upscaler) at batch 1 and 4, both configs, every backend built, against the same
+//! network in PyTorch CPU (benches/torch_forward.py) with the same thread count.
+//!
+//!     RAYON_NUM_THREADS=2 cargo bench -p drape-model --bench forward -- \
+//!         --torch /tmp/torchvenv/bin/python --threads 2
+//!
+//! Options: `--configs paper,small`, `--batches 1,4`, `--backends flex,ndarray[,wgpu]`, `--iters N`,
+//! `--torch PYTHON` (omit to skip PyTorch), `--threads N` (PyTorch's; set RAYON_NUM_THREADS for burn).
+
+use std::collections::BTreeMap;
+use std::process::Command;
+use std::time::Instant;
+
+use drape_model::burn::prelude::*;
+use drape_model::burn::tensor::Distribution;
+use drape_model::upscaler::resize_to;
+use drape_model::{BackendKind, Conditions, Pyramid, PyramidConfig, SampleOptions};
+
+struct Opts {
+    configs: Vec<String>,
+    batches: Vec<usize>,
+    backends: Vec<BackendKind>,
+    iters: usize,
+    torch: Option<String>,
+    threads: usize,
+}
+
+fn parse() -> Opts {
+    let mut o = Opts {
+        configs: vec!["paper".into(), "small".into()],
+        batches: vec![1, 4],
+        backends: vec![BackendKind::Flex, BackendKind::NdArray],
+        iters: 2,
+        torch: None,
+        threads: std::env::var("RAYON_NUM_THREADS")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(2),
+    };
+    if cfg!(feature = "wgpu") {
+        o.backends.push(BackendKind::Wgpu);
+    }
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let mut i = 0;
+    while i < args.len() {
+        let v = args.get(i + 1).cloned().unwrap_or_default();
+        match args[i].as_str() {
+            "--configs" => o.configs = v.split(',').map(String::from).collect(),
+            "--batches" => o.batches = v.split(',').map(|b| b.parse().expect("batch")).collect(),
+            "--backends" => o.backends = v.split(',').map(|b| b.parse().expect("backend")).collect(),
+            "--iters" => o.iters = v.parse().expect("iters"),
+            "--torch" => o.torch = Some(v),
+            "--threads" => o.threads = v.parse().expect("threads"),
+            "--bench" => {
+                i += 1;
+                continue;
+            }
+            other => panic!("unknown option {other}"),
+        }
+        i += 2;
+    }
+    o
+}
+
+fn conditions(config: &PyramidConfig, batch: usize, device: &Device) -> Conditions {
+    let [h, w] = config.atlas;
+    let mut m = vec![0.0f32; h * w];
+    for i in 0..h {
+        for j in 0..w {
+            let half = i % (h / 2);
+            if half >= h / 16 && half < h / 2 - h / 16 && j >= w / 8 && j < w - w / 8 {
+                m[i * w + j] = 1.0;
+            }
+        }
+    }
+    let rep: Vec<f32> = (0..batch).flat_map(|_| m.iter().copied()).collect();
+    let mask = Tensor::<4>::from_data(TensorData::new(rep, [batch, 1, h, w]), device);
+    let template = Tensor::<4>::random([batch, 3, h, w], Distribution::Normal(0.0, 1.0), device) * mask.clone();
+    let body = Tensor::<4>::random([batch, 3, h, w], Distribution::Normal(0.0, 1.0), device) * mask.clone();
+    Conditions::new(config, template, body, mask)
+}
+
+fn sync(t: &Tensor<4>) {
+    let _ = t.clone().slice([0..1, 0..1, 0..1, 0..1]).into_data();
+}
+
+/// The sampling path split into its parts, each timed (ms); the sum is the frame's time.
+fn timed_sample(model: &Pyramid, conds: &Conditions, seed: u64, parts: &mut BTreeMap<String, f64>) {
+    let device = conds.template.device();
+    let [b, _, h, w] = conds.template.dims();
+    let r = model.conditions.template.reduction();
+    let latents = model.seeded_latents(b, seed, [h / r, w / r], &device);
+    let mut time = |name: &str, f: &mut dyn FnMut() -> Tensor<4>| {
+        let t = Instant::now();
+        let y = f();
+        sync(&y);
+        *parts.entry(name.to_string()).or_default() += t.elapsed().as_secs_f64() * 1000.0;
+        y
+    };
+    let z_tb = time("conditions", &mut || {
+        model
+            .conditions
+            .encode_template_body(conds.template.clone(), conds.body.clone())
+    });
+    let normals = time("vae_norm", &mut || {
+        model
+            .vae_norm
+            .decode(latents.vae_norm.clone(), z_tb.clone(), conds.mask.clone())
+    });
+    let z_cond = time("conditions", &mut || {
+        model.conditions.with_normals(z_tb.clone(), normals.clone())
+    });
+    let mut out: Option<Tensor<4>> = None;
+    let n = model.levels.len();
+    for (i, level) in model.levels.iter().enumerate() {
+        let mask = conds.level_masks[i].clone();
+        let lo = time(&format!("level {i} decoder"), &mut || {
+            level.decode(latents.levels[i].clone(), z_cond.clone(), mask.clone())
+        });
+        let acc = match out.take() {
+            None => lo,
+            Some(p) => p + lo,
+        };
+        let next_mask = if i + 1 < n {
+            conds.level_masks[i + 1].clone()
+        } else {
+            conds.mask.clone()
+        };
+        out = Some(match &level.upscaler {
+            Some(up) => time(&format!("level {i} upscaler"), &mut || {
+                let [_, _, nh, nw] = next_mask.dims();
+                resize_to(up.fill(acc.clone(), mask.clone()), [nh, nw]) * next_mask.clone()
+            }),
+            None => acc,
+        });
+    }
+}
+
+fn torch_time(
+    python: &str,
+    config: &str,
+    batch: usize,
+    threads: usize,
+    iters: usize,
+) -> Option<(f64, BTreeMap<String, f64>)> {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let path = match config {
+        "paper" | "small" => format!("{root}/samples/models/{config}.json"),
+        file => file.to_string(),
+    };
+    let out = Command::new(python)
+        .arg(format!("{}/benches/torch_forward.py", env!("CARGO_MANIFEST_DIR")))
+        .args([
+            "--config",
+            &path,
+            "--batch",
+            &batch.to_string(),
+            "--threads",
+            &threads.to_string(),
+        ])
+        .args(["--iters", &iters.to_string()])
+        .output()
+        .ok()?;
+    if !out.status.success() {
+        eprintln!("pytorch failed: {}", String::from_utf8_lossy(&out.stderr));
+        return None;
+    }
+    let line = String::from_utf8_lossy(&out.stdout).lines().last()?.to_string();
+    let v: serde_json::Value = serde_json::from_str(&line).ok()?;
+    let parts = v["parts"]
+        .as_object()
+        .map(|m| m.iter().map(|(k, x)| (k.clone(), x.as_f64().unwrap_or(0.0))).collect())
+        .unwrap_or_default();
+    Some((v["ms_per_frame"].as_f64()?, parts))
+}
+
+fn main() {
+    let o = parse();
+    println!(
+        "pyramid sampling path, forward ms per frame (rayon threads {}, torch threads {}, {} timed runs after a warm-up)",
+        std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "default".into()),
+        o.threads,
+        o.iters
+    );
+    println!(
+        "{:<7} {:>5} {:<8} {:>12} {:>12} {:>8}",
+        "config", "batch", "backend", "burn ms", "torch ms", "ratio"
+    );
+    let mut details = Vec::new();
+    for name in &o.configs {
+        let config = PyramidConfig::named_or_file(name).expect("config");
+        for &batch in &o.batches {
+            let torch = o
+                .torch
+                .as_deref()
+                .and_then(|py| torch_time(py, name, batch, o.threads, o.iters));
+            for &kind in &o.backends {
+                let device = match kind.device() {
+                    Ok(d) => d,
+                    Err(e) => {
+                        eprintln!("{kind}: {e}");
+                        continue;
+                    }
+                };
+                let model = config.init(&device);
+                let conds = conditions(&config, batch, &device);
+                // Warm-up (and check that the public path runs).
+                let _ = model.sample(&conds, SampleOptions::seed(0)).expect("sample");
+                let mut parts = BTreeMap::new();
+                let t = Instant::now();
+                for it in 0..o.iters {
+                    timed_sample(&model, &conds, it as u64, &mut parts);
+                }
+                let ms = t.elapsed().as_secs_f64() * 1000.0 / o.iters as f64 / batch as f64;
+                let (tms, ratio) = match &torch {
+                    Some((t, _)) => (format!("{t:.1}"), format!("{:.2}", ms / t)),
+                    None => ("-".into(), "-".into()),
+                };
+                println!(
+                    "{:<7} {:>5} {:<8} {:>12.1} {:>12} {:>8}",
+                    config.name,
+                    batch,
+                    kind.name(),
+                    ms,
+                    tms,
+                    ratio
+                );
+                let per: BTreeMap<String, f64> = parts
+                    .into_iter()
+                    .map(|(k, v)| (k, v / o.iters as f64 / batch as f64))
+                    .collect();
+                details.push((
+                    config.name.clone(),
+                    batch,
+                    kind,
+                    per,
+                    torch.as_ref().map(|t| t.1.clone()),
+                ));
+            }
+        }
+    }
+    println!("\nper part, ms per frame (burn | torch):");
+    for (name, batch, kind, per, torch) in details {
+        let parts: Vec<String> = per
+            .iter()
+            .map(|(k, v)| {
+                let t = torch
+                    .as_ref()
+                    .and_then(|t| t.get(k))
+                    .map(|t| format!(" | {t:.1}"))
+                    .unwrap_or_default();
+                format!("{k} {v:.1}{t}")
+            })
+            .collect();
+        println!("{name} b{batch} {kind}: {}", parts.join("; "));
+    }
+}

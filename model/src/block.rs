@@ -1,0 +1,274 @@
+//! The ConvNeXt block (depthwise k×k conv, LayerNorm, Linear 4×, GELU, Linear, layer scale, residual)
+//! and the channel LayerNorm on NCHW images both encoders and decoders use.
+
+use burn::module::Param;
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig, PaddingConfig2d};
+use burn::prelude::*;
+use burn::tensor::activation::gelu;
+
+/// LayerNorm epsilon of every norm in the networks (as ConvNeXt).
+pub const LN_EPS: f64 = 1e-6;
+
+/// LayerNorm over the channel axis of a `[B, C, H, W]` image.
+#[derive(Module, Debug)]
+pub struct LayerNorm2d {
+    pub norm: LayerNorm,
+}
+
+#[derive(Clone, Debug)]
+pub struct LayerNorm2dConfig {
+    pub channels: usize,
+}
+
+impl LayerNorm2dConfig {
+    pub fn new(channels: usize) -> Self {
+        Self { channels }
+    }
+    pub fn init(&self, device: &Device) -> LayerNorm2d {
+        LayerNorm2d {
+            norm: LayerNormConfig::new(self.channels).with_epsilon(LN_EPS).init(device),
+        }
+    }
+}
+
+impl LayerNorm2d {
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let x = x.permute([0, 2, 3, 1]); // [B, H, W, C]
+        let x = self.norm.forward(x); // [B, H, W, C]
+        x.permute([0, 3, 1, 2]) // [B, C, H, W]
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct ConvNextBlockConfig {
+    pub channels: usize,
+    pub kernel: usize,
+    pub layer_scale: f64,
+}
+
+impl ConvNextBlockConfig {
+    pub fn new(channels: usize, kernel: usize) -> Self {
+        Self {
+            channels,
+            kernel,
+            layer_scale: 1e-6,
+        }
+    }
+
+    pub fn with_layer_scale(mut self, layer_scale: f64) -> Self {
+        self.layer_scale = layer_scale;
+        self
+    }
+
+    pub fn init(&self, device: &Device) -> ConvNextBlock {
+        let c = self.channels;
+        let k = self.kernel;
+        ConvNextBlock {
+            dwconv: Conv2dConfig::new([c, c], [k, k])
+                .with_groups(c)
+                .with_padding(PaddingConfig2d::Same)
+                .init(device),
+            norm: LayerNormConfig::new(c).with_epsilon(LN_EPS).init(device),
+            pwconv1: LinearConfig::new(c, 4 * c).init(device),
+            pwconv2: LinearConfig::new(4 * c, c).init(device),
+            layer_scale: Param::from_tensor(Tensor::full([c, 1, 1], self.layer_scale, device)),
+        }
+    }
+}
+
+/// One ConvNeXt block; keeps `[B, C, H, W]`.
+#[derive(Module, Debug)]
+pub struct ConvNextBlock {
+    /// Depthwise k×k conv, `same` padding.
+    pub dwconv: Conv2d,
+    pub norm: LayerNorm,
+    /// Linear C → 4C (a 1×1 conv on channels-last).
+    pub pwconv1: Linear,
+    /// Linear 4C → C.
+    pub pwconv2: Linear,
+    /// Per-channel scale of the residual branch, `[C, 1, 1]`.
+    pub layer_scale: Param<Tensor<3>>,
+}
+
+impl ConvNextBlock {
+    pub fn forward(&self, input: Tensor<4>) -> Tensor<4> {
+        let x = self.dwconv.forward(input.clone()); // [B, C, H, W]
+        let x = x.permute([0, 2, 3, 1]); // [B, H, W, C]
+        let x = self.norm.forward(x); // [B, H, W, C]
+        let x = self.pwconv1.forward(x); // [B, H, W, 4C]
+        let x = gelu(x); // [B, H, W, 4C]
+        let x = self.pwconv2.forward(x); // [B, H, W, C]
+        let x = x.permute([0, 3, 1, 2]); // [B, C, H, W]
+        let scale = self.layer_scale.val().unsqueeze::<4>(); // [1, C, 1, 1]
+        input + x * scale // [B, C, H, W]
+    }
+}
+
+/// A run of blocks at one width.
+#[derive(Module, Debug)]
+pub struct BlockStack {
+    pub blocks: Vec<ConvNextBlock>,
+    pub channels: usize,
+}
+
+impl BlockStack {
+    pub fn new(channels: usize, kernel: usize, count: usize, layer_scale: f64, device: &Device) -> Self {
+        let cfg = ConvNextBlockConfig::new(channels, kernel).with_layer_scale(layer_scale);
+        Self {
+            blocks: (0..count).map(|_| cfg.init(device)).collect(),
+            channels,
+        }
+    }
+
+    pub fn channels(&self) -> usize {
+        self.channels
+    }
+
+    pub fn forward(&self, mut x: Tensor<4>) -> Tensor<4> {
+        for block in &self.blocks {
+            x = block.forward(x); // [B, C, H, W]
+        }
+        x
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::test_util::{device, rand_tensor, to_vec};
+
+    #[test]
+    fn block_keeps_shape_and_is_near_identity_at_init() {
+        let dev = device();
+        let block = ConvNextBlockConfig::new(8, 7).init(&dev);
+        let x = rand_tensor([2, 8, 16, 8], 1, &dev);
+        let y = block.forward(x.clone());
+        assert_eq!(y.dims(), [2, 8, 16, 8]);
+        // layer scale 1e-6: the residual dominates.
+        let d = (y - x).abs().max().into_scalar::<f32>();
+        assert!(d < 1e-3, "{d}");
+    }
+
+    /// Finite-difference check of the block's gradients (input and a pointwise weight) on the
+    /// autodiff device: loss = Σ r ⊙ block(x) for a fixed random r.
+    #[test]
+    fn block_gradients_match_finite_differences() {
+        let dev = device().autodiff();
+        let (c, k) = (4, 3);
+        let block = ConvNextBlockConfig::new(c, k).with_layer_scale(1.0).init(&dev);
+        let x = rand_tensor([1, c, 5, 4], 11, &dev).require_grad();
+        let r = rand_tensor([1, c, 5, 4], 12, &dev);
+        let loss = |b: &ConvNextBlock, x: Tensor<4>| (b.forward(x) * r.clone()).sum();
+        let l = loss(&block, x.clone());
+        let grads = l.backward();
+        let gx = to_vec(x.grad(&grads).expect("input grad"));
+        let gw = to_vec(block.pwconv1.weight.val().grad(&grads).expect("weight grad"));
+        let f64_loss = |b: &ConvNextBlock, x: Tensor<4>| loss(b, x).into_scalar::<f32>() as f64;
+        let eps = 1e-2f32;
+        let xv = to_vec(x.clone().detach());
+        let mut worst = 0.0f64;
+        for idx in [0usize, 7, 19, 33, 50, 79] {
+            let shifted = |d: f32| {
+                let mut v = xv.clone();
+                v[idx] += d;
+                Tensor::<4>::from_data(TensorData::new(v, [1, c, 5, 4]), &dev)
+            };
+            let fd = (f64_loss(&block, shifted(eps)) - f64_loss(&block, shifted(-eps))) / (2.0 * eps as f64);
+            let rel = (fd - gx[idx] as f64).abs() / (fd.abs().max(gx[idx].abs() as f64).max(1e-2));
+            worst = worst.max(rel);
+        }
+        let wv = to_vec(block.pwconv1.weight.val().detach());
+        for idx in [0usize, 5, 17, 40, 63] {
+            let with = |d: f32| {
+                let mut v = wv.clone();
+                v[idx] += d;
+                let mut b = block.clone();
+                let t = Tensor::<2>::from_data(TensorData::new(v, [c, 4 * c]), &dev);
+                b.pwconv1.weight = b.pwconv1.weight.map(|_| t);
+                b
+            };
+            let fd = (f64_loss(&with(eps), x.clone()) - f64_loss(&with(-eps), x.clone())) / (2.0 * eps as f64);
+            let rel = (fd - gw[idx] as f64).abs() / (fd.abs().max(gw[idx].abs() as f64).max(1e-2));
+            worst = worst.max(rel);
+        }
+        assert!(worst < 2e-2, "worst relative gradient error {worst}");
+    }
+
+    /// The block against a direct per-pixel evaluation of its definition (analytic reference).
+    #[test]
+    fn block_matches_a_direct_evaluation() {
+        let dev = device();
+        let (c, k, h, w) = (3, 3, 5, 4);
+        let block = ConvNextBlockConfig::new(c, k).with_layer_scale(0.5).init(&dev);
+        let x = rand_tensor([1, c, h, w], 7, &dev);
+        let y = to_vec(block.forward(x.clone()));
+        let xv = to_vec(x);
+        let dw = to_vec(block.dwconv.weight.val()); // [C, 1, k, k]
+        let dwb = to_vec(block.dwconv.bias.as_ref().unwrap().val());
+        let g = to_vec(block.norm.gamma.val());
+        let b = to_vec(block.norm.beta.as_ref().unwrap().val());
+        let w1 = to_vec(block.pwconv1.weight.val()); // [C, 4C]
+        let b1 = to_vec(block.pwconv1.bias.as_ref().unwrap().val());
+        let w2 = to_vec(block.pwconv2.weight.val()); // [4C, C]
+        let b2 = to_vec(block.pwconv2.bias.as_ref().unwrap().val());
+        let at = |ch: usize, i: isize, j: isize| -> f64 {
+            if i < 0 || j < 0 || i >= h as isize || j >= w as isize {
+                0.0
+            } else {
+                xv[ch * h * w + i as usize * w + j as usize] as f64
+            }
+        };
+        let erf = |x: f64| -> f64 {
+            // erf from the Numerical Recipes erfc approximation (fractional error < 1.2e-7).
+            let t = 1.0 / (1.0 + 0.5 * x.abs());
+            let y = 1.0
+                - t * (-x * x - 1.26551223
+                    + t * (1.00002368
+                        + t * (0.37409196
+                            + t * (0.09678418
+                                + t * (-0.18628806
+                                    + t * (0.27886807
+                                        + t * (-1.13520398
+                                            + t * (1.48851587 + t * (-0.82215223 + t * 0.17087277)))))))))
+                    .exp();
+            if x >= 0.0 { y } else { -y }
+        };
+        for i in 0..h {
+            for j in 0..w {
+                let mut v = vec![0.0f64; c];
+                for (ch, vc) in v.iter_mut().enumerate() {
+                    let mut s = dwb[ch] as f64;
+                    for di in 0..k {
+                        for dj in 0..k {
+                            let ii = i as isize + di as isize - (k / 2) as isize;
+                            let jj = j as isize + dj as isize - (k / 2) as isize;
+                            s += dw[ch * k * k + di * k + dj] as f64 * at(ch, ii, jj);
+                        }
+                    }
+                    *vc = s;
+                }
+                let mean = v.iter().sum::<f64>() / c as f64;
+                let var = v.iter().map(|a| (a - mean).powi(2)).sum::<f64>() / c as f64;
+                let n: Vec<f64> = (0..c)
+                    .map(|ch| (v[ch] - mean) / (var + LN_EPS).sqrt() * g[ch] as f64 + b[ch] as f64)
+                    .collect();
+                let hid: Vec<f64> = (0..4 * c)
+                    .map(|o| {
+                        let s: f64 = (0..c).map(|ci| n[ci] * w1[ci * 4 * c + o] as f64).sum::<f64>() + b1[o] as f64;
+                        0.5 * s * (1.0 + erf(s / std::f64::consts::SQRT_2))
+                    })
+                    .collect();
+                for ch in 0..c {
+                    let s: f64 = (0..4 * c).map(|o| hid[o] * w2[o * c + ch] as f64).sum::<f64>() + b2[ch] as f64;
+                    let expect = at(ch, i as isize, j as isize) + 0.5 * s;
+                    let got = y[ch * h * w + i * w + j] as f64;
+                    assert!(
+                        (got - expect).abs() < 1e-4,
+                        "pixel ({i},{j}) ch {ch}: {got} vs {expect}"
+                    );
+                }
+            }
+        }
+    }
+}
