@@ -11,6 +11,10 @@
 //! seconds (frame f at f / fps). Streaming: vertex data goes to a spool file as frames arrive; the JSON
 //! grows by a few accessor records per frame (a GLB must list them all), which is why GLB is meant for
 //! previews and short clips, and USD with value clips for long sequences.
+//!
+//! Khronos glTF-Validator 2.0.0-dev.3.10 (tests/cache_gltf.rs): 0 errors, 0 warnings; it reports one
+//! information-level UNUSED_OBJECT per mesh with UVs, because no material samples TEXCOORD_0. The UVs
+//! are kept on purpose: pipelines assign their own materials.
 
 mod glb;
 

@@ -524,3 +524,61 @@ fn paths_section(root: &PathNode, n_paths: usize) -> Vec<u8> {
     push_compressed(&mut b, &jump);
     b
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::intcode::{decode_i32, fast_decompress};
+    use super::*;
+
+    fn node(path_index: u32, token: u32, is_property: bool, children: Vec<PathNode>) -> PathNode {
+        PathNode {
+            path_index,
+            token,
+            is_property,
+            children,
+        }
+    }
+
+    /// Reads one `u64 size + compressed ints` block.
+    fn ints(b: &[u8], at: &mut usize, n: usize) -> Vec<i32> {
+        let len = u64::from_le_bytes(b[*at..*at + 8].try_into().unwrap()) as usize;
+        *at += 8;
+        let raw = fast_decompress(&b[*at..*at + len], 4 + (n * 2).div_ceil(8) + 4 * n);
+        *at += len;
+        decode_i32(&raw, n)
+    }
+
+    #[test]
+    fn path_jumps_follow_the_readers_rules() {
+        // / -> { /A -> { /A.x, /A/B }, /C }, in depth-first order with jumps as the reader expects:
+        // -1 child only, 0 sibling only, -2 leaf, > 0 child and sibling (offset to the sibling).
+        let root = node(
+            0,
+            0,
+            false,
+            vec![
+                node(1, 5, false, vec![node(2, 6, true, vec![]), node(3, 7, false, vec![])]),
+                node(4, 8, false, vec![]),
+            ],
+        );
+        let b = paths_section(&root, 5);
+        assert_eq!(u64::from_le_bytes(b[0..8].try_into().unwrap()), 5);
+        assert_eq!(u64::from_le_bytes(b[8..16].try_into().unwrap()), 5);
+        let mut at = 16;
+        assert_eq!(ints(&b, &mut at, 5), [0, 1, 2, 3, 4]);
+        assert_eq!(ints(&b, &mut at, 5), [0, 5, -6, 7, 8]);
+        // /A's sibling /C is at index 1 + 3.
+        assert_eq!(ints(&b, &mut at, 5), [-1, 3, 0, -2, -2]);
+        assert_eq!(at, b.len());
+    }
+
+    #[test]
+    fn reps_pack_type_flags_and_payload() {
+        let r = rep(ty::VEC3F, false, true, false, 0x1234);
+        assert_eq!(r >> 63, 1);
+        assert_eq!((r >> 48) & 0xFF, 24);
+        assert_eq!(r & ((1 << 48) - 1), 0x1234);
+        let r = rep(ty::TOKEN, true, false, false, 7);
+        assert_eq!((r >> 62) & 3, 1);
+    }
+}

@@ -3,10 +3,12 @@
 //! # Why our own crate writer, not the `openusd` crate
 //!
 //! * `openusd` 0.6.0 (builds on rustc 1.95) writes `primChildren` as a token *array* instead of a
-//!   `TokenVector`; usd-core then reads no prims from its .usdc ("Invalid children found in primChildren
-//!   field"). Working around that would mean patching its output.
-//! * `openusd` 0.8.0 fixes that but declares rust-version 1.96: every cargo command (fmt, clippy, test,
-//!   bench, README, CI) would need `--ignore-rust-version`, and a single forgotten flag breaks the build.
+//!   `TokenVector`. Re-checked here with its own `write_usdc` example scene: usd-core 26.11 refuses the
+//!   layer ("Invalid children found in primChildren field for path '/World'", "Failed to open layer").
+//!   Working around that would mean patching its output.
+//! * `openusd` 0.8.0 fixes that but declares rust-version 1.96 (cargo here: "openusd@0.8.0 requires
+//!   rustc 1.96"): every cargo command (fmt, clippy, test, bench, README, CI) would need
+//!   `--ignore-rust-version`, and a single forgotten flag breaks the build.
 //! * Neither streams: both build the whole layer in memory before saving, while a farm cache of 1000
 //!   frames × 30k vertices is 360 MB of points alone. Our writer appends each sample to the file as it
 //!   arrives and keeps 16 bytes per sample (time + value rep), and value clips bound even that.
