@@ -7,6 +7,7 @@
 //! * Body: a skinned mesh (JOINTS_0/WEIGHTS_0, inverse bind matrices) bound to a generic joint hierarchy,
 //!   animated by per-frame local translation/rotation/scale (LINEAR).
 //!
+//! glTF has no per-vertex velocity attribute: `MeshFrame::velocities` are validated and not stored.
 //! Face-varying UVs are split into glTF vertices (one per distinct point/UV pair). Units: metres, Y up,
 //! seconds (frame f at f / fps). Streaming: vertex data goes to a spool file as frames arrive; the JSON
 //! grows by a few accessor records per frame (a GLB must list them all), which is why GLB is meant for

@@ -466,3 +466,32 @@ impl Drop for UsdCacheWriter {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The sink configuration as a job file spells it.
+    #[test]
+    fn config_example_parses() {
+        let o: UsdCacheOptions = serde_json::from_str(r#"{ "encoding": "usdc", "clip_frames": 250 }"#).unwrap();
+        assert_eq!(
+            o,
+            UsdCacheOptions {
+                encoding: UsdEncoding::Usdc,
+                clip_frames: Some(250)
+            }
+        );
+        let o: UsdCacheOptions = serde_json::from_str(r#"{ "encoding": "usda" }"#).unwrap();
+        assert_eq!(o.clip_frames, None);
+        assert_eq!(UsdEncoding::from_path(Path::new("a/b.usd")), Some(UsdEncoding::Usdc));
+        assert_eq!(UsdEncoding::from_path(Path::new("b.usda")), Some(UsdEncoding::Usda));
+        assert_eq!(UsdEncoding::from_path(Path::new("b.abc")), None);
+    }
+
+    #[test]
+    fn one_frame_clip_times_have_no_discontinuity() {
+        assert_eq!(identity_clip_times((4.0, 4.0)), vec![[4.0, 4.0]]);
+        assert_eq!(identity_clip_times((0.0, 9.0)), vec![[0.0, 0.0], [9.0, 9.0]]);
+    }
+}

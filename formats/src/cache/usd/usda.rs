@@ -75,12 +75,12 @@ impl UsdaWriter {
         head.push_str(")\n");
         self.file.out().write_all(head.as_bytes()).map_err(io)?;
         for p in &layer.prims {
-            self.prim(p, 0)?;
+            self.prim(p, 0, true)?;
         }
         self.file.commit()
     }
 
-    fn prim(&mut self, p: &PrimSpec, depth: usize) -> CacheResult<()> {
+    fn prim(&mut self, p: &PrimSpec, depth: usize, blank_line: bool) -> CacheResult<()> {
         let path = self.file.final_path().to_path_buf();
         let ind = "    ".repeat(depth);
         let mut s = String::new();
@@ -88,7 +88,9 @@ impl UsdaWriter {
             Specifier::Def => "def",
             Specifier::Over => "over",
         };
-        let _ = write!(s, "\n{ind}{spec} ");
+        // A blank line before every prim but the first in its block.
+        let gap = if blank_line { "\n" } else { "" };
+        let _ = write!(s, "{gap}{ind}{spec} ");
         if let Some(t) = p.type_name {
             let _ = write!(s, "{t} ");
         }
@@ -96,7 +98,7 @@ impl UsdaWriter {
         if !p.metadata.is_empty() {
             s.push_str(" (\n");
             for (k, v) in &p.metadata {
-                let _ = writeln!(s, "{ind}    {k} = {}", value_text(v, depth + 2));
+                let _ = writeln!(s, "{ind}    {k} = {}", value_text(v, depth + 1));
             }
             let _ = write!(s, "{ind})");
         }
@@ -108,8 +110,8 @@ impl UsdaWriter {
         for a in &p.attrs {
             self.attr(a, depth + 1)?;
         }
-        for c in &p.children {
-            self.prim(c, depth + 1)?;
+        for (i, c) in p.children.iter().enumerate() {
+            self.prim(c, depth + 1, i > 0 || !p.attrs.is_empty())?;
         }
         let end = format!("{ind}}}\n");
         self.file
