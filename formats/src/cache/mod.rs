@@ -3,6 +3,31 @@
 //!
 //! Every writer writes under a temporary name and renames on success; an error or `abort` leaves no
 //! file under the final name. Memory does not grow with the sequence (per format details in each module).
+//!
+//! ```
+//! use drape_formats::cache::{create_writer, CacheMeta, MeshDesc, MeshFrame, MeshTopology};
+//!
+//! let dir = tempfile::tempdir().unwrap();
+//! let meta = CacheMeta {
+//!     root_name: "Drape".into(),
+//!     fps: 30.0,
+//!     start_frame: 0,
+//!     meshes: vec![MeshDesc {
+//!         name: "garment".into(),
+//!         topology: MeshTopology::triangles(3, &[[0, 1, 2]]),
+//!         has_normals: false,
+//!         has_velocities: false,
+//!     }],
+//! };
+//! // 250-frame value clips; `None` writes one layer.
+//! let mut cache = create_writer(&dir.path().join("shot.usdc"), &meta, Some(250)).unwrap();
+//! for f in 0..10 {
+//!     let y = f as f32 * 0.01; // metres, Y up
+//!     cache.write_frame(&[MeshFrame::points(&[[0.0, y, 0.0], [1.0, y, 0.0], [0.0, y, 1.0]])]).unwrap();
+//! }
+//! let files = cache.finish().unwrap(); // shot.usdc, shot.clips/manifest.usdc, shot.clips/chunk_00000.usdc
+//! assert_eq!(files.len(), 3);
+//! ```
 
 mod atomic;
 pub mod error;
