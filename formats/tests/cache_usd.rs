@@ -21,11 +21,15 @@ fn write_cache(path: &Path, meta: &CacheMeta, frames: &[FrameData], opts: UsdCac
 }
 
 fn check_with_usd_core(encoding: UsdEncoding, clip_frames: Option<usize>, n_frames: usize) {
+    check_with_usd_core_at(encoding, clip_frames, n_frames, 24.0);
+}
+
+fn check_with_usd_core_at(encoding: UsdEncoding, clip_frames: Option<usize>, n_frames: usize, fps: f64) {
     let out = tempfile::tempdir().unwrap();
     let side_dir = tempfile::tempdir().unwrap();
     let ext = if encoding == UsdEncoding::Usda { "usda" } else { "usdc" };
     let stage = out.path().join(format!("cache.{ext}"));
-    let meta = two_mesh_meta(3, 24.0);
+    let meta = two_mesh_meta(3, fps);
     let frames: Vec<FrameData> = (0..n_frames).map(|f| FrameData::new(&meta, f)).collect();
     let files = write_cache(&stage, &meta, &frames, UsdCacheOptions { encoding, clip_frames });
     let chunks = clip_frames.map(|c| n_frames.div_ceil(c));
@@ -84,6 +88,13 @@ fn usdc_value_clips_read_across_chunk_boundaries() {
 #[test]
 fn usda_value_clips_read_across_chunk_boundaries() {
     check_with_usd_core(UsdEncoding::Usda, Some(4), 9);
+}
+
+/// 29.97 fps is not a float: the crate writer stores it as a full double instead of inlining it.
+#[test]
+fn ntsc_rate_round_trips() {
+    check_with_usd_core_at(UsdEncoding::Usdc, Some(4), 6, 29.97);
+    check_with_usd_core_at(UsdEncoding::Usda, None, 2, 29.97);
 }
 
 #[test]
