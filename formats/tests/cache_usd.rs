@@ -330,3 +330,72 @@ fn usd_check_detects_a_flipped_bit() {
     let report = String::from_utf8_lossy(&o.stdout);
     assert!(!o.status.success() && report.contains("values differ"), "{report}");
 }
+
+fn peak_rss_kb() -> u64 {
+    let s = fs::read_to_string("/proc/self/status").unwrap();
+    let line = s.lines().find(|l| l.starts_with("VmHWM:")).unwrap();
+    line.split_whitespace().nth(1).unwrap().parse().unwrap()
+}
+
+/// Memory does not grow with the sequence: in a child process running only this test, the peak RSS
+/// after 1000 frames of 10k points (240 MB of samples; keeping frames would add ~200 MB) is within
+/// 8 MB of the peak after 100 frames, for one layer and for value clips.
+#[test]
+fn memory_does_not_grow_with_frames() {
+    if let Ok(dir) = std::env::var("DRAPE_MEMORY_CHILD") {
+        let dir = Path::new(&dir);
+        let meta = two_mesh_meta(0, 30.0);
+        let big = CacheMeta {
+            meshes: vec![MeshDesc {
+                topology: grid(100, 100),
+                has_normals: true,
+                ..meta.meshes[1].clone()
+            }],
+            ..meta
+        };
+        let pts = frame_points(10_000, 0, 1);
+        let nrm = unit_normals(10_000, 0);
+        for clip_frames in [None, Some(100)] {
+            let opts = UsdCacheOptions {
+                encoding: UsdEncoding::Usdc,
+                clip_frames,
+            };
+            let stage = dir.join(format!("m{}.usdc", clip_frames.is_some()));
+            let mut w: Box<dyn AnimatedMeshWriter> = Box::new(UsdCacheWriter::create(&stage, &big, opts).unwrap());
+            let mut warm = 0;
+            for f in 0..1000 {
+                w.write_frame(&[MeshFrame {
+                    points: &pts,
+                    normals: Some(&nrm),
+                    velocities: None,
+                }])
+                .unwrap();
+                if f == 100 {
+                    warm = peak_rss_kb();
+                }
+            }
+            w.finish().unwrap();
+            let grown = peak_rss_kb() - warm;
+            eprintln!("clip_frames {clip_frames:?}: peak RSS {warm} kB after 100 frames, +{grown} kB after 1000");
+            assert!(grown < 8 * 1024, "peak RSS grew by {grown} kB");
+        }
+        return;
+    }
+    let base = if Path::new("/dev/shm").is_dir() {
+        "/dev/shm".into()
+    } else {
+        std::env::temp_dir()
+    };
+    let dir = tempfile::tempdir_in(base).unwrap();
+    let st = Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--exact",
+            "memory_does_not_grow_with_frames",
+            "--test-threads=1",
+            "--nocapture",
+        ])
+        .env("DRAPE_MEMORY_CHILD", dir.path())
+        .status()
+        .unwrap();
+    assert!(st.success(), "child run failed");
+}
