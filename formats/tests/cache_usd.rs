@@ -213,6 +213,9 @@ fn fill_until_error(dir: &Path) -> Vec<drape_formats::cache::CacheError> {
         let err = (0..200).find_map(|_| w.write_frame(&[MeshFrame::points(&pts)]).err());
         let e = match err {
             Some(e) => {
+                // The writer is poisoned: more frames and finish are refused, naming the failed frame.
+                let again = w.write_frame(&[MeshFrame::points(&pts)]).unwrap_err().to_string();
+                assert!(again.contains("earlier write failed"), "{again}");
                 w.abort();
                 e
             }

@@ -83,6 +83,15 @@ impl CacheError {
         }
     }
 
+    /// The error every call returns after an I/O failure left a file in an unknown state.
+    pub(crate) fn failed_earlier(path: impl Into<PathBuf>, frame: u64) -> Self {
+        CacheError::invalid(
+            path,
+            "state",
+            format!("an earlier write failed at frame {frame}; abort this cache"),
+        )
+    }
+
     pub(crate) fn invalid(path: impl Into<PathBuf>, field: &'static str, message: impl Into<String>) -> Self {
         CacheError::Invalid {
             path: path.into(),

@@ -111,6 +111,8 @@ pub struct Pc2Writer {
     file: Option<AtomicFile>,
     meta: CacheMeta,
     samples: u32,
+    /// Frame at which a write failed (the file is in an unknown state; only `abort` is left).
+    failed: Option<u64>,
 }
 
 impl Pc2Writer {
@@ -135,6 +137,7 @@ impl Pc2Writer {
             file: Some(file),
             meta: meta.clone(),
             samples: 0,
+            failed: None,
         })
     }
 }
@@ -142,6 +145,9 @@ impl Pc2Writer {
 impl AnimatedMeshWriter for Pc2Writer {
     fn write_frame(&mut self, frames: &[MeshFrame<'_>]) -> CacheResult<()> {
         let file = self.file.as_mut().expect("writer open");
+        if let Some(f) = self.failed {
+            return Err(CacheError::failed_earlier(file.final_path(), f));
+        }
         validate_frames(file.final_path(), self.samples as u64, &self.meta, frames)?;
         if self.samples == i32::MAX as u32 {
             return Err(CacheError::invalid(
@@ -153,7 +159,10 @@ impl AnimatedMeshWriter for Pc2Writer {
         let path = file.final_path().to_path_buf();
         file.out()
             .write_all(bytemuck::cast_slice(frames[0].points))
-            .map_err(|e| CacheError::io(&path, "write", e).at_frame(self.samples as u64, "points"))?;
+            .map_err(|e| {
+                self.failed = Some(self.samples as u64);
+                CacheError::io(&path, "write", e).at_frame(self.samples as u64, "points")
+            })?;
         self.samples += 1;
         Ok(())
     }
@@ -161,6 +170,9 @@ impl AnimatedMeshWriter for Pc2Writer {
     fn finish(mut self: Box<Self>) -> CacheResult<Vec<PathBuf>> {
         let mut file = self.file.take().expect("writer open");
         let path = file.final_path().to_path_buf();
+        if let Some(f) = self.failed {
+            return Err(CacheError::failed_earlier(&path, f));
+        }
         if self.samples == 0 {
             return Err(CacheError::invalid(&path, "numSamples", "no frame was written"));
         }

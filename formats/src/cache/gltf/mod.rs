@@ -168,6 +168,8 @@ pub struct GltfCacheWriter {
     skin_mesh: Option<Value>,
     pose_spool: Option<PoseSpool>,
     frames: usize,
+    /// Frame at which a write failed (only `abort` is left).
+    failed: Option<u64>,
     scratch: Vec<[f32; 3]>,
 }
 
@@ -210,6 +212,7 @@ impl GltfCacheWriter {
             skin_mesh: None,
             pose_spool: None,
             frames: 0,
+            failed: None,
             scratch: Vec::new(),
         };
         if let Some(s) = &desc.skinned {
@@ -317,6 +320,18 @@ impl GltfCacheWriter {
 
     /// Appends a frame: one `MeshFrame` per morph mesh, and the body's `[J]` local pose if it has one.
     pub fn write_posed_frame(&mut self, frames: &[MeshFrame<'_>], pose: Option<&[Trs]>) -> CacheResult<()> {
+        if let Some(f) = self.failed {
+            return Err(CacheError::failed_earlier(&self.path, f));
+        }
+        let r = self.write_checked_frame(frames, pose);
+        // Input errors are caught before anything is written; an I/O error leaves the spools unknown.
+        if matches!(r, Err(CacheError::Io { .. } | CacheError::FrameIo { .. })) {
+            self.failed = Some(self.frames as u64);
+        }
+        r
+    }
+
+    fn write_checked_frame(&mut self, frames: &[MeshFrame<'_>], pose: Option<&[Trs]>) -> CacheResult<()> {
         let f = self.frames as u64;
         if !self.desc.meta.meshes.is_empty() {
             validate_frames(&self.path, f, &self.desc.meta, frames)?;
@@ -432,6 +447,9 @@ impl GltfCacheWriter {
     }
 
     fn finish_inner(mut self) -> CacheResult<PathBuf> {
+        if let Some(f) = self.failed {
+            return Err(CacheError::failed_earlier(&self.path, f));
+        }
         let path = self.path.clone();
         let nf = self.frames;
         if nf == 0 {

@@ -177,6 +177,8 @@ pub struct UsdCacheWriter {
     chunks: Vec<Chunk>,
     clip_dir: Option<PathBuf>,
     done: bool,
+    /// Frame at which a write failed: the files are in an unknown state, only `abort` is left.
+    failed: Option<u64>,
 }
 
 impl UsdCacheWriter {
@@ -194,6 +196,7 @@ impl UsdCacheWriter {
             chunks: Vec::new(),
             clip_dir: None,
             done: false,
+            failed: None,
         };
         if opts.clip_frames.is_none() {
             // Open the file now so an unwritable path fails at create, not at the first frame.
@@ -411,7 +414,34 @@ fn topology_attrs(m: &MeshDesc) -> Vec<AttrSpec> {
 
 impl AnimatedMeshWriter for UsdCacheWriter {
     fn write_frame(&mut self, frames: &[MeshFrame<'_>]) -> CacheResult<()> {
+        if let Some(f) = self.failed {
+            return Err(CacheError::failed_earlier(&self.path, f));
+        }
+        // Bad input is refused before anything is written, so the cache stays usable.
         validate_frames(&self.path, self.frames, &self.meta, frames)?;
+        let r = self.write_valid_frame(frames);
+        if r.is_err() {
+            self.failed = Some(self.frames);
+        }
+        r
+    }
+
+    fn finish(mut self: Box<Self>) -> CacheResult<Vec<PathBuf>> {
+        if let Some(f) = self.failed {
+            return Err(CacheError::failed_earlier(&self.path, f));
+        }
+        let r = self.finish_inner();
+        if r.is_ok() {
+            self.done = true;
+        }
+        r // on error, Drop removes everything written
+    }
+
+    fn abort(self: Box<Self>) {}
+}
+
+impl UsdCacheWriter {
+    fn write_valid_frame(&mut self, frames: &[MeshFrame<'_>]) -> CacheResult<()> {
         let (frame, time) = (self.frames, self.time(self.frames));
         if self.current.is_none() {
             let dir = self.clip_dir.clone().expect("clip mode");
@@ -447,16 +477,6 @@ impl AnimatedMeshWriter for UsdCacheWriter {
         }
         Ok(())
     }
-
-    fn finish(mut self: Box<Self>) -> CacheResult<Vec<PathBuf>> {
-        let r = self.finish_inner();
-        if r.is_ok() {
-            self.done = true;
-        }
-        r // on error, Drop removes everything written
-    }
-
-    fn abort(self: Box<Self>) {}
 }
 
 impl Drop for UsdCacheWriter {
