@@ -1,0 +1,351 @@
+//! The XPBD cloth solver: small steps, one constraint pass per substep, collisions last.
+
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+use crate::cloth::{ClothError, ClothMesh, Hinge, Link, dihedral};
+use crate::collider::{Collider, ColliderFrame, FrameSizeError};
+use crate::fabric::Fabric;
+
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    #[error(transparent)]
+    Cloth(#[from] ClothError),
+    #[error("cloth vertex {vertex} became {value:?} in substep {substep}: the simulation diverged")]
+    Diverged {
+        vertex: usize,
+        substep: u32,
+        value: [f32; 3],
+    },
+    #[error(transparent)]
+    ColliderSize(#[from] FrameSizeError),
+    #[error("{what} has {got} entries for a cloth of {want} vertices")]
+    Size {
+        what: &'static str,
+        got: usize,
+        want: usize,
+    },
+    #[error("invalid time step {dt} s")]
+    TimeStep { dt: f32 },
+}
+
+/// Solver settings, independent of the fabric.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct SimConfig {
+    /// Fewest substeps per step: stiffness and damping behaviour is tuned for at least this many.
+    pub min_substeps: u32,
+    /// Most substeps per step, the cost cap for very fast motion.
+    pub max_substeps: u32,
+    /// The most the body may move near the cloth in one substep, metres. Keeping it below the
+    /// collision thickness is what prevents tunnelling on kicks and spins.
+    pub max_body_motion: f32,
+    /// Cloth thickness: vertices are kept at least this far outside the body, metres.
+    pub thickness: f32,
+    /// Gravity, m/s² (Y up).
+    pub gravity: [f32; 3],
+    /// Constraint passes per substep.
+    pub iterations: u32,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            min_substeps: 10,
+            max_substeps: 96,
+            max_body_motion: 0.004,
+            thickness: 0.004,
+            gravity: [0.0, -9.81, 0.0],
+            iterations: 2,
+        }
+    }
+}
+
+/// What one step did.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct StepStats {
+    pub substeps: u32,
+    /// Vertex-substeps in contact with the collider.
+    pub contacts: u64,
+}
+
+/// The state of one garment being simulated.
+pub struct Simulator {
+    config: SimConfig,
+    fabric: Fabric,
+    /// [V] positions and velocities, metres and m/s.
+    x: Vec<Vec3>,
+    v: Vec<Vec3>,
+    /// [V] predicted positions within a substep.
+    p: Vec<Vec3>,
+    /// [V] inverse masses, 1/kg; 0 pins a vertex.
+    w: Vec<f32>,
+    stretch: Vec<Link>,
+    hinges: Vec<Hinge>,
+    /// XPBD Lagrange multipliers, per constraint, reset at each substep and accumulated over its
+    /// iterations (without them, each extra iteration would stiffen a compliant constraint).
+    lambda_stretch: Vec<f32>,
+    lambda_hinge: Vec<f32>,
+}
+
+impl Simulator {
+    /// Start at the mesh's rest shape, at rest.
+    pub fn new(mesh: &ClothMesh, fabric: &Fabric, config: SimConfig) -> Result<Self, SimError> {
+        let mesh = ClothMesh::new(mesh.rest.clone(), mesh.triangles.clone())?;
+        let w = mesh
+            .vertex_masses(fabric.density)
+            .iter()
+            .map(|&m| if m > 0.0 { 1.0 / m } else { 0.0 })
+            .collect();
+        let n = mesh.rest.len();
+        Ok(Self {
+            config,
+            fabric: fabric.clone(),
+            x: mesh.rest.clone(),
+            v: vec![Vec3::ZERO; n],
+            p: mesh.rest.clone(),
+            w,
+            lambda_stretch: vec![0.0; mesh.stretch_links().len()],
+            lambda_hinge: vec![0.0; mesh.hinges().len()],
+            stretch: mesh.stretch_links(),
+            hinges: mesh.hinges(),
+        })
+    }
+
+    /// [V] current positions, metres.
+    pub fn positions(&self) -> &[Vec3] {
+        &self.x
+    }
+
+    /// [V] current velocities, m/s.
+    pub fn velocities(&self) -> &[Vec3] {
+        &self.v
+    }
+
+    /// The stretch links (edges at rest length), for strain metrics.
+    pub fn stretch_links(&self) -> &[Link] {
+        &self.stretch
+    }
+
+    /// Lumped masses, kg (∞ for pinned vertices).
+    pub fn masses(&self) -> Vec<f32> {
+        self.w
+            .iter()
+            .map(|&w| if w > 0.0 { 1.0 / w } else { f32::INFINITY })
+            .collect()
+    }
+
+    /// Move the cloth to `x` (metres) and set its velocities to `v` (m/s): kinematic placement, e.g. the
+    /// garment template carried by the body while the sequence blends in.
+    pub fn set_state(&mut self, x: &[Vec3], v: Option<&[Vec3]>) -> Result<(), SimError> {
+        let want = self.x.len();
+        if x.len() != want {
+            return Err(SimError::Size {
+                what: "positions",
+                got: x.len(),
+                want,
+            });
+        }
+        self.x.copy_from_slice(x);
+        match v {
+            Some(v) if v.len() != want => {
+                return Err(SimError::Size {
+                    what: "velocities",
+                    got: v.len(),
+                    want,
+                });
+            }
+            Some(v) => self.v.copy_from_slice(v),
+            None => self.v.iter_mut().for_each(|v| *v = Vec3::ZERO),
+        }
+        Ok(())
+    }
+
+    /// Pin vertex `i` where it is (infinite mass).
+    pub fn pin(&mut self, i: usize) {
+        self.w[i] = 0.0;
+    }
+
+    /// Advance by `dt` seconds while the collider moves linearly from `collider.1` to `collider.2`.
+    pub fn step(
+        &mut self,
+        dt: f32,
+        collider: Option<(&Collider, &ColliderFrame, &ColliderFrame)>,
+    ) -> Result<StepStats, SimError> {
+        if !(dt > 0.0 && dt.is_finite()) {
+            return Err(SimError::TimeStep { dt });
+        }
+        // Far enough to see any surface a vertex can reach within one substep, and no further.
+        let query_radius = 3.0 * self.config.thickness + 2.0 * self.config.max_body_motion;
+        let sweep = match collider {
+            Some((c, from, to)) => {
+                for f in [from, to] {
+                    if f.points.len() != c.vertices {
+                        return Err(FrameSizeError {
+                            got: f.points.len(),
+                            want: c.vertices,
+                        }
+                        .into());
+                    }
+                }
+                Some(c.sweep(from, to, query_radius))
+            }
+            None => None,
+        };
+        // Substeps: enough that the body near the cloth moves at most `max_body_motion` in each.
+        let motion = sweep.as_ref().map_or(0.0, |s| s.max_motion_near(&self.x));
+        let substeps = ((motion / self.config.max_body_motion).ceil() as u32).clamp(
+            self.config.min_substeps,
+            self.config.max_substeps.max(self.config.min_substeps),
+        );
+        let h = dt / substeps as f32;
+        let gravity = Vec3::from_array(self.config.gravity);
+        let keep = (-self.fabric.damping * h).exp();
+        let mut stats = StepStats { substeps, contacts: 0 };
+        for sub in 0..substeps {
+            for i in 0..self.x.len() {
+                if self.w[i] > 0.0 {
+                    self.v[i] = (self.v[i] + gravity * h) * keep;
+                    self.p[i] = self.x[i] + self.v[i] * h;
+                } else {
+                    self.p[i] = self.x[i];
+                }
+            }
+            let alpha_s = 1.0 / (self.fabric.stretch_stiffness.max(1e-9) * h * h);
+            let alpha_b = 1.0 / (self.fabric.bending_rigidity.max(1e-12) * h * h);
+            self.lambda_stretch.iter_mut().for_each(|l| *l = 0.0);
+            self.lambda_hinge.iter_mut().for_each(|l| *l = 0.0);
+            for it in 0..self.config.iterations.max(1) {
+                // Symmetric Gauss–Seidel: alternate the sweep direction, so no constraint order is
+                // favoured (a one-way sweep sustains a sub-millimetre flutter in light fabric).
+                let reverse = it % 2 == 1;
+                project_hinges(
+                    &mut self.p,
+                    &self.w,
+                    &self.hinges,
+                    &mut self.lambda_hinge,
+                    alpha_b,
+                    reverse,
+                );
+                project_links(
+                    &mut self.p,
+                    &self.w,
+                    &self.stretch,
+                    &mut self.lambda_stretch,
+                    alpha_s,
+                    reverse,
+                );
+            }
+            if let Some(sweep) = &sweep {
+                let (s0, s1) = (sub as f32 / substeps as f32, (sub + 1) as f32 / substeps as f32);
+                for i in 0..self.p.len() {
+                    if self.w[i] == 0.0 {
+                        continue;
+                    }
+                    let Some(c) = sweep.closest(self.p[i], s1) else {
+                        continue;
+                    };
+                    let depth = self.config.thickness - c.distance;
+                    if depth <= 0.0 {
+                        continue;
+                    }
+                    stats.contacts += 1;
+                    self.p[i] += c.normal * depth;
+                    // Coulomb friction in position form: cancel the tangential slip relative to the
+                    // body surface, fully while it is small (static), else by μ·depth (kinetic).
+                    let body_motion = c.point - sweep.surface_point(&c, s0);
+                    let slip = (self.p[i] - self.x[i]) - body_motion;
+                    let tangential = slip - c.normal * slip.dot(c.normal);
+                    let t_len = tangential.length();
+                    let mu = self.fabric.friction;
+                    if t_len > 0.0 {
+                        let cancel = if t_len < mu * depth {
+                            1.0
+                        } else {
+                            (mu * depth / t_len).min(1.0)
+                        };
+                        self.p[i] -= tangential * cancel;
+                    }
+                }
+            }
+            for i in 0..self.x.len() {
+                let p = self.p[i];
+                if !p.is_finite() {
+                    return Err(SimError::Diverged {
+                        vertex: i,
+                        substep: sub,
+                        value: p.to_array(),
+                    });
+                }
+                self.v[i] = (p - self.x[i]) / h;
+                self.x[i] = p;
+            }
+        }
+        Ok(stats)
+    }
+}
+
+/// Indices 0..n, forwards or backwards.
+fn sweep(n: usize, reverse: bool) -> Box<dyn Iterator<Item = usize>> {
+    if reverse {
+        Box::new((0..n).rev())
+    } else {
+        Box::new(0..n)
+    }
+}
+
+/// One Gauss–Seidel pass over distance constraints with compliance `alpha` (already divided by h²).
+fn project_links(p: &mut [Vec3], w: &[f32], links: &[Link], lambda: &mut [f32], alpha: f32, reverse: bool) {
+    for k in sweep(links.len(), reverse) {
+        let l = &links[k];
+        let (a, b) = (l.a as usize, l.b as usize);
+        let wsum = w[a] + w[b];
+        if wsum == 0.0 {
+            continue;
+        }
+        let d = p[a] - p[b];
+        let len = d.length();
+        if len < 1e-9 {
+            continue;
+        }
+        let c = len - l.rest;
+        let dlambda = (-c - alpha * lambda[k]) / (wsum + alpha);
+        lambda[k] += dlambda;
+        let corr = d * (dlambda / len);
+        p[a] += corr * w[a];
+        p[b] -= corr * w[b];
+    }
+}
+
+/// One Gauss–Seidel pass over the bending hinges: C = θ − θ₀ with compliance `alpha_per_weight` / the
+/// hinge's weight (already divided by h²).
+fn project_hinges(
+    p: &mut [Vec3],
+    w: &[f32],
+    hinges: &[Hinge],
+    lambda: &mut [f32],
+    alpha_per_weight: f32,
+    reverse: bool,
+) {
+    for k in sweep(hinges.len(), reverse) {
+        let h = &hinges[k];
+        let idx = h.v.map(|i| i as usize);
+        let (angle, grad) = dihedral(idx.map(|i| p[i]));
+        // Keep the difference in (−π, π]: a hinge that flipped through ±π must not snap the long way.
+        let mut c = angle - h.rest;
+        if c > std::f32::consts::PI {
+            c -= std::f32::consts::TAU;
+        } else if c < -std::f32::consts::PI {
+            c += std::f32::consts::TAU;
+        }
+        let alpha = alpha_per_weight / h.weight;
+        let denom: f32 = (0..4).map(|j| w[idx[j]] * grad[j].length_squared()).sum::<f32>() + alpha;
+        if denom < 1e-12 {
+            continue;
+        }
+        let dlambda = (-c - alpha * lambda[k]) / denom;
+        lambda[k] += dlambda;
+        for j in 0..4 {
+            p[idx[j]] += grad[j] * (w[idx[j]] * dlambda);
+        }
+    }
+}
