@@ -78,10 +78,10 @@ fn pc16_from_numpy_reads_back() {
     );
     for (f, fr) in c.frames.iter().enumerate() {
         for (p, v) in fr.iter().enumerate() {
-            for k in 0..3 {
+            for (k, &value) in v.iter().enumerate() {
                 let i = p * 3 + k;
                 assert_eq!(
-                    v[k],
+                    value,
                     ((i % 17) as f32 - 8.0) / 8.0 + f as f32 / 16.0,
                     "frame {f} point {p}"
                 );
