@@ -6,16 +6,20 @@
 //!         --torch /tmp/torchvenv/bin/python --threads 2
 //!
 //! Options: `--configs paper,small`, `--batches 1,4`, `--backends flex,ndarray[,wgpu]`, `--iters N`,
-//! `--torch PYTHON` (omit to skip PyTorch), `--threads N` (PyTorch's; set RAYON_NUM_THREADS for burn).
+//! `--torch PYTHON` (omit to skip PyTorch), `--threads N` (PyTorch's; set RAYON_NUM_THREADS for burn),
+//! `--train-steps N` (time N Adam steps of the reconstruction path of each config at batch 4 on the
+//! flex autodiff device, 0 to skip; default 2, small config only unless `--train-paper`).
 
 use std::collections::BTreeMap;
 use std::process::Command;
 use std::time::Instant;
 
+use drape_model::burn::optim::{AdamConfig, GradientsParams};
 use drape_model::burn::prelude::*;
 use drape_model::burn::tensor::Distribution;
+use drape_model::loss::{kl_divergence, masked_l2};
 use drape_model::upscaler::resize_to;
-use drape_model::{BackendKind, Conditions, Pyramid, PyramidConfig, SampleOptions};
+use drape_model::{BackendKind, Conditions, LevelImages, Pyramid, PyramidConfig, SampleOptions};
 
 struct Opts {
     configs: Vec<String>,
@@ -24,6 +28,8 @@ struct Opts {
     iters: usize,
     torch: Option<String>,
     threads: usize,
+    train_steps: usize,
+    train_paper: bool,
 }
 
 fn parse() -> Opts {
@@ -37,6 +43,8 @@ fn parse() -> Opts {
             .ok()
             .and_then(|v| v.parse().ok())
             .unwrap_or(2),
+        train_steps: 2,
+        train_paper: false,
     };
     if cfg!(feature = "wgpu") {
         o.backends.push(BackendKind::Wgpu);
@@ -52,6 +60,12 @@ fn parse() -> Opts {
             "--iters" => o.iters = v.parse().expect("iters"),
             "--torch" => o.torch = Some(v),
             "--threads" => o.threads = v.parse().expect("threads"),
+            "--train-steps" => o.train_steps = v.parse().expect("train steps"),
+            "--train-paper" => {
+                o.train_paper = true;
+                i += 1;
+                continue;
+            }
             "--bench" => {
                 i += 1;
                 continue;
@@ -149,7 +163,11 @@ fn torch_time(
         "paper" | "small" => format!("{root}/samples/models/{config}.json"),
         file => file.to_string(),
     };
+    // OpenMP threads that spin-wait crawl on a shared, oversubscribed CPU (measured 75x slower on the
+    // small config); passive waiting is what rayon does too.
+    let wait = std::env::var("OMP_WAIT_POLICY").unwrap_or_else(|_| "PASSIVE".into());
     let out = Command::new(python)
+        .env("OMP_WAIT_POLICY", wait)
         .arg(format!("{}/benches/torch_forward.py", env!("CARGO_MANIFEST_DIR")))
         .args([
             "--config",
@@ -173,6 +191,44 @@ fn torch_time(
         .map(|m| m.iter().map(|(k, x)| (k.clone(), x.as_f64().unwrap_or(0.0))).collect())
         .unwrap_or_default();
     Some((v["ms_per_frame"].as_f64()?, parts))
+}
+
+/// Seconds per Adam step (reconstruction path, masked L2 + KL, backward, update) at `batch`.
+fn train_step_time(config: &PyramidConfig, batch: usize, steps: usize) -> f64 {
+    let device = Device::flex().autodiff();
+    let mut model: Pyramid = config.init(&device);
+    let [h, w] = config.atlas;
+    let conds = conditions(config, batch, &device);
+    let normals = Tensor::<4>::random([batch, 3, h, w], Distribution::Normal(0.0, 1.0), &device) * conds.mask.clone();
+    let target = Tensor::<4>::random([batch, 3, h, w], Distribution::Normal(0.0, 0.3), &device) * conds.mask.clone();
+    let conds = conds.with_normals(normals.clone());
+    let images: Vec<LevelImages> = conds
+        .level_masks
+        .iter()
+        .map(|m| LevelImages::downscaled(&target, &conds.template, &conds.body, &normals, m))
+        .collect();
+    let mut optim = AdamConfig::new().init();
+    let mut step = |model: Pyramid, seed: u64| {
+        let r = model.reconstruct(&conds, &images, Some(seed)).expect("reconstruct");
+        let mut loss = masked_l2(r.uv.clone(), target.clone(), conds.mask.clone());
+        for (i, l) in r.levels.iter().enumerate() {
+            loss =
+                loss + masked_l2(
+                    l.prediction.clone(),
+                    images[i].target.clone(),
+                    conds.level_masks[i].clone(),
+                ) + kl_divergence(&l.posterior).mul_scalar(1e-3);
+        }
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        optim.step(1e-4, model, grads)
+    };
+    model = step(model, 0); // warm-up
+    let t = Instant::now();
+    for s in 0..steps {
+        model = step(model, s as u64 + 1);
+    }
+    let _ = model;
+    t.elapsed().as_secs_f64() / steps as f64
 }
 
 fn main() {
@@ -238,6 +294,23 @@ fn main() {
                     torch.as_ref().map(|t| t.1.clone()),
                 ));
             }
+        }
+    }
+    if o.train_steps > 0 {
+        println!("\ntraining step (reconstruction path + masked L2 + KL, backward, Adam) on flex autodiff, batch 4:");
+        for name in &o.configs {
+            if name == "paper" && !o.train_paper {
+                continue;
+            }
+            let config = PyramidConfig::named_or_file(name).expect("config");
+            let secs = train_step_time(&config, 4, o.train_steps);
+            let frames_per_hour = 4.0 * 3600.0 / secs;
+            println!(
+                "{:<7} {secs:.2} s/step ({:.1} frames/s): {frames_per_hour:.0} frames per hour, {:.1} epochs of 3000 frames",
+                config.name,
+                4.0 / secs,
+                frames_per_hour / 3000.0
+            );
         }
     }
     println!("\nper part, ms per frame (burn | torch):");

@@ -265,8 +265,9 @@ fn checkpoint_round_trip_and_config_check() {
     ));
 }
 
-/// The same seed gives the same output on every backend built (ndarray; wgpu with the feature).
+/// The same seed gives the same output on every CPU backend (wgpu: tests/wgpu.rs, on smaller tensors).
 #[test]
+#[allow(clippy::single_element_loop)] // one more CPU backend would join the list
 fn backends_agree() {
     let config = PyramidConfig::small();
     let flex = BackendKind::Flex.device().unwrap();
@@ -280,7 +281,7 @@ fn backends_agree() {
             .uv,
     );
     let scale = reference.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-6);
-    for kind in BackendKind::built().into_iter().filter(|k| *k != BackendKind::Flex) {
+    for kind in [BackendKind::NdArray] {
         let device = kind.device().unwrap();
         let other = load_pyramid(dir.path(), &config, &device).unwrap();
         let got = to_vec(
