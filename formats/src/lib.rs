@@ -4,3 +4,5 @@
 //! images (EXR, PNG) and preview rendering. A format knows nothing of networks (DESIGN.md §4).
 
 pub mod cache;
+pub mod motion;
+pub mod preview;
