@@ -10,6 +10,11 @@ echo "== cargo fmt --check"
 cargo fmt --all --check
 echo "== cargo clippy"
 cargo clippy --workspace --all-targets -- -D warnings
+# The GPU backend (burn-wgpu) behind drape-model's `wgpu` feature: no GPU on CI, so it is type-checked
+# and linted here; its tests run where a Vulkan adapter exists:
+#   CUBECL_AUTOTUNE_LEVEL=minimal cargo test -p drape-model --release --features wgpu --test wgpu
+echo "== cargo clippy (drape-model, wgpu feature)"
+cargo clippy -p drape-model --all-targets --features wgpu -- -D warnings
 echo "== cargo test --release"
 cargo test --workspace --release
 echo "== test suite done in $(( $(date +%s) - start )) s"
