@@ -6,7 +6,7 @@ use super::raster::Image;
 
 #[derive(Debug, thiserror::Error)]
 pub enum SheetError {
-    #[error("{}: cannot write the PNG: {source}", path.display())]
+    #[error("{}: cannot write the PNG", path.display())]
     Write {
         path: PathBuf,
         #[source]
