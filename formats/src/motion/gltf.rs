@@ -333,11 +333,18 @@ fn check_indices(doc: &gltf::Document) -> Result<(), String> {
     for (ai, a) in j.animations.iter().enumerate() {
         for ch in &a.channels {
             if ch.target.node.value() >= nodes || ch.sampler.value() >= a.samplers.len() {
-                return Err(format!("animation {ai}: a channel names a node or sampler that does not exist"));
+                return Err(format!(
+                    "animation {ai}: a channel names a node or sampler that does not exist"
+                ));
             }
         }
-        if a.samplers.iter().any(|s| s.input.value() >= accessors || s.output.value() >= accessors) {
-            return Err(format!("animation {ai}: a sampler names an accessor that does not exist"));
+        if a.samplers
+            .iter()
+            .any(|s| s.input.value() >= accessors || s.output.value() >= accessors)
+        {
+            return Err(format!(
+                "animation {ai}: a sampler names an accessor that does not exist"
+            ));
         }
     }
     for (si, s) in j.skins.iter().enumerate() {
