@@ -12,6 +12,7 @@
 pub mod canonical;
 pub mod default_body;
 pub mod file;
+pub mod garment;
 pub mod linalg;
 pub mod makehuman;
 pub mod model;
@@ -20,6 +21,8 @@ pub mod preview;
 pub mod retarget;
 pub mod skin;
 pub mod smpl_npz;
+pub mod unpose;
+pub mod uv;
 
 pub use model::{BodyModel, JointRegressor, SkinWeights};
 pub use skin::{BodyPose, PosedBody};

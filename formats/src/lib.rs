@@ -4,5 +4,6 @@
 //! images (EXR, PNG) and preview rendering. A format knows nothing of networks (DESIGN.md §4).
 
 pub mod cache;
+pub mod image;
 pub mod motion;
 pub mod preview;

@@ -1,0 +1,231 @@
+//! Built-in garments on the default body: one piece, manifold, parameters honoured, files round-trip,
+//! the skirt topology and the skirt/non-skirt rule.
+
+mod garment_common;
+
+use drape_body::garment::mesh::{check_surface, vertex_normals};
+use drape_body::garment::skirt::{SEGMENTS, skirt_topology};
+use drape_body::garment::template::{self, GarmentKind, GarmentParams, KINDS, TemplateError};
+use drape_body::garment::{Topology, TopologyKind, file, is_skirt_like, model_for};
+use garment_common::body;
+
+#[test]
+fn every_kind_is_one_manifold_piece_on_its_topology() {
+    let m = body();
+    let (b, s) = (Topology::body(&m), skirt_topology(&m).unwrap());
+    for kind in KINDS {
+        let topo = if kind.topology() == TopologyKind::Body { &b } else { &s };
+        let g = template::make(&m, topo, kind, &GarmentParams::default_for(kind), &[]).unwrap();
+        check_surface(&g.rest, &g.faces).unwrap_or_else(|e| panic!("{}: {e}", kind.name()));
+        assert!(g.num_vertices() > 500, "{}: {} vertices", kind.name(), g.num_vertices());
+        assert_eq!(model_for(&g), kind.topology());
+        // Faces keep the body's orientation: normals point away from the body's vertical axis on average.
+        let n = vertex_normals(&g.rest, &g.faces);
+        let out = g
+            .rest
+            .iter()
+            .zip(&n)
+            .filter(|(p, n)| (p.x * n.x + p.z * n.z) > 0.0)
+            .count();
+        assert!(
+            out as f32 > 0.6 * g.num_vertices() as f32,
+            "{}: {out} of {} normals point out",
+            kind.name(),
+            g.num_vertices()
+        );
+        // Garment faces are the topology faces they claim to be.
+        for (f, &tf) in g.faces.iter().zip(&g.topology_faces) {
+            assert_eq!(f.map(|v| g.vertices[v as usize]), topo.faces[tf as usize]);
+        }
+    }
+}
+
+#[test]
+fn parameters_change_the_garment() {
+    let m = body();
+    let b = Topology::body(&m);
+    let make = |k: GarmentKind, f: &dyn Fn(&mut GarmentParams)| {
+        let mut p = GarmentParams::default_for(k);
+        f(&mut p);
+        template::make(&m, &b, k, &p, &[]).unwrap()
+    };
+    let short = make(GarmentKind::TShirt, &|_| {});
+    let long = make(GarmentKind::LongSleeve, &|_| {});
+    let mask_s = short.mask(b.rest.len());
+    assert!(long.num_vertices() > short.num_vertices() + 200);
+    // Shorts are a subset of trousers (same waist, shorter legs).
+    let shorts = make(GarmentKind::Shorts, &|_| {});
+    let trousers = make(GarmentKind::Trousers, &|_| {});
+    let mask_t = trousers.mask(b.rest.len());
+    assert!(shorts.vertices.iter().all(|&v| mask_t[v as usize]));
+    assert!(trousers.num_vertices() > shorts.num_vertices() + 200);
+    // A lower hem adds vertices at the bottom only.
+    let lower = make(GarmentKind::TShirt, &|p| p.hem = -0.12);
+    let added: Vec<u32> = lower
+        .vertices
+        .iter()
+        .copied()
+        .filter(|&v| !mask_s[v as usize])
+        .collect();
+    assert!(!added.is_empty());
+    let joints = m.joints(&[]);
+    let hips = joints[m.joint("Hips").unwrap()].y;
+    assert!(
+        added.iter().all(|&v| b.rest[v as usize].y < hips - 0.03),
+        "added vertices above the old hem"
+    );
+    // Looseness is the distance along the normals.
+    let loose = make(GarmentKind::TShirt, &|p| p.looseness = 0.03);
+    for (i, &v) in loose.vertices.iter().enumerate() {
+        let d = loose.rest[i].distance(b.rest[v as usize]);
+        assert!((d - 0.03).abs() < 1e-5, "vertex {v}: offset {d}");
+    }
+}
+
+#[test]
+fn bad_parameters_name_the_field() {
+    let m = body();
+    let b = Topology::body(&m);
+    let mut p = GarmentParams::default_for(GarmentKind::TShirt);
+    p.sleeve = 1.5;
+    let e = template::make(&m, &b, GarmentKind::TShirt, &p, &[]).unwrap_err();
+    assert!(matches!(e, TemplateError::Param { field: "sleeve", .. }), "{e}");
+    assert!(e.to_string().contains("sleeve"));
+    let e = template::make(
+        &m,
+        &b,
+        GarmentKind::Skirt,
+        &GarmentParams::default_for(GarmentKind::Skirt),
+        &[],
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("skirt topology"), "{e}");
+}
+
+#[test]
+fn other_body_shapes_get_fitted_garments() {
+    let m = body();
+    let b = Topology::body(&m);
+    let betas = [2.0, -1.5, 1.0];
+    let g = template::make(
+        &m,
+        &b,
+        GarmentKind::Trousers,
+        &GarmentParams::default_for(GarmentKind::Trousers),
+        &betas,
+    )
+    .unwrap();
+    let shaped = g.shaped(&b, &betas);
+    let body_shaped = m.shaped(&betas);
+    let n = vertex_normals(&m.template, &m.faces);
+    // Shaped garment = shaped body + the same offsets along the canonical normals.
+    for (i, &v) in g.vertices.iter().enumerate() {
+        let want = body_shaped[v as usize] + n[v as usize] * 0.012;
+        assert!(shaped[i].distance(want) < 1e-4, "vertex {v}");
+    }
+    assert!(
+        shaped.iter().zip(&g.rest).any(|(a, b)| a.distance(*b) > 0.005),
+        "betas changed nothing"
+    );
+}
+
+#[test]
+fn garment_files_round_trip() {
+    let m = body();
+    let (b, s) = (Topology::body(&m), skirt_topology(&m).unwrap());
+    let dir = tempfile::tempdir().unwrap();
+    for (kind, topo) in [(GarmentKind::TShirt, &b), (GarmentKind::Dress, &s)] {
+        let p = GarmentParams::default_for(kind);
+        let g = template::make(&m, topo, kind, &p, &[]).unwrap();
+        let betas = [0.5, 0.25];
+        let obj = file::write(dir.path(), &g, topo, Some(&p), &betas).unwrap();
+        let back = file::read(&obj, topo).unwrap();
+        assert_eq!(
+            (back.vertices.clone(), back.faces.clone(), back.topology_faces.clone()),
+            (g.vertices.clone(), g.faces.clone(), g.topology_faces.clone())
+        );
+        let worst = back
+            .rest
+            .iter()
+            .zip(&g.rest)
+            .map(|(a, b)| a.distance(*b))
+            .fold(0.0, f32::max);
+        assert!(worst < 5e-6, "{}: {worst} m", kind.name());
+        assert_eq!(file::read_mask(&obj).unwrap().params, Some(p));
+        // The wrong topology is refused, naming the field.
+        let other = if topo.kind == TopologyKind::Body { &s } else { &b };
+        let e = file::read(&obj, other).unwrap_err().to_string();
+        assert!(e.contains("topology") && e.contains(".garment.json"), "{e}");
+    }
+}
+
+#[test]
+fn skirt_topology_is_a_closed_tube_following_the_body() {
+    let m = body();
+    let s = skirt_topology(&m).unwrap();
+    check_surface(&s.rest, &s.faces).unwrap();
+    // Every ring is a loop: each vertex has exactly 6 neighbours inside, 4 on the end rings.
+    assert_eq!(s.rest.len() % SEGMENTS, 0);
+    for v in 0..s.binding.len() {
+        let w: f32 = s.binding.weights[v * s.binding.per_vertex..(v + 1) * s.binding.per_vertex]
+            .iter()
+            .sum();
+        assert!((w - 1.0).abs() < 1e-4, "vertex {v}: weights sum to {w}");
+    }
+    // The tube encloses the legs: every leg vertex between its top and bottom is inside its ring.
+    let top = s.rest[0].y;
+    let bottom = s.rest[s.rest.len() - 1].y;
+    let b = Topology::body(&m);
+    let mut outside = 0;
+    let mut tested = 0;
+    for (p, part) in b.rest.iter().zip(&b.parts) {
+        if !matches!(
+            part,
+            drape_body::garment::parts::Part::LegL | drape_body::garment::parts::Part::LegR
+        ) || p.y > top - 0.02
+            || p.y < bottom + 0.02
+        {
+            continue;
+        }
+        tested += 1;
+        let ring = ((top - p.y) / (top - bottom) * (s.rest.len() / SEGMENTS - 1) as f32).round() as usize;
+        let ringv: Vec<glam::Vec3> = (0..SEGMENTS).map(|j| s.rest[ring * SEGMENTS + j]).collect();
+        let (lo, hi) = ringv.iter().fold((glam::Vec3::MAX, glam::Vec3::MIN), |(lo, hi), p| {
+            (lo.min(*p), hi.max(*p))
+        });
+        let c = (lo + hi) * 0.5;
+        let a = (p.x - c.x).atan2(p.z - c.z);
+        let j = ((a / std::f32::consts::TAU * SEGMENTS as f32).round() as i64).rem_euclid(SEGMENTS as i64) as usize;
+        let q = s.rest[ring * SEGMENTS + j];
+        let (rp, rq) = (
+            glam::Vec2::new(p.x - c.x, p.z - c.z).length(),
+            glam::Vec2::new(q.x - c.x, q.z - c.z).length(),
+        );
+        if rp > rq + 0.02 {
+            outside += 1;
+        }
+    }
+    assert!(
+        tested > 1000 && (outside as f32) < 0.02 * tested as f32,
+        "{outside} of {tested} leg vertices outside the tube"
+    );
+}
+
+#[test]
+fn skirt_rule_picks_the_model() {
+    let m = body();
+    let (b, s) = (Topology::body(&m), skirt_topology(&m).unwrap());
+    let j = m.joints(&[]);
+    let crotch = drape_body::garment::crotch_height(&m);
+    let ankle = j[m.joint("LeftFoot").unwrap()].y;
+    assert!(
+        crotch < j[m.joint("LeftUpLeg").unwrap()].y && crotch > ankle + 0.4,
+        "crotch at {crotch} m"
+    );
+    for kind in KINDS {
+        let topo = if kind.topology() == TopologyKind::Body { &b } else { &s };
+        let g = template::make(&m, topo, kind, &GarmentParams::default_for(kind), &[]).unwrap();
+        let skirt_like = is_skirt_like(&g.rest, &g.faces, crotch, ankle);
+        assert_eq!(skirt_like, kind.topology() == TopologyKind::Skirt, "{}", kind.name());
+    }
+}

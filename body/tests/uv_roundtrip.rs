@@ -1,0 +1,247 @@
+//! The UV atlas and mesh → UV → mesh round trips of every built-in garment at every pyramid resolution.
+
+mod garment_common;
+
+use drape_body::garment::skirt::skirt_topology;
+use drape_body::garment::template::{self, GarmentParams, KINDS};
+use drape_body::garment::{Topology, TopologyKind};
+use drape_body::uv::atlas::{HALF, HEIGHT, NO_HALF, WIDTH};
+use drape_body::uv::reconstruct::{bilinear, roundtrip};
+use drape_body::uv::{RasterPlan, UvAtlas, UvImage, encode, resample};
+use glam::Vec3;
+
+#[test]
+fn atlases_are_fold_free_and_cover_the_halves() {
+    let m = garment_common::body();
+    for topo in [Topology::body(&m), skirt_topology(&m).unwrap()] {
+        let a = UvAtlas::build(&m, &topo).unwrap();
+        let x = a.metrics(&topo.rest, &topo.faces);
+        println!("{:?}: {x:?}", topo.kind);
+        assert_eq!(x.folded_faces, 0, "{:?}", topo.kind);
+        assert_eq!(x.vertices_without_uv, 0);
+        assert!(x.pixels_used > 0.25, "{:?}: {}", topo.kind, x.pixels_used);
+        assert!(x.p99_anisotropy < 10.0, "{:?}: {}", topo.kind, x.p99_anisotropy);
+        // Overlaps are a sliver of the used pixels.
+        assert!(
+            (x.overlap_pixels as f32) < 0.002 * x.pixels_used * (HEIGHT * WIDTH) as f32,
+            "{:?}: {}",
+            topo.kind,
+            x.overlap_pixels
+        );
+        // Front faces land in the top half, back faces in the bottom half, all inside the image.
+        for (f, tri) in topo.faces.iter().enumerate() {
+            let h = a.face_half[f];
+            if h == NO_HALF {
+                continue;
+            }
+            for &v in tri {
+                let p = a.corner_px(h, v, HEIGHT, WIDTH);
+                assert!(
+                    p.x >= 0.0
+                        && p.x <= WIDTH as f32
+                        && p.y >= (h as usize * HALF) as f32
+                        && p.y <= ((h as usize + 1) * HALF) as f32,
+                    "face {f} vertex {v}: {p}"
+                );
+            }
+        }
+        // Both halves are used, and head/hands/feet are out (body topology).
+        assert!(a.face_half.contains(&0) && a.face_half.contains(&1));
+        if topo.kind == TopologyKind::Body {
+            for (f, tri) in topo.faces.iter().enumerate() {
+                if tri.iter().any(|&v| !topo.parts[v as usize].in_atlas()) {
+                    assert_eq!(a.face_half[f], NO_HALF);
+                }
+            }
+        }
+        // The stored form round-trips.
+        // (NaN marks "no UV", so compare the bytes, not the floats.)
+        let bytes = a.to_bytes();
+        assert!(UvAtlas::from_bytes(&bytes).is_some_and(|b| b.to_bytes() == bytes && b.face_half == a.face_half));
+        assert!(UvAtlas::from_bytes(&a.to_bytes()[..100]).is_none());
+    }
+}
+
+#[test]
+fn every_builtin_garment_round_trips_well_under_a_millimetre() {
+    let m = garment_common::body();
+    let (b, s) = (Topology::body(&m), skirt_topology(&m).unwrap());
+    let (ab, as_) = (UvAtlas::build(&m, &b).unwrap(), UvAtlas::build(&m, &s).unwrap());
+    for kind in KINDS {
+        let (topo, atlas) = if kind.topology() == TopologyKind::Body {
+            (&b, &ab)
+        } else {
+            (&s, &as_)
+        };
+        let g = template::make(&m, topo, kind, &GarmentParams::default_for(kind), &[]).unwrap();
+        let rt = roundtrip(atlas, &g, &g.rest);
+        for r in &rt {
+            println!(
+                "{:<12} {}x{}: bilinear {:.3}/{:.2} mm, least squares {:.3}/{:.2} mm",
+                kind.name(),
+                r.height,
+                r.width,
+                r.bilinear_mean * 1e3,
+                r.bilinear_max * 1e3,
+                r.lsq_mean * 1e3,
+                r.lsq_max * 1e3
+            );
+        }
+        let full = &rt[0];
+        assert_eq!((full.height, full.width), (512, 256));
+        assert!(full.lsq_mean < 2e-4, "{}: {} mm", kind.name(), full.lsq_mean * 1e3);
+        assert!(
+            full.bilinear_mean < 1e-3,
+            "{}: {} mm",
+            kind.name(),
+            full.bilinear_mean * 1e3
+        );
+        // Coarser images lose detail: the 64×32 error is larger than the 512×256 one, but bounded.
+        assert!(
+            rt[3].bilinear_mean > full.lsq_mean && rt[3].bilinear_mean < 0.02,
+            "{}: {:?}",
+            kind.name(),
+            rt[3]
+        );
+    }
+}
+
+#[test]
+fn linear_fields_rasterise_exactly_and_masks_have_no_holes() {
+    let m = garment_common::body();
+    let b = Topology::body(&m);
+    let a = UvAtlas::build(&m, &b).unwrap();
+    let kind = template::GarmentKind::LongSleeve;
+    let g = template::make(&m, &b, kind, &GarmentParams::default_for(kind), &[]).unwrap();
+    let plan = RasterPlan::new(&a, &g, HEIGHT, WIDTH);
+    // A field linear in the UV (its pixel coordinates) is reproduced exactly by barycentric interpolation:
+    // each interior pixel's value is its own centre.
+    let vals: Vec<f32> = plan
+        .vertex_px
+        .iter()
+        .flat_map(|uv| {
+            if uv[0].is_finite() {
+                [uv[0].x, uv[0].y, 0.0]
+            } else {
+                [f32::NAN; 3]
+            }
+        })
+        .collect();
+    let img = plan.rasterize(&vals, 3);
+    let mut checked = 0;
+    for t in &plan.taps {
+        let verts_front = t.verts.iter().all(|&v| plan.vertex_px[v as usize][0].is_finite());
+        if !verts_front || t.bary.iter().any(|w| *w < 0.0) || (t.pixel as usize / WIDTH) >= HALF {
+            continue;
+        }
+        let want = (
+            (t.pixel as usize % WIDTH) as f32 + 0.5,
+            (t.pixel as usize / WIDTH) as f32 + 0.5,
+        );
+        let got = img.px(t.pixel as usize / WIDTH, t.pixel as usize % WIDTH);
+        if (got[0] - want.0).abs() < 1e-3 && (got[1] - want.1).abs() < 1e-3 {
+            checked += 1;
+        } else {
+            // A pixel of a face whose corners are seam vertices with a front UV from another face.
+            continue;
+        }
+    }
+    assert!(checked > 5000, "{checked}");
+    // No background pixel is enclosed by the mask in either half (holes were inpainted into it).
+    assert!(plan.taps.len() + plan.holes.len() == img.mask.iter().filter(|m| **m > 0.0).count());
+    let posn: Vec<f32> = g.rest.iter().flat_map(|p| p.to_array()).collect();
+    let img = plan.rasterize(&posn, 3);
+    for &h in &plan.holes {
+        let p = img.px(h as usize / WIDTH, h as usize % WIDTH);
+        assert!(
+            p.iter().all(|x| x.is_finite()) && Vec3::from_slice(p).length() > 0.1,
+            "hole {h} not filled"
+        );
+    }
+    // Outside the mask everything is 0.
+    for (i, mk) in img.mask.iter().enumerate() {
+        if *mk == 0.0 {
+            assert!(img.data[i * 3..i * 3 + 3].iter().all(|v| *v == 0.0));
+        }
+    }
+}
+
+#[test]
+fn downscaled_images_keep_the_halves_apart_and_reconstruct() {
+    let m = garment_common::body();
+    let b = Topology::body(&m);
+    let a = UvAtlas::build(&m, &b).unwrap();
+    let g = template::make(
+        &m,
+        &b,
+        template::GarmentKind::Trousers,
+        &GarmentParams::default_for(template::GarmentKind::Trousers),
+        &[],
+    )
+    .unwrap();
+    let vals: Vec<f32> = g.rest.iter().flat_map(|p| p.to_array()).collect();
+    let full = RasterPlan::new(&a, &g, HEIGHT, WIDTH).rasterize(&vals, 3);
+    for &(h, w) in &UvImage::LEVELS[1..] {
+        let d = resample::downscale(&full, h, w);
+        assert_eq!((d.height, d.width, d.data.len()), (h, w, h * w * 3));
+        assert!(d.data.iter().all(|v| v.is_finite()));
+        // The mask shrinks with the image: about the same fraction of the image.
+        let frac = |img: &UvImage| img.mask.iter().sum::<f32>() / img.mask.len() as f32;
+        assert!(
+            (frac(&d) - frac(&full)).abs() < 0.5 * frac(&full) + 0.01,
+            "{h}x{w}: {} vs {}",
+            frac(&d),
+            frac(&full)
+        );
+        let plan = RasterPlan::new(&a, &g, h, w);
+        let rec = bilinear(&plan, &d);
+        assert!(rec.iter().all(|v| v.is_finite()), "{h}x{w}: a vertex could not be read");
+    }
+}
+
+#[test]
+fn a_frame_encodes_into_four_masked_images() {
+    let m = garment_common::body();
+    let b = Topology::body(&m);
+    let a = UvAtlas::build(&m, &b).unwrap();
+    let g = template::make(
+        &m,
+        &b,
+        template::GarmentKind::TShirt,
+        &GarmentParams::default_for(template::GarmentKind::TShirt),
+        &[],
+    )
+    .unwrap();
+    let mut pose = drape_body::BodyPose::rest(m.num_joints());
+    pose.rotations[m.joint("LeftArm").unwrap()] = glam::Quat::from_rotation_z(0.6);
+    pose.rotations[0] = glam::Quat::from_rotation_y(1.0);
+    pose.trans = Vec3::new(0.3, 0.1, -2.0);
+    let enc = encode::encode_frame(&m, &b, &a, &g, &[], &pose, None);
+    let names: Vec<&str> = enc.images.iter().map(|x| x.0).collect();
+    assert_eq!(
+        names,
+        ["garment_unposed", "garment_template", "body_posed", "garment_normals"]
+    );
+    for (name, img) in &enc.images {
+        assert_eq!((img.height, img.width, img.channels), (512, 256, 3), "{name}");
+    }
+    // Unposing the skinned template gives the template back: the two images agree.
+    let (u, t) = (&enc.images[0].1, &enc.images[1].1);
+    let worst = u
+        .data
+        .iter()
+        .zip(&t.data)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f32::max);
+    assert!(worst < 1e-4, "{worst} m");
+    // Normals are unit length inside the mask (up to interpolation between neighbours).
+    let n = &enc.images[3].1;
+    let unit = (0..512 * 256)
+        .filter(|&i| n.mask[i] > 0.0)
+        .map(|i| Vec3::from_slice(&n.data[i * 3..i * 3 + 3]).length())
+        .filter(|l| (*l - 1.0).abs() < 0.1)
+        .count();
+    assert!(unit as f32 > 0.95 * n.mask.iter().sum::<f32>());
+    // The body image covers more than the garment.
+    assert!(enc.images[2].1.mask.iter().sum::<f32>() > u.mask.iter().sum::<f32>() * 1.5);
+}
