@@ -40,19 +40,8 @@ pub fn closest_on_triangle(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
     Vec3::new(1.0 - v - w, v, w)
 }
 
-/// Area-weighted vertex normals of a triangle mesh (unit length; zero for isolated vertices).
-pub fn vertex_normals(points: &[Vec3], triangles: &[[u32; 3]]) -> Vec<Vec3> {
-    let mut n = vec![Vec3::ZERO; points.len()];
-    for t in triangles {
-        let [a, b, c] = t.map(|i| points[i as usize]);
-        // Cross product length = 2 × area: the sum is area-weighted.
-        let face = (b - a).cross(c - a);
-        for &i in t {
-            n[i as usize] += face;
-        }
-    }
-    n.iter().map(|v| v.normalize_or_zero()).collect()
-}
+/// Area-weighted unit vertex normals: the body crate's, so garment and collider normals agree.
+pub use drape_body::garment::mesh::vertex_normals;
 
 pub fn triangle_area(a: Vec3, b: Vec3, c: Vec3) -> f32 {
     0.5 * (b - a).cross(c - a).length()
