@@ -17,10 +17,12 @@ pub mod collider;
 pub mod fabric;
 pub mod geometry;
 pub mod metrics;
+pub mod sequence;
 pub mod solver;
 
 pub use cloth::{ClothError, ClothMesh};
 pub use collider::{Collider, ColliderFrame, FrameSizeError};
 pub use fabric::Fabric;
 pub use metrics::{ClothQuality, edge_strain};
-pub use solver::{SimConfig, SimError, Simulator};
+pub use sequence::{GarmentSim, MotionFrames, SequenceConfig, SequenceError, SequenceQuality, SimFrame, Waistband};
+pub use solver::{SimConfig, SimError, Simulator, StepStats};

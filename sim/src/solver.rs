@@ -27,6 +27,8 @@ pub enum SimError {
     },
     #[error("invalid time step {dt} s")]
     TimeStep { dt: f32 },
+    #[error("vertex {vertex} is not pinned, so it cannot be moved kinematically")]
+    NotPinned { vertex: usize },
 }
 
 /// Solver settings, independent of the fabric.
@@ -85,6 +87,10 @@ pub struct Simulator {
     /// iterations (without them, each extra iteration would stiffen a compliant constraint).
     lambda_stretch: Vec<f32>,
     lambda_hinge: Vec<f32>,
+    /// Pinned vertices to carry during the next step: (vertex, where it starts, where it ends), metres.
+    /// A pinned vertex moves linearly between the two over the step's substeps (a kinematic waistband
+    /// following the body), so the cloth around it sees a smooth motion, not a jump per frame.
+    pin_paths: Vec<(u32, Vec3, Vec3)>,
 }
 
 impl Simulator {
@@ -108,6 +114,7 @@ impl Simulator {
             lambda_hinge: vec![0.0; mesh.hinges().len()],
             stretch: mesh.stretch_links(),
             hinges: mesh.hinges(),
+            pin_paths: Vec::new(),
         })
     }
 
@@ -165,6 +172,27 @@ impl Simulator {
         self.w[i] = 0.0;
     }
 
+    /// Where pinned vertices go during the next [`Simulator::step`]: each `(vertex, target)` moves
+    /// linearly from its current position to `target` (metres) over the step. Vertices that are not
+    /// pinned are refused; the targets are used by one step only.
+    pub fn move_pinned(&mut self, targets: &[(u32, Vec3)]) -> Result<(), SimError> {
+        self.pin_paths.clear();
+        for &(i, to) in targets {
+            let Some(&w) = self.w.get(i as usize) else {
+                return Err(SimError::Size {
+                    what: "pinned vertex index",
+                    got: i as usize,
+                    want: self.w.len(),
+                });
+            };
+            if w != 0.0 {
+                return Err(SimError::NotPinned { vertex: i as usize });
+            }
+            self.pin_paths.push((i, self.x[i as usize], to));
+        }
+        Ok(())
+    }
+
     /// Advance by `dt` seconds while the collider moves linearly from `collider.1` to `collider.2`.
     pub fn step(
         &mut self,
@@ -209,6 +237,10 @@ impl Simulator {
                 } else {
                     self.p[i] = self.x[i];
                 }
+            }
+            let s1 = (sub + 1) as f32 / substeps as f32;
+            for &(i, from, to) in &self.pin_paths {
+                self.p[i as usize] = from.lerp(to, s1);
             }
             let alpha_s = 1.0 / (self.fabric.stretch_stiffness.max(1e-9) * h * h);
             let alpha_b = 1.0 / (self.fabric.bending_rigidity.max(1e-12) * h * h);
@@ -280,6 +312,7 @@ impl Simulator {
                 self.x[i] = p;
             }
         }
+        self.pin_paths.clear();
         Ok(stats)
     }
 }
