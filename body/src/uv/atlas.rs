@@ -1,25 +1,29 @@
 //! The front/back UV atlas (DESIGN.md §2): H × W = 512 × 256, the front half in rows 0..256 and the back
 //! half in rows 256..512, each 256 × 256. One atlas per topology, made once from the default body.
 //!
-//! Body topology layout. The paper warps a frontal view with thin-plate splines; here the body is first
-//! spread (arms raised to 30° below horizontal, forearms straightened, legs opened) with the body's own
-//! skinning so no limb hides another, then every vertex is projected orthographically onto the image
-//! plane and unrolled about its limb: a point at angle φ about the limb axis (φ = 0 facing the camera)
-//! moves sideways from `r sin φ` (the projection, which crushes the flanks) to `r φ` (arc length), so
-//! flanks keep their width. Limbs blend by the skinning weights of their parts, which keeps the map
-//! smooth across shoulders and hips. Faces face front or back by the side of their limb axis they lie
-//! on; the side seams (φ = ±90°) are cut, and their vertices have a UV in both halves. The back half is
-//! mirrored so it reads as the body seen from behind. Head, hands and feet are left out.
+//! Both topologies are laid out the same way: the atlas surface (body topology: the body without head,
+//! hands and feet; skirt topology: the whole tube) is cut along side seams into a front and a back
+//! chart, each a topological disk ([`chart`]); each chart is flattened onto its half's square with a
+//! 3-pixel margin ([`flatten`]: Tutte's embedding with the boundary on the square, then symmetric
+//! Dirichlet SLIM steps that never flip a face, boundary vertices sliding along the square's sides).
+//! Seam vertices belong to both charts and so have a UV in both halves. The front reads as the body
+//! seen from the front (its left on the image's right), the back as seen from behind.
 //!
-//! Skirt topology layout: the tube unrolls exactly, angle across and height down, at one scale.
+//! Body: the seam follows the sides of the bones (torso: the spine; limbs: the segment between their
+//! joints; blended by smoothed skinning weights), so it runs over the shoulders, along the top and bottom
+//! of the arms, down the flanks and the outer and inner legs. The square's corners are the middles of
+//! the wrist and ankle rims: the arms go to the top corners, the legs to the bottom ones, the neck rim
+//! lies on the top side and the crotch on the bottom side. Skirt: the tube's seams at ±90° run from
+//! corner to corner, the waist on the top side and the hem on the bottom side.
 
-use glam::{Quat, Vec2, Vec3};
+use glam::{Vec2, Vec3};
 
-use crate::garment::parts::{BodyParts, Landmarks, MissingJoint};
+use crate::garment::parts::{Landmarks, MissingJoint};
 use crate::garment::skirt::{self, RINGS, SEGMENTS};
 use crate::garment::{Topology, TopologyKind};
 use crate::model::BodyModel;
-use crate::skin::BodyPose;
+use crate::uv::chart::{self, Chart, ChartError};
+use crate::uv::flatten::{self, FlattenError, FlattenOptions};
 
 pub const HEIGHT: usize = 512;
 pub const WIDTH: usize = 256;
@@ -27,8 +31,31 @@ pub const WIDTH: usize = 256;
 pub const HALF: usize = 256;
 /// Face not in the atlas.
 pub const NO_HALF: u8 = u8::MAX;
-/// Empty border of each half, pixels at 512 × 256.
-const MARGIN: f32 = 3.0;
+/// Empty border of each half, pixels at 512 × 256 (a quarter pixel at 64 × 32, so the lowest resolution
+/// still uses almost all of its pixels), and the rest width of the virtual strip between it and the
+/// chart's boundary ([`flatten`]).
+const MARGIN: f32 = 2.0;
+const STRIP: f32 = 1.0;
+/// SLIM steps per chart at most (it settles in far fewer; see notes/atlas.md).
+const SLIM_ITERATIONS: usize = 300;
+const TOLERANCE: f64 = 1e-5;
+
+/// An atlas that could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum AtlasError {
+    #[error(transparent)]
+    MissingJoint(#[from] MissingJoint),
+    #[error("cutting the atlas surface into front and back")]
+    Chart(#[from] ChartError),
+    #[error("no wrist or ankle rim on the {half} chart's boundary to put a corner of the square on")]
+    Corners { half: &'static str },
+    #[error("flattening the {half} chart")]
+    Flatten {
+        half: &'static str,
+        #[source]
+        source: FlattenError,
+    },
+}
 
 /// Per-vertex UVs in the two halves and the half of every face.
 #[derive(Clone, Debug, PartialEq)]
@@ -55,6 +82,8 @@ pub struct AtlasMetrics {
     /// (1 = conformal).
     pub worst_anisotropy: f32,
     pub p99_anisotropy: f32,
+    /// Mean of that ratio weighted by 3D face area.
+    pub mean_anisotropy: f32,
     /// Smallest and largest face area scale relative to the median (1 = equal-area).
     pub area_scale_min: f32,
     pub area_scale_max: f32,
@@ -64,10 +93,27 @@ pub struct AtlasMetrics {
 
 impl UvAtlas {
     /// The atlas of a topology.
+    ///
+    /// # Panics
+    /// If the topology cannot be cut into two disks and flattened ([`UvAtlas::try_build`] says why);
+    /// never for the default body's topologies (`tests/uv_roundtrip.rs`).
     pub fn build(model: &BodyModel, topo: &Topology) -> Result<UvAtlas, MissingJoint> {
+        match Self::try_build(model, topo) {
+            Ok(a) => Ok(a),
+            Err(AtlasError::MissingJoint(e)) => Err(e),
+            Err(e) => panic!(
+                "UV atlas of the {} topology of `{}`: {e:?}",
+                topo.kind.name(),
+                model.name
+            ),
+        }
+    }
+
+    /// The atlas of a topology, or why it cannot be made.
+    pub fn try_build(model: &BodyModel, topo: &Topology) -> Result<UvAtlas, AtlasError> {
         match topo.kind {
             TopologyKind::Body => body_atlas(model, topo),
-            TopologyKind::Skirt => Ok(skirt_atlas(topo)),
+            TopologyKind::Skirt => skirt_atlas(topo),
         }
     }
 
@@ -85,6 +131,7 @@ impl UvAtlas {
         let mut owner = vec![u32::MAX; h * w];
         let mut aniso = Vec::new();
         let mut scale = Vec::new();
+        let mut weighted = (0f32, 0f32);
         for (f, tri) in faces.iter().enumerate() {
             let half = self.face_half[f];
             if half == NO_HALF {
@@ -100,8 +147,11 @@ impl UvAtlas {
             }
             let [a, b, c] = tri.map(|v| rest[v as usize]);
             if let Some((s1, s2)) = singular_values(a, b, c, p) {
+                let area3 = (b - a).cross(c - a).length() * 0.5;
                 aniso.push(s1 / s2.max(1e-12));
                 scale.push(s1 * s2);
+                weighted.0 += area3 * s1 / s2.max(1e-12);
+                weighted.1 += area3;
             }
             for_each_pixel(p, |x, y, _| {
                 let o = &mut owner[y * w + x];
@@ -112,6 +162,7 @@ impl UvAtlas {
                 }
             });
         }
+        m.mean_anisotropy = weighted.0 / weighted.1.max(1e-30);
         m.pixels_used = owner.iter().filter(|o| **o != u32::MAX).count() as f32 / (h * w) as f32;
         aniso.sort_by(f32::total_cmp);
         scale.sort_by(f32::total_cmp);
@@ -138,7 +189,7 @@ impl UvAtlas {
 }
 
 /// Singular values of the linear map taking triangle `abc` (3D) to its image `p` (pixels).
-fn singular_values(a: Vec3, b: Vec3, c: Vec3, p: [Vec2; 3]) -> Option<(f32, f32)> {
+pub(crate) fn singular_values(a: Vec3, b: Vec3, c: Vec3, p: [Vec2; 3]) -> Option<(f32, f32)> {
     let e1 = b - a;
     let x = e1.normalize_or_zero();
     let n = e1.cross(c - a);
@@ -184,7 +235,7 @@ pub fn for_each_pixel(p: [Vec2; 3], mut f: impl FnMut(usize, usize, [f32; 3])) {
     }
 }
 
-/// Closest point on segment `a b` and the unit direction of the segment.
+/// Closest point on segment `a b`, the unit direction of the segment and the distance.
 fn on_segment(p: Vec3, a: Vec3, b: Vec3) -> (Vec3, Vec3, f32) {
     let d = b - a;
     let t = ((p - a).dot(d) / d.length_squared().max(1e-12)).clamp(0.0, 1.0);
@@ -192,78 +243,22 @@ fn on_segment(p: Vec3, a: Vec3, b: Vec3) -> (Vec3, Vec3, f32) {
     (c, d.normalize_or_zero(), p.distance(c))
 }
 
-fn body_atlas(model: &BodyModel, topo: &Topology) -> Result<UvAtlas, MissingJoint> {
-    let bp = BodyParts::new(model);
-    let joints = model.joints(&[]);
-    let l = Landmarks::new(model, &joints)?;
-    // 1. Spread the body so limbs do not overlap in a frontal view.
-    let mut pose = BodyPose::rest(model.num_joints());
-    let set = |pose: &mut BodyPose, name: &str, parent_world: Quat, from: Vec3, to: Vec3| -> Quat {
-        let world = Quat::from_rotation_arc(from.normalize(), to.normalize());
-        if let Some(j) = model.joint(name) {
-            pose.rotations[j] = parent_world.inverse() * world;
-        }
-        world
-    };
-    for (s, sign) in [(0usize, 1f32), (1, -1.0)] {
-        let arm = Vec3::new(sign * 30f32.to_radians().cos(), -30f32.to_radians().sin(), 0.0);
-        let (up, fore) = if s == 0 {
-            ("LeftArm", "LeftForeArm")
-        } else {
-            ("RightArm", "RightForeArm")
-        };
-        let r = set(&mut pose, up, Quat::IDENTITY, l.elbow[s] - l.shoulder[s], arm);
-        set(&mut pose, fore, r, l.wrist[s] - l.elbow[s], arm);
-        let leg = Vec3::new(sign * 14f32.to_radians().sin(), -14f32.to_radians().cos(), 0.0);
-        let lname = if s == 0 { "LeftUpLeg" } else { "RightUpLeg" };
-        let r = set(&mut pose, lname, Quat::IDENTITY, l.knee[s] - l.hip[s], leg);
-        set(
-            &mut pose,
-            if s == 0 { "LeftLeg" } else { "RightLeg" },
-            r,
-            l.ankle[s] - l.knee[s],
-            leg,
-        );
-    }
-    let posed = model.pose(&[], &pose);
-    let pj = |name: &str| model.joint(name).map(|j| posed.joints[j]);
-    let lp = Landmarks {
-        hips: l.hips,
-        neck: l.neck,
-        shoulder: [
-            pj("LeftArm").unwrap_or(l.shoulder[0]),
-            pj("RightArm").unwrap_or(l.shoulder[1]),
-        ],
-        elbow: [
-            pj("LeftForeArm").unwrap_or(l.elbow[0]),
-            pj("RightForeArm").unwrap_or(l.elbow[1]),
-        ],
-        wrist: [
-            pj("LeftHand").unwrap_or(l.wrist[0]),
-            pj("RightHand").unwrap_or(l.wrist[1]),
-        ],
-        hip: [
-            pj("LeftUpLeg").unwrap_or(l.hip[0]),
-            pj("RightUpLeg").unwrap_or(l.hip[1]),
-        ],
-        knee: [pj("LeftLeg").unwrap_or(l.knee[0]), pj("RightLeg").unwrap_or(l.knee[1])],
-        ankle: [
-            pj("LeftFoot").unwrap_or(l.ankle[0]),
-            pj("RightFoot").unwrap_or(l.ankle[1]),
-        ],
-    };
-    // Torso axis depth: the spine's z, interpolated by height between hips and neck.
+/// First front/back labelling of the body's faces: each vertex is on the front or the back of the bone
+/// it follows (torso: the spine, limbs: the segment between their joints), blending bones by skinning
+/// weights smoothed over the mesh so the side seams run smoothly across shoulders and hips. Faces with a
+/// corner in the head, hands or feet are left out.
+fn body_labels(model: &BodyModel, topo: &Topology, l: &Landmarks) -> Vec<u8> {
     let spine_z = |y: f32| {
-        let t = ((y - lp.hips.y) / (lp.neck.y - lp.hips.y)).clamp(0.0, 1.0);
-        lp.hips.z + (lp.neck.z - lp.hips.z) * t
+        let t = ((y - l.hips.y) / (l.neck.y - l.hips.y)).clamp(0.0, 1.0);
+        l.hips.z + (l.neck.z - l.hips.z) * t
     };
-    // 2. Per-bone weights (torso, upper arms, forearms, thighs, shins), smoothed over the mesh so the
-    //    blend of the bones' unrollings is smooth across shoulders, elbows, hips and knees.
     let nv = topo.rest.len();
     let bones: [&[&str]; 9] = [
         &[],
         &["LeftArm", "left_shoulder"],
         &["RightArm", "right_shoulder"],
+        // Hand and foot bones follow the forearm and shin: their weights spread into the wrist and ankle
+        // rims when smoothed, and must not pull those to the torso's side.
         &[
             "LeftForeArm",
             "LeftHand",
@@ -316,7 +311,6 @@ fn body_atlas(model: &BodyModel, topo: &Topology) -> Result<UvAtlas, MissingJoin
             a
         })
         .collect();
-    let _ = &bp;
     let mut nbr: Vec<Vec<u32>> = vec![Vec::new(); nv];
     for f in &topo.faces {
         for k in 0..3 {
@@ -339,46 +333,30 @@ fn body_atlas(model: &BodyModel, topo: &Topology) -> Result<UvAtlas, MissingJoin
             w[v] = acc.map(|x| x / s.max(1e-9));
         }
     }
-    // 3. Per vertex: image-plane position (x, y) after unrolling, and the side (+ front, − back).
-    //    Each half unrolls with its own angle (from the front, from the back), so a face that crosses
-    //    the side seam a little still opens up instead of folding back on itself.
-    let mut plane = [vec![Vec2::ZERO; nv], vec![Vec2::ZERO; nv]];
-    let mut side = vec![0f32; nv];
-    for v in 0..nv {
-        let p = posed.vertices[v];
-        let mut corr = [Vec2::ZERO; 2];
-        let mut dz_sum = 0.0;
-        for (k, wk) in w[v].iter().enumerate() {
-            if *wk <= 1e-4 {
-                continue;
+    // Signed depth in front of the bones (+ front, − back).
+    let side: Vec<f32> = (0..nv)
+        .map(|v| {
+            let p = topo.rest[v];
+            let mut dz_sum = 0.0;
+            for (k, wk) in w[v].iter().enumerate() {
+                if *wk <= 1e-4 {
+                    continue;
+                }
+                let s = (k + 1) % 2;
+                let (c, axis, _) = match k {
+                    0 => (Vec3::new(0.0, p.y, spine_z(p.y)), Vec3::Y, 0.0),
+                    1 | 2 => on_segment(p, l.shoulder[s], l.elbow[s]),
+                    3 | 4 => on_segment(p, l.elbow[s], l.wrist[s]),
+                    5 | 6 => on_segment(p, l.hip[s], l.knee[s]),
+                    _ => on_segment(p, l.knee[s], l.ankle[s]),
+                };
+                let zp = (Vec3::Z - axis * axis.z).normalize_or_zero();
+                dz_sum += (p - c).dot(zp) * *wk;
             }
-            let s = (k + 1) % 2;
-            let (c, axis, _) = match k {
-                0 => (Vec3::new(0.0, p.y, spine_z(p.y)), Vec3::Y, 0.0),
-                1 | 2 => on_segment(p, lp.shoulder[s], lp.elbow[s]),
-                3 | 4 => on_segment(p, lp.elbow[s], lp.wrist[s]),
-                5 | 6 => on_segment(p, lp.hip[s], lp.knee[s]),
-                _ => on_segment(p, lp.knee[s], lp.ankle[s]),
-            };
-            let zp = (Vec3::Z - axis * axis.z).normalize_or_zero();
-            let lat = axis.cross(zp);
-            let d = p - c;
-            let (dz, dl) = (d.dot(zp), d.dot(lat));
-            let r = (dz * dz + dl * dl).sqrt();
-            for (h, sign) in [(0usize, 1f32), (1, -1.0)] {
-                let u = r * dl.atan2(dz * sign);
-                corr[h] += Vec2::new(lat.x, lat.y) * (u - dl) * *wk;
-            }
-            dz_sum += dz * *wk;
-        }
-        for h in 0..2 {
-            plane[h][v] = Vec2::new(p.x, p.y) + corr[h];
-        }
-        side[v] = dz_sum;
-    }
-    // 4. Faces to halves; head, hands and feet left out.
-    let face_half: Vec<u8> = topo
-        .faces
+            dz_sum
+        })
+        .collect();
+    topo.faces
         .iter()
         .map(|f| {
             if f.iter().any(|&v| !topo.parts[v as usize].in_atlas()) {
@@ -389,171 +367,133 @@ fn body_atlas(model: &BodyModel, topo: &Topology) -> Result<UvAtlas, MissingJoin
                 1
             }
         })
-        .collect();
-    // 5. Fit both halves at one scale: front (x, y), back (−x, y).
-    let (mut lo, mut hi) = (Vec2::splat(f32::MAX), Vec2::splat(f32::MIN));
-    for (f, tri) in topo.faces.iter().enumerate() {
-        if face_half[f] == NO_HALF {
-            continue;
-        }
-        let flip = if face_half[f] == 0 { 1.0 } else { -1.0 };
-        for &v in tri {
-            let q = plane[face_half[f] as usize][v as usize];
-            let q = Vec2::new(q.x * flip, q.y);
-            lo = lo.min(q);
-            hi = hi.max(q);
-        }
-    }
-    let ext = hi - lo;
-    let s = (HALF as f32 - 2.0 * MARGIN) / ext.x.max(ext.y);
-    let off = Vec2::new((HALF as f32 - ext.x * s) * 0.5, (HALF as f32 - ext.y * s) * 0.5);
-    let mut uv = [vec![Vec2::NAN; nv], vec![Vec2::NAN; nv]];
-    for (f, tri) in topo.faces.iter().enumerate() {
-        let half = face_half[f];
-        if half == NO_HALF {
-            continue;
-        }
-        let flip = if half == 0 { 1.0 } else { -1.0 };
-        for &v in tri {
-            let q = plane[half as usize][v as usize];
-            let col = off.x + (q.x * flip - lo.x) * s;
-            let row = off.y + (hi.y - q.y) * s + half as f32 * HALF as f32;
-            uv[half as usize][v as usize] = Vec2::new(col / WIDTH as f32, row / HEIGHT as f32);
-        }
-    }
-    untangle(&mut uv, &face_half, &topo.faces);
-    // A face that still folds (none on the default body) is left out rather than overlap its neighbours.
-    let mut face_half = face_half;
-    for (f, tri) in topo.faces.iter().enumerate() {
-        let h = face_half[f];
-        if h != NO_HALF {
-            let p = tri.map(|v| uv[h as usize][v as usize]);
-            if -(p[1] - p[0]).perp_dot(p[2] - p[0]) <= 0.0 {
-                face_half[f] = NO_HALF;
+        .collect()
+}
+
+/// The middle vertex (by arc length) of the rim run of `chart` whose centroid is nearest `target`.
+fn rim_middle(chart: &Chart, rest: &[Vec3], target: Vec3) -> Option<u32> {
+    let n = chart.boundary.len();
+    // Start after a seam edge so no run wraps around the loop's start.
+    let s0 = (0..n).find(|&i| !chart.rim[i])?;
+    let mut runs: Vec<Vec<u32>> = Vec::new();
+    let mut cur: Vec<u32> = Vec::new();
+    for k in 1..=n {
+        let i = (s0 + k) % n;
+        if chart.rim[i] {
+            if cur.is_empty() {
+                cur.push(chart.boundary[i]);
             }
+            cur.push(chart.boundary[(i + 1) % n]);
+        } else if !cur.is_empty() {
+            runs.push(std::mem::take(&mut cur));
+        }
+    }
+    let centroid = |r: &[u32]| r.iter().map(|&v| rest[v as usize]).sum::<Vec3>() / r.len() as f32;
+    let run = runs
+        .iter()
+        .min_by(|a, b| centroid(a).distance(target).total_cmp(&centroid(b).distance(target)))?;
+    let len: Vec<f32> = run
+        .windows(2)
+        .scan(0.0, |acc, w| {
+            *acc += rest[w[0] as usize].distance(rest[w[1] as usize]);
+            Some(*acc)
+        })
+        .collect();
+    let total = len.last().copied().unwrap_or(0.0);
+    let mid = len.iter().position(|&x| x >= total * 0.5).map_or(0, |i| i + 1);
+    Some(run[mid.min(run.len() - 1)])
+}
+
+/// Lay out the two charts of `label` on their halves, each filling its square but the margin.
+/// `corners[h]`: the vertices at the bottom-left, bottom-right, top-right and top-left of half `h`.
+fn layout(
+    topo: &Topology,
+    mut label: Vec<u8>,
+    corners: impl Fn(u8, &Chart) -> Option<[u32; 4]>,
+) -> Result<UvAtlas, AtlasError> {
+    let charts = chart::split(&topo.faces, &mut label)?;
+    let nv = topo.rest.len();
+    let mut uv = [vec![Vec2::NAN; nv], vec![Vec2::NAN; nv]];
+    for (h, c) in charts.iter().enumerate() {
+        let half = if h == 0 { "front" } else { "back" };
+        let cs = corners(h as u8, c).ok_or(AtlasError::Corners { half })?;
+        // Chart-local vertex ids.
+        let mut local = vec![u32::MAX; nv];
+        let mut verts = Vec::new();
+        let faces: Vec<[u32; 3]> = c
+            .faces
+            .iter()
+            .map(|&f| {
+                topo.faces[f as usize].map(|v| {
+                    if local[v as usize] == u32::MAX {
+                        local[v as usize] = verts.len() as u32;
+                        verts.push(v);
+                    }
+                    local[v as usize]
+                })
+            })
+            .collect();
+        let rest: Vec<Vec3> = verts.iter().map(|&v| topo.rest[v as usize]).collect();
+        let boundary: Vec<u32> = c.boundary.iter().map(|&v| local[v as usize]).collect();
+        let opt = FlattenOptions {
+            lo: MARGIN,
+            hi: HALF as f32 - MARGIN,
+            strip: STRIP,
+            max_iterations: SLIM_ITERATIONS,
+            tolerance: TOLERANCE,
+        };
+        let (p, _stats) = flatten::flatten_to_square(&rest, &faces, &boundary, cs.map(|v| local[v as usize]), &opt)
+            .map_err(|source| AtlasError::Flatten { half, source })?;
+        // Square (x right, y up) → atlas (column, row down), the half's rows.
+        for (i, &v) in verts.iter().enumerate() {
+            let (col, row) = (p[i].x, HALF as f32 - p[i].y + (h * HALF) as f32);
+            uv[h][v as usize] = Vec2::new(col / WIDTH as f32, row / HEIGHT as f32);
         }
     }
     Ok(UvAtlas {
-        topology: TopologyKind::Body,
+        topology: topo.kind,
         uv,
-        face_half,
+        face_half: label,
     })
 }
 
-/// Remove folds (faces facing along their limb axis, at the crotch and the shoulder tops, can flip):
-/// vertices of flipped faces move halfway to the mean of their neighbours in the same half, a damped
-/// local Tutte relaxation, until no face of either half is flipped.
-fn untangle(uv: &mut [Vec<Vec2>; 2], face_half: &[u8], faces: &[[u32; 3]]) {
-    let nv = uv[0].len();
-    for half in 0..2u8 {
-        let hf: Vec<[u32; 3]> = faces
-            .iter()
-            .zip(face_half)
-            .filter(|(_, h)| **h == half)
-            .map(|(f, _)| *f)
-            .collect();
-        let mut nbr: Vec<Vec<u32>> = vec![Vec::new(); nv];
-        for f in &hf {
-            for k in 0..3 {
-                nbr[f[k] as usize].push(f[(k + 1) % 3]);
-                nbr[f[k] as usize].push(f[(k + 2) % 3]);
-            }
-        }
-        let uvh = &mut uv[half as usize];
-        for it in 0..600 {
-            let flipped: Vec<&[u32; 3]> = hf
-                .iter()
-                .filter(|f| {
-                    -(uvh[f[1] as usize] - uvh[f[0] as usize]).perp_dot(uvh[f[2] as usize] - uvh[f[0] as usize]) <= 0.0
-                })
-                .collect();
-            if flipped.is_empty() {
-                break;
-            }
-            let mut moving = vec![false; nv];
-            for f in flipped {
-                for &v in f {
-                    moving[v as usize] = true;
-                    // Stubborn folds: relax the whole 1-ring too.
-                    if it >= 200 {
-                        nbr[v as usize].iter().for_each(|&u| moving[u as usize] = true);
-                    }
-                }
-            }
-            for v in 0..nv {
-                if moving[v] && !nbr[v].is_empty() {
-                    let mean = nbr[v].iter().map(|&u| uvh[u as usize]).sum::<Vec2>() / nbr[v].len() as f32;
-                    uvh[v] = uvh[v] * 0.5 + mean * 0.5;
-                }
-            }
-        }
-    }
+fn body_atlas(model: &BodyModel, topo: &Topology) -> Result<UvAtlas, AtlasError> {
+    let l = Landmarks::new(model, &model.joints(&[]))?;
+    let label = body_labels(model, topo, &l);
+    // Seen from the front the body's left (+x) is on the right; the back is seen from behind.
+    // Landmarks are [left, right].
+    let (ankle, wrist) = (l.ankle, l.wrist);
+    layout(topo, label, |h, c| {
+        let at = |p: Vec3| rim_middle(c, &topo.rest, p);
+        let [a, b] = if h == 0 { [1, 0] } else { [0, 1] };
+        Some([at(ankle[a])?, at(ankle[b])?, at(wrist[b])?, at(wrist[a])?])
+    })
 }
 
-fn skirt_atlas(topo: &Topology) -> UvAtlas {
-    // Arc length across (at the mean radius), height down, one scale fitting the taller extent.
-    let top = topo.rest[0].y;
-    let bottom = topo.rest[topo.rest.len() - 1].y;
-    let mean_r = {
-        let mut s = 0.0;
-        for i in 0..RINGS {
-            let c: Vec3 = (0..SEGMENTS)
-                .map(|j| topo.rest[skirt::vertex(i, j) as usize])
-                .sum::<Vec3>()
-                / SEGMENTS as f32;
-            s += (0..SEGMENTS)
-                .map(|j| {
-                    topo.rest[skirt::vertex(i, j) as usize].distance(Vec3::new(
-                        c.x,
-                        topo.rest[skirt::vertex(i, j) as usize].y,
-                        c.z,
-                    ))
-                })
-                .sum::<f32>()
-                / SEGMENTS as f32;
-        }
-        s / RINGS as f32
-    };
-    let width_m = mean_r * std::f32::consts::PI;
-    let s = (HALF as f32 - 2.0 * MARGIN) / width_m.max(top - bottom);
-    let nv = topo.rest.len();
-    let mut uv = [vec![Vec2::NAN; nv], vec![Vec2::NAN; nv]];
+fn skirt_atlas(topo: &Topology) -> Result<UvAtlas, AtlasError> {
+    // Faces of segment j span angles j..j+1; front when that span is within −90°..90°. The seams run down
+    // the sides at segments q (+x, the body's left) and 3q (−x).
     let q = SEGMENTS / 4;
-    let mut face_half = vec![0u8; topo.faces.len()];
+    let mut label = vec![0u8; topo.faces.len()];
     for i in 0..RINGS - 1 {
         for j in 0..SEGMENTS {
-            // Faces of segment j span angles j..j+1; front when that span is within −90°..90°.
             let front = !(q..3 * q).contains(&j);
             for t in 0..2 {
-                face_half[(i * SEGMENTS + j) * 2 + t] = if front { 0 } else { 1 };
+                label[(i * SEGMENTS + j) * 2 + t] = if front { 0 } else { 1 };
             }
         }
     }
-    for (f, tri) in topo.faces.iter().enumerate() {
-        let half = face_half[f] as usize;
-        for &v in tri {
-            let (i, j) = (v as usize / SEGMENTS, v as usize % SEGMENTS);
-            let mut a = skirt::angle(j);
-            if half == 1 {
-                // Back: angle from the back centre, mirrored so the left side is on the left.
-                a = if a >= 0.0 {
-                    a - std::f32::consts::PI
-                } else {
-                    a + std::f32::consts::PI
-                };
-            }
-            // The seam vertices at ±90° have a UV in both halves (their faces are in both).
-            let col = HALF as f32 * 0.5 + a * mean_r * s;
-            let y = top - (top - bottom) * i as f32 / (RINGS - 1) as f32;
-            let row = (HALF as f32 - (top - bottom) * s) * 0.5 + (top - y) * s + half as f32 * HALF as f32;
-            uv[half][v as usize] = Vec2::new(col / WIDTH as f32, row / HEIGHT as f32);
-        }
-    }
-    UvAtlas {
-        topology: TopologyKind::Skirt,
-        uv,
-        face_half,
-    }
+    let (top, bottom) = (0, RINGS - 1);
+    layout(topo, label, |h, _| {
+        // The seam on the viewer's left and right: the front is seen from the front, the back from behind.
+        let (vl, vr) = if h == 0 { (3 * q, q) } else { (q, 3 * q) };
+        Some([
+            skirt::vertex(bottom, vl),
+            skirt::vertex(bottom, vr),
+            skirt::vertex(top, vr),
+            skirt::vertex(top, vl),
+        ])
+    })
 }
 
 /// Magic of the atlas file (`samples/atlas/*.uvatlas`): little-endian, then `u32` topology (0 body,

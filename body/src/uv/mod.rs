@@ -1,18 +1,24 @@
 //! UV images of garments and bodies on the front/back atlas (DESIGN.md §2).
 //!
 //! - [`atlas`]: the fixed layout, one per topology, and its quality metrics.
+//! - [`chart`]: the cut of the atlas surface into front and back disks.
+//! - [`flatten`]: one disk onto its half's square, fold-free (Tutte, then SLIM).
+//! - [`preview`]: pictures of an atlas (position with the mesh, distortion heat map).
 //! - [`raster`]: per-vertex values → image under the garment mask, holes inpainted.
 //! - [`resample`]: the pyramid's lower resolutions (nearest background fill, bicubic, mask).
 //! - [`reconstruct`]: image → per-vertex values at any resolution.
 //! - [`encode`]: the four images of one frame (garment unposed, template, posed body, normals).
 
 pub mod atlas;
+pub mod chart;
 pub mod encode;
+pub mod flatten;
+pub mod preview;
 pub mod raster;
 pub mod reconstruct;
 pub mod resample;
 
-pub use atlas::{AtlasMetrics, UvAtlas};
+pub use atlas::{AtlasError, AtlasMetrics, UvAtlas};
 pub use raster::RasterPlan;
 
 /// A UV image `[H, W, C]` row-major with its mask `[H, W]` (1 inside the garment, 0 outside; values
