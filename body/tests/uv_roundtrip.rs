@@ -8,7 +8,36 @@ use drape_body::garment::{Topology, TopologyKind};
 use drape_body::uv::atlas::{HALF, HEIGHT, NO_HALF, WIDTH};
 use drape_body::uv::reconstruct::{bilinear, roundtrip};
 use drape_body::uv::{RasterPlan, UvAtlas, UvImage, encode, resample};
-use glam::Vec3;
+use glam::{Vec2, Vec3};
+
+/// Pixels of the 512 × 256 grid (sampled off-centre, so no sample lies on an edge) that more than one
+/// face of the atlas covers, and the number covered at all: an overlap check independent of
+/// `AtlasMetrics`' rasteriser.
+fn overlaps(a: &UvAtlas, faces: &[[u32; 3]]) -> (usize, usize) {
+    let mut hits = vec![0u8; HEIGHT * WIDTH];
+    for (f, tri) in faces.iter().enumerate() {
+        let h = a.face_half[f];
+        if h == NO_HALF {
+            continue;
+        }
+        let p = tri.map(|v| a.corner_px(h, v, HEIGHT, WIDTH));
+        let (lo, hi) = (p[0].min(p[1]).min(p[2]), p[0].max(p[1]).max(p[2]));
+        for y in lo.y.floor().max(0.0) as usize..(hi.y.ceil() as usize).min(HEIGHT) {
+            for x in lo.x.floor().max(0.0) as usize..(hi.x.ceil() as usize).min(WIDTH) {
+                let c = Vec2::new(x as f32 + 0.5123, y as f32 + 0.4871);
+                let s = |a: Vec2, b: Vec2| (b - a).perp_dot(c - a);
+                let (d0, d1, d2) = (s(p[0], p[1]), s(p[1], p[2]), s(p[2], p[0]));
+                if (d0 >= 0.0 && d1 >= 0.0 && d2 >= 0.0) || (d0 <= 0.0 && d1 <= 0.0 && d2 <= 0.0) {
+                    hits[y * WIDTH + x] = hits[y * WIDTH + x].saturating_add(1);
+                }
+            }
+        }
+    }
+    (
+        hits.iter().filter(|&&n| n > 1).count(),
+        hits.iter().filter(|&&n| n > 0).count(),
+    )
+}
 
 #[test]
 fn atlases_are_fold_free_and_cover_the_halves() {
@@ -17,17 +46,40 @@ fn atlases_are_fold_free_and_cover_the_halves() {
         let a = UvAtlas::build(&m, &topo).unwrap();
         let x = a.metrics(&topo.rest, &topo.faces);
         println!("{:?}: {x:?}", topo.kind);
+        // Fold-free: every face keeps the orientation it has seen from outside (rows grow downward, so
+        // counter-clockwise from outside is a negative signed area in (column, row)).
+        for (f, tri) in topo.faces.iter().enumerate() {
+            let h = a.face_half[f];
+            if h != NO_HALF {
+                let p = tri.map(|v| a.corner_px(h, v, HEIGHT, WIDTH));
+                assert!(
+                    (p[1] - p[0]).perp_dot(p[2] - p[0]) < 0.0,
+                    "{:?} face {f} folded: {p:?}",
+                    topo.kind
+                );
+            }
+        }
         assert_eq!(x.folded_faces, 0, "{:?}", topo.kind);
-        assert_eq!(x.vertices_without_uv, 0);
-        assert!(x.pixels_used > 0.25, "{:?}: {}", topo.kind, x.pixels_used);
-        assert!(x.p99_anisotropy < 10.0, "{:?}: {}", topo.kind, x.p99_anisotropy);
-        // Overlaps are a sliver of the used pixels.
+        // No overlaps, by the metrics' rasteriser and by an independent one.
+        assert_eq!(x.overlap_pixels, 0, "{:?}", topo.kind);
+        let (over, covered) = overlaps(&a, &topo.faces);
+        assert_eq!(over, 0, "{:?}: {over} pixels covered twice", topo.kind);
+        // Coverage: the charts fill their squares but the 2-pixel margin (the old projected layout used
+        // 32 %).
+        assert!(x.pixels_used > 0.92, "{:?}: {}", topo.kind, x.pixels_used);
         assert!(
-            (x.overlap_pixels as f32) < 0.002 * x.pixels_used * (HEIGHT * WIDTH) as f32,
-            "{:?}: {}",
+            (covered as f32 / (HEIGHT * WIDTH) as f32 - x.pixels_used).abs() < 0.01,
+            "{:?}: {covered} pixels vs {}",
             topo.kind,
-            x.overlap_pixels
+            x.pixels_used
         );
+        // Distortion: σ₁/σ₂ at most 12 anywhere (the old layout had 246), 3 on average; no face shrunk
+        // to under 5 % of the median face's scale.
+        assert!(x.worst_anisotropy < 12.0, "{:?}: {}", topo.kind, x.worst_anisotropy);
+        assert!(x.p99_anisotropy < 7.0, "{:?}: {}", topo.kind, x.p99_anisotropy);
+        assert!(x.mean_anisotropy < 3.0, "{:?}: {}", topo.kind, x.mean_anisotropy);
+        assert!(x.area_scale_min > 0.05, "{:?}: {}", topo.kind, x.area_scale_min);
+        assert_eq!(x.vertices_without_uv, 0);
         // Front faces land in the top half, back faces in the bottom half, all inside the image.
         for (f, tri) in topo.faces.iter().enumerate() {
             let h = a.face_half[f];
@@ -54,11 +106,49 @@ fn atlases_are_fold_free_and_cover_the_halves() {
                 }
             }
         }
+        // The front is seen from the front (the body's left, +x, on the image's right), the back from
+        // behind (mirrored).
+        let mean_col = |h: u8, left: bool| {
+            let v: Vec<f32> = (0..topo.rest.len())
+                .filter(|&v| {
+                    a.uv[h as usize][v].is_finite() && (topo.rest[v].x > 0.05) == left && topo.rest[v].x.abs() > 0.05
+                })
+                .map(|v| a.uv[h as usize][v].x)
+                .collect();
+            v.iter().sum::<f32>() / v.len() as f32
+        };
+        assert!(mean_col(0, true) > mean_col(0, false) && mean_col(1, true) < mean_col(1, false));
         // The stored form round-trips.
         // (NaN marks "no UV", so compare the bytes, not the floats.)
         let bytes = a.to_bytes();
         assert!(UvAtlas::from_bytes(&bytes).is_some_and(|b| b.to_bytes() == bytes && b.face_half == a.face_half));
         assert!(UvAtlas::from_bytes(&a.to_bytes()[..100]).is_none());
+    }
+}
+
+/// The committed `samples/atlas/*.uvatlas` are this code's atlases of the default body (regenerate with
+/// `--test uv_atlas_samples -- --ignored`).
+#[test]
+fn the_stored_atlases_are_the_built_ones() {
+    if std::env::var_os("DRAPE_TEST_BODY").is_some() {
+        return;
+    }
+    let m = garment_common::body();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../samples/atlas");
+    for topo in [Topology::body(&m), skirt_topology(&m).unwrap()] {
+        let built = UvAtlas::build(&m, &topo).unwrap();
+        let path = root.join(format!("{}.uvatlas", topo.kind.name()));
+        let stored = UvAtlas::from_bytes(&std::fs::read(&path).unwrap()).expect("an atlas file");
+        assert_eq!(stored.topology, built.topology);
+        assert_eq!(stored.face_half, built.face_half, "{}", path.display());
+        for h in 0..2 {
+            for (s, b) in stored.uv[h].iter().zip(&built.uv[h]) {
+                // A hundredth of a pixel: the same layout, up to floating-point differences between machines.
+                let same = (s.is_nan() && b.is_nan())
+                    || ((s.x - b.x).abs() * WIDTH as f32) < 0.01 && ((s.y - b.y).abs() * HEIGHT as f32) < 0.01;
+                assert!(same, "{}: {s} vs {b}", path.display());
+            }
+        }
     }
 }
 
@@ -87,22 +177,42 @@ fn every_builtin_garment_round_trips_well_under_a_millimetre() {
                 r.lsq_max * 1e3
             );
         }
+        // 512 × 256: least squares is exact but for vertices no pixel centre sees (the dense nipple
+        // patches of the body mesh), bilinear reads are within a few millimetres everywhere (the old
+        // layout's crotch and armpit slivers gave 10–25 mm).
         let full = &rt[0];
         assert_eq!((full.height, full.width), (512, 256));
-        assert!(full.lsq_mean < 2e-4, "{}: {} mm", kind.name(), full.lsq_mean * 1e3);
+        assert!(full.lsq_mean < 5e-5, "{}: {} mm", kind.name(), full.lsq_mean * 1e3);
+        assert!(full.lsq_max < 5e-3, "{}: {} mm", kind.name(), full.lsq_max * 1e3);
         assert!(
-            full.bilinear_mean < 1e-3,
+            full.bilinear_mean < 3e-4,
             "{}: {} mm",
             kind.name(),
             full.bilinear_mean * 1e3
         );
-        // Coarser images lose detail: the 64×32 error is larger than the 512×256 one, but bounded.
         assert!(
-            rt[3].bilinear_mean > full.lsq_mean && rt[3].bilinear_mean < 0.02,
-            "{}: {:?}",
+            full.bilinear_max < 5e-3,
+            "{}: {} mm",
             kind.name(),
-            rt[3]
+            full.bilinear_max * 1e3
         );
+        // Lower resolutions lose detail, each more than the one above, within bounds a third to a half of
+        // what the old layout (a third of the pixels) reached: 1.9, 3.6, 7.3 mm mean at worst.
+        let bounds = [8e-4, 1.6e-3, 3.5e-3];
+        for (r, bound) in rt[1..].iter().zip(bounds) {
+            assert!(
+                r.bilinear_mean < bound,
+                "{} {}x{}: {:?}",
+                kind.name(),
+                r.height,
+                r.width,
+                r
+            );
+        }
+        for w in rt.windows(2) {
+            assert!(w[1].bilinear_mean > w[0].bilinear_mean, "{}: {:?}", kind.name(), w);
+        }
+        assert!(rt[3].bilinear_mean > full.lsq_mean);
     }
 }
 

@@ -215,6 +215,10 @@ pub(crate) fn singular_values(a: Vec3, b: Vec3, c: Vec3, p: [Vec2; 3]) -> Option
 }
 
 /// Visit the pixels whose centres lie inside triangle `p` (pixel coordinates), with barycentrics.
+///
+/// Watertight: a pixel centre on an edge two faces share goes to exactly one of them (each edge's test
+/// is computed from its endpoints in one fixed order, so the two faces see exact negatives, and a tie
+/// goes to the face on one fixed side), so pixels two faces claim are real overlaps.
 pub fn for_each_pixel(p: [Vec2; 3], mut f: impl FnMut(usize, usize, [f32; 3])) {
     let lo = p[0].min(p[1]).min(p[2]);
     let hi = p[0].max(p[1]).max(p[2]);
@@ -222,14 +226,30 @@ pub fn for_each_pixel(p: [Vec2; 3], mut f: impl FnMut(usize, usize, [f32; 3])) {
     if area.abs() < 1e-12 {
         return;
     }
+    // Edge k runs from corner k + 1 to corner k + 2 (opposite corner k); its function at c is
+    // area × barycentric k.
+    let edge = |k: usize, c: Vec2| {
+        let (a, b) = (p[(k + 1) % 3], p[(k + 2) % 3]);
+        let canonical = (a.x, a.y) < (b.x, b.y);
+        let (u, v) = if canonical { (a, b) } else { (b, a) };
+        let e = (v - u).perp_dot(c - u);
+        if canonical { e } else { -e }
+    };
+    // A tie belongs to the face whose interior lies on the positive side of the edge in its own
+    // orientation when the edge points "down or left" (direction-reversal antisymmetric).
+    let owns = |k: usize| {
+        let d = p[(k + 2) % 3] - p[(k + 1) % 3];
+        let d = if area > 0.0 { d } else { -d };
+        d.y > 0.0 || (d.y == 0.0 && d.x < 0.0)
+    };
+    let own = [owns(0), owns(1), owns(2)];
     for y in (lo.y - 0.5).ceil().max(0.0) as usize..=((hi.y - 0.5).floor().max(-1.0)) as usize {
         for x in (lo.x - 0.5).ceil().max(0.0) as usize..=((hi.x - 0.5).floor().max(-1.0)) as usize {
             let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
-            let w0 = (p[1] - c).perp_dot(p[2] - c) / area;
-            let w1 = (p[2] - c).perp_dot(p[0] - c) / area;
-            let w2 = 1.0 - w0 - w1;
-            if w0 >= 0.0 && w1 >= 0.0 && w2 >= 0.0 {
-                f(x, y, [w0, w1, w2]);
+            let e = [edge(0, c), edge(1, c), edge(2, c)].map(|e| e * area.signum());
+            if (0..3).all(|k| e[k] > 0.0 || (e[k] == 0.0 && own[k])) {
+                let (w0, w1) = (e[0] / area.abs(), e[1] / area.abs());
+                f(x, y, [w0, w1, 1.0 - w0 - w1]);
             }
         }
     }
@@ -546,5 +566,47 @@ impl UvAtlas {
             uv: [half(0), half(1)],
             face_half: b[20 + v * 16..].to_vec(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pixels_on_shared_edges_and_vertices_go_to_one_face() {
+        // A 6 × 6 grid of squares with corners on pixel centres, split both ways and in both
+        // orientations: every centre inside the grid is visited exactly once, the ones on its outer
+        // border at most once.
+        for flip in [false, true] {
+            let mut count = vec![0u32; 16 * 16];
+            let c = |i: usize, j: usize| Vec2::new(2.5 + i as f32 * 2.0, 2.5 + j as f32 * 2.0);
+            for i in 0..6 {
+                for j in 0..6 {
+                    let q = [c(i, j), c(i + 1, j), c(i + 1, j + 1), c(i, j + 1)];
+                    let tris = if (i + j) % 2 == 0 {
+                        [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]
+                    } else {
+                        [[q[0], q[1], q[3]], [q[1], q[2], q[3]]]
+                    };
+                    for mut t in tris {
+                        if flip {
+                            t.swap(1, 2);
+                        }
+                        for_each_pixel(t, |x, y, w| {
+                            assert!(w.iter().all(|w| (-1e-6..=1.0 + 1e-6).contains(w)));
+                            count[y * 16 + x] += 1;
+                        });
+                    }
+                }
+            }
+            for y in 2..15 {
+                for x in 2..15 {
+                    let inner = (3..14).contains(&x) && (3..14).contains(&y);
+                    let n = count[y * 16 + x];
+                    assert!(if inner { n == 1 } else { n <= 1 }, "({x}, {y}): {n}");
+                }
+            }
+        }
     }
 }

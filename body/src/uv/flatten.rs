@@ -53,8 +53,10 @@ pub struct FlattenOptions {
     pub tolerance: f64,
 }
 
-const CG_TOL: f64 = 1e-10;
-const CG_ITER: usize = 400;
+/// The SLIM steps' linear solves: loose (each step only needs a descent direction; measured on the
+/// default body, tighter solves change the layout's metrics in the third digit at 3× the time).
+const CG_TOL: f64 = 1e-6;
+const CG_ITER: usize = 50;
 
 struct Face {
     v: [usize; 3],
@@ -213,10 +215,16 @@ pub fn flatten_to_square(
     };
     let diag: Vec<DVec2> = nbr.iter().map(|n| DVec2::splat(n.len().max(1) as f64)).collect();
     let zero = vec![DVec2::ZERO; n_all];
-    conjugate_gradients(&laplacian, &zero, &mut u, &mask, &diag, 1e-13, 20 * n_all.max(50));
-    for (f, face) in fs.iter().enumerate() {
-        if signed_area(&u, face.v) <= 0.0 {
-            return Err(FlattenError::TutteFold(f));
+    // Solved loosely first (the theorem needs the exact solution, tiny faces may still be flipped in an
+    // inexact one), then tighter while any face is flipped.
+    for tol in [1e-8, 1e-11, 1e-14] {
+        conjugate_gradients(&laplacian, &zero, &mut u, &mask, &diag, tol, 20 * n_all.max(50));
+        if let Some(f) = fs.iter().position(|face| signed_area(&u, face.v) <= 0.0) {
+            if tol <= 1e-14 {
+                return Err(FlattenError::TutteFold(f));
+            }
+        } else {
+            break;
         }
     }
     let area_sum: f64 = fs[..real_faces].iter().map(|f| f.area).sum::<f64>().max(1e-30);
