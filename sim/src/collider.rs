@@ -42,7 +42,21 @@ impl Collider {
 
     /// Hash the triangles swept from `from` to `to`, for queries within `radius` of the surface.
     pub fn sweep<'a>(&'a self, from: &'a ColliderFrame, to: &'a ColliderFrame, radius: f32) -> Sweep<'a> {
-        Sweep::build(self, from, to, radius)
+        Sweep::build(self, from, to, radius, None)
+    }
+
+    /// As [`Collider::sweep`], hashing only the triangles whose swept, inflated boxes reach the box
+    /// `[lo, hi]` (metres): queries must stay inside it. A garment covers part of the body; hashing the
+    /// rest would be wasted work every step.
+    pub fn sweep_within<'a>(
+        &'a self,
+        from: &'a ColliderFrame,
+        to: &'a ColliderFrame,
+        radius: f32,
+        lo: Vec3,
+        hi: Vec3,
+    ) -> Sweep<'a> {
+        Sweep::build(self, from, to, radius, Some((lo, hi)))
     }
 }
 
@@ -95,7 +109,13 @@ fn slot(c: [i32; 3], buckets: usize) -> usize {
 }
 
 impl<'a> Sweep<'a> {
-    fn build(collider: &'a Collider, from: &'a ColliderFrame, to: &'a ColliderFrame, radius: f32) -> Self {
+    fn build(
+        collider: &'a Collider,
+        from: &'a ColliderFrame,
+        to: &'a ColliderFrame,
+        radius: f32,
+        region: Option<(Vec3, Vec3)>,
+    ) -> Self {
         // Cells about the size of a body triangle's swept box keep buckets short.
         let mut edge_sum = 0.0f32;
         for t in &collider.triangles {
@@ -130,8 +150,12 @@ impl<'a> Sweep<'a> {
                 }
             }
         };
+        // Triangles outside the region go into no cell: no query inside the region can need them.
+        let wanted = |lo: Vec3, hi: Vec3| region.is_none_or(|(a, b)| lo.cmple(b).all() && hi.cmpge(a).all());
         for &(lo, hi) in &boxes {
-            for_cells(lo, hi, &mut |s| count[s + 1] += 1);
+            if wanted(lo, hi) {
+                for_cells(lo, hi, &mut |s| count[s + 1] += 1);
+            }
         }
         for s in 0..buckets {
             count[s + 1] += count[s];
@@ -139,6 +163,9 @@ impl<'a> Sweep<'a> {
         let mut fill = count.clone();
         let mut items = vec![0u32; count[buckets] as usize];
         for (t, &(lo, hi)) in boxes.iter().enumerate() {
+            if !wanted(lo, hi) {
+                continue;
+            }
             for_cells(lo, hi, &mut |s| {
                 items[fill[s] as usize] = t as u32;
                 fill[s] += 1;
@@ -227,6 +254,17 @@ impl<'a> Sweep<'a> {
         let tri = self.collider.triangles[contact.triangle as usize];
         let [a, b, c] = tri.map(|i| self.point_at(i, s));
         contact.bary.x * a + contact.bary.y * b + contact.bary.z * c
+    }
+
+    /// The largest distance any collider vertex moves over the sweep.
+    pub fn max_motion(&self) -> f32 {
+        self.from
+            .points
+            .iter()
+            .zip(&self.to.points)
+            .map(|(a, b)| a.distance_squared(*b))
+            .fold(0.0f32, f32::max)
+            .sqrt()
     }
 
     /// The largest distance any collider vertex of the triangles near `points` moves over the sweep.

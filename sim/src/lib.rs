@@ -14,6 +14,7 @@
 
 pub mod cloth;
 pub mod collider;
+pub mod dataset;
 pub mod fabric;
 pub mod geometry;
 pub mod metrics;

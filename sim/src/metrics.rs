@@ -34,7 +34,11 @@ pub fn quality(
     frame: &ColliderFrame,
     depth: f32,
 ) -> ClothQuality {
-    let sweep = collider.sweep(frame, frame, depth);
+    // Only the body near the cloth matters: hash the triangles that reach the cloth's box.
+    let (lo, hi) = points
+        .iter()
+        .fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(l, h), p| (l.min(*p), h.max(*p)));
+    let sweep = collider.sweep_within(frame, frame, depth, lo, hi);
     let inside = points
         .iter()
         .filter(|&&p| sweep.closest(p, 0.0).is_some_and(|c| c.distance < 0.0))

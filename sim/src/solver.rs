@@ -91,6 +91,11 @@ pub struct Simulator {
     /// A pinned vertex moves linearly between the two over the step's substeps (a kinematic waistband
     /// following the body), so the cloth around it sees a smooth motion, not a jump per frame.
     pin_paths: Vec<(u32, Vec3, Vec3)>,
+    /// [V] collision culling: a vertex within `slack[i]` metres of `anchor[i]` is known to be farther
+    /// than the thickness from the body, so its closest-point query can be skipped. Set at each query
+    /// from the distance found; reduced every substep by the most any body vertex can have moved.
+    slack: Vec<f32>,
+    anchor: Vec<Vec3>,
 }
 
 impl Simulator {
@@ -115,6 +120,8 @@ impl Simulator {
             stretch: mesh.stretch_links(),
             hinges: mesh.hinges(),
             pin_paths: Vec::new(),
+            slack: vec![0.0; n],
+            anchor: mesh.rest.clone(),
         })
     }
 
@@ -153,6 +160,7 @@ impl Simulator {
             });
         }
         self.x.copy_from_slice(x);
+        self.slack.iter_mut().for_each(|s| *s = 0.0);
         match v {
             Some(v) if v.len() != want => {
                 return Err(SimError::Size {
@@ -203,7 +211,8 @@ impl Simulator {
             return Err(SimError::TimeStep { dt });
         }
         // Far enough to see any surface a vertex can reach within one substep, and no further.
-        let query_radius = 3.0 * self.config.thickness + 2.0 * self.config.max_body_motion;
+        let query_radius = 2.0 * self.config.thickness + 2.0 * self.config.max_body_motion;
+        let mut region = (Vec3::ZERO, Vec3::ZERO);
         let sweep = match collider {
             Some((c, from, to)) => {
                 for f in [from, to] {
@@ -215,12 +224,26 @@ impl Simulator {
                         .into());
                     }
                 }
-                Some(c.sweep(from, to, query_radius))
+                // The cloth's reach this step: where it is, where its velocity takes it, plus a margin
+                // for what contacts and constraints add. A vertex that still leaves the box falls back
+                // to a sweep of the whole body (below), so the box only decides speed, not results.
+                let (mut lo, mut hi) = (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN));
+                for (x, v) in self.x.iter().zip(&self.v) {
+                    let y = *x + *v * dt;
+                    lo = lo.min(x.min(y));
+                    hi = hi.max(x.max(y));
+                }
+                let pad = Vec3::splat(query_radius + REGION_MARGIN);
+                region = (lo - pad + Vec3::splat(query_radius), hi + pad - Vec3::splat(query_radius));
+                Some(c.sweep_within(from, to, query_radius, lo - pad, hi + pad))
             }
             None => None,
         };
+        let full_sweep = std::cell::OnceCell::new();
         // Substeps: enough that the body near the cloth moves at most `max_body_motion` in each.
         let motion = sweep.as_ref().map_or(0.0, |s| s.max_motion_near(&self.x));
+        // The culling bound must hold for every body vertex, not just those found near the cloth.
+        let body_motion_all = sweep.as_ref().map_or(0.0, |s| s.max_motion());
         let substeps = ((motion / self.config.max_body_motion).ceil() as u32).clamp(
             self.config.min_substeps,
             self.config.max_substeps.max(self.config.min_substeps),
@@ -269,17 +292,40 @@ impl Simulator {
             }
             if let Some(sweep) = &sweep {
                 let (s0, s1) = (sub as f32 / substeps as f32, (sub + 1) as f32 / substeps as f32);
+                // The body's surface moves at most this far in one substep (vertices move linearly,
+                // so every surface point moves at most as far as its fastest corner).
+                let body_sub = body_motion_all / substeps as f32;
                 for i in 0..self.p.len() {
                     if self.w[i] == 0.0 {
                         continue;
                     }
-                    let Some(c) = sweep.closest(self.p[i], s1) else {
+                    self.slack[i] -= body_sub;
+                    if self.slack[i] > 0.0 && self.p[i].distance_squared(self.anchor[i]) < self.slack[i] * self.slack[i] {
+                        // Distance to the body is Lipschitz in both the point and the surface: still
+                        // clear of it by more than the thickness.
+                        continue;
+                    }
+                    let p = self.p[i];
+                    let found = if p.cmpge(region.0).all() && p.cmple(region.1).all() {
+                        sweep.closest(p, s1)
+                    } else {
+                        let (c, from, to) = collider.expect("a sweep comes from a collider");
+                        full_sweep.get_or_init(|| c.sweep(from, to, query_radius)).closest(p, s1)
+                    };
+                    self.anchor[i] = self.p[i];
+                    self.slack[i] = match &found {
+                        None => query_radius - self.config.thickness,
+                        Some(c) if c.distance > 0.0 => self.p[i].distance(c.point) - self.config.thickness,
+                        Some(_) => 0.0,
+                    };
+                    let Some(c) = found else {
                         continue;
                     };
                     let depth = self.config.thickness - c.distance;
                     if depth <= 0.0 {
                         continue;
                     }
+                    self.slack[i] = 0.0;
                     stats.contacts += 1;
                     self.p[i] += c.normal * depth;
                     // Coulomb friction in position form: cancel the tangential slip relative to the
@@ -316,6 +362,10 @@ impl Simulator {
         Ok(stats)
     }
 }
+
+/// How far beyond its predicted box (metres) the cloth may go within one step before collision queries
+/// fall back to a sweep of the whole collider.
+const REGION_MARGIN: f32 = 0.1;
 
 /// Indices 0..n, forwards or backwards.
 fn sweep(n: usize, reverse: bool) -> Box<dyn Iterator<Item = usize>> {

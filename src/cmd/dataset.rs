@@ -1,9 +1,144 @@
-//! `drape dataset`: simulate many sequences into a data set.
+//! `drape dataset simulate`: simulate many sequences into a training data set (layout and frame format:
+//! `drape_sim::dataset`).
 
-use super::{Ctx, Pending, not_built};
+use std::path::PathBuf;
+use std::sync::Arc;
 
-pub type Args = Pending;
+use anyhow::Context as _;
+use drape_stages::body::default_body::load_body;
+use drape_stages::sim::SequenceConfig;
+use drape_stages::simulate::{self, DatasetJob, GarmentSpec, ItemOutcome};
 
-pub fn run(_args: Args, _ctx: &Ctx) -> anyhow::Result<()> {
-    not_built("dataset", "simulate many sequences into a data set")
+use super::Ctx;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[command(subcommand)]
+    pub command: DatasetCommand,
+}
+
+#[derive(clap::Subcommand, Debug)]
+pub enum DatasetCommand {
+    /// Simulate every motion × garment × fabric into DIR (index.json, garments/, items/ID.pc2); resumable:
+    /// items already complete and valid are skipped.
+    Simulate(SimulateArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct SimulateArgs {
+    /// A folder of motion files (every .txt, .npz, .bvh, .glb, .gltf, .mat in it), or one motion file.
+    #[arg(long)]
+    pub motions: PathBuf,
+    /// Garments, comma-separated: built-in kinds or garment .obj files.
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub garments: Vec<String>,
+    /// Output data set folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Fabrics, comma-separated (cotton, denim, silk, leather).
+    #[arg(long, value_delimiter = ',', default_value = "cotton")]
+    pub fabric: Vec<String>,
+    /// Items simulated in parallel; default the number of cores.
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Body model (.dbody or SMPL .npz); default the embedded MakeHuman body.
+    #[arg(long)]
+    pub body: Option<PathBuf>,
+}
+
+const MOTION_EXTENSIONS: [&str; 6] = ["txt", "npz", "bvh", "glb", "gltf", "mat"];
+
+pub fn run(args: Args, ctx: &Ctx) -> anyhow::Result<()> {
+    match args.command {
+        DatasetCommand::Simulate(a) => simulate_cmd(a, ctx),
+    }
+}
+
+fn simulate_cmd(a: SimulateArgs, ctx: &Ctx) -> anyhow::Result<()> {
+    let motions: Vec<PathBuf> = if a.motions.is_dir() {
+        let mut m: Vec<PathBuf> = std::fs::read_dir(&a.motions)
+            .with_context(|| format!("reading {}", a.motions.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| {
+                p.extension()
+                    .and_then(|e| e.to_str())
+                    .is_some_and(|e| MOTION_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
+            })
+            .collect();
+        m.sort();
+        m
+    } else {
+        vec![a.motions.clone()]
+    };
+    anyhow::ensure!(!motions.is_empty(), "{}: no motion files in it", a.motions.display());
+    let garments = a
+        .garments
+        .iter()
+        .map(|g| GarmentSpec::parse(g))
+        .collect::<Result<Vec<_>, _>>()?;
+    let model = Arc::new(load_body(a.body.as_deref())?);
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    anyhow::ensure!(jobs >= 1, "--jobs must be at least 1");
+    let items = motions.len() * garments.len() * a.fabric.len();
+    if !ctx.quiet {
+        eprintln!(
+            "dataset: {} motions × {} garments × {} fabrics = {items} items, {jobs} at a time",
+            motions.len(),
+            garments.len(),
+            a.fabric.len()
+        );
+    }
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let quiet = ctx.quiet;
+    let report = simulate::run_dataset(
+        DatasetJob {
+            body_name: a
+                .body
+                .as_ref()
+                .map_or_else(|| model.name.clone(), |p| p.display().to_string()),
+            model,
+            motions,
+            garments,
+            fabrics: a.fabric.clone(),
+            out: a.out.clone(),
+            jobs,
+            config: SequenceConfig::default(),
+        },
+        &ctx.cancel,
+        |o| {
+            let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            if quiet {
+                return;
+            }
+            match o {
+                ItemOutcome::Done(r) => eprintln!(
+                    "[{k}/{items}] {}: {} frames, inside {:.3}% (worst {:.3}%), strain {:.2}% mean {:.1}% max",
+                    r.id,
+                    r.frames,
+                    r.quality.mean_inside_percent,
+                    r.quality.max_inside_percent,
+                    r.quality.mean_strain * 100.0,
+                    r.quality.max_strain * 100.0
+                ),
+                ItemOutcome::Skipped(r) => eprintln!("[{k}/{items}] {}: complete, skipped", r.id),
+                ItemOutcome::Failed(f) => eprintln!("[{k}/{items}] {}: FAILED: {}", f.id, f.error),
+            }
+        },
+    )?;
+    let failed = report.failed();
+    if !ctx.quiet {
+        println!(
+            "wrote {} ({} items complete, {failed} failed)",
+            report.index.display(),
+            report.outcomes.len() - failed
+        );
+    }
+    anyhow::ensure!(
+        failed == 0,
+        "{failed} of {items} items failed (listed under `failed` in {})",
+        report.index.display()
+    );
+    Ok(())
 }

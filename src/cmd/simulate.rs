@@ -1,9 +1,87 @@
-//! `drape simulate`: simulate cloth on a motion for ground truth.
+//! `drape simulate`: simulate a garment on a motion with the reference cloth simulator (ground truth).
 
-use super::{Ctx, Pending, not_built};
+use std::path::PathBuf;
+use std::sync::Arc;
 
-pub type Args = Pending;
+use anyhow::Context as _;
+use drape_stages::body::default_body::load_body;
+use drape_stages::formats::motion::read_motion;
+use drape_stages::sim::SequenceConfig;
+use drape_stages::simulate::{self, GarmentSpec, SimulateJob};
 
-pub fn run(_args: Args, _ctx: &Ctx) -> anyhow::Result<()> {
-    not_built("simulate", "simulate cloth on a motion for ground truth")
+use super::Ctx;
+use super::body::frame_range;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Motion file: AMASS .npz, .bvh, DeepMimic .txt, .gltf/.glb, CLOTH3D info.mat.
+    #[arg(long)]
+    pub motion: PathBuf,
+    /// t-shirt | long-sleeve | shorts | trousers | skirt | dress, or a garment .obj (with its
+    /// .garment.json from `drape garment`, or registered onto the body here).
+    #[arg(long)]
+    pub garment: String,
+    /// Output cache: .usdc, .usda, .pc2 or .glb.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also write the posed body (in the same USD/GLB cache; beside a .pc2 as STEM.body.pc2).
+    #[arg(long)]
+    pub with_body: bool,
+    /// cotton | denim | silk | leather.
+    #[arg(long, default_value = "cotton")]
+    pub fabric: String,
+    /// Frames `A..B` of the motion (end exclusive); default all.
+    #[arg(long)]
+    pub frames: Option<String>,
+    /// Body model (.dbody or SMPL .npz); default the embedded MakeHuman body.
+    #[arg(long)]
+    pub body: Option<PathBuf>,
+}
+
+pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
+    let model = Arc::new(load_body(a.body.as_deref())?);
+    let motion = Arc::new(read_motion(&a.motion)?);
+    let frames = frame_range(a.frames.as_deref(), motion.frames())?;
+    let fabric = simulate::fabric(&a.fabric)?;
+    let spec = GarmentSpec::parse(&a.garment)?;
+    let garment = Arc::new(simulate::load_garment(&model, &spec).with_context(|| format!("garment `{}`", a.garment))?);
+    let vertices = garment.garment.num_vertices();
+    let (graph, summary) = simulate::simulate_graph(SimulateJob {
+        model,
+        garment,
+        motion: motion.clone(),
+        frames: frames.clone(),
+        fabric,
+        config: SequenceConfig::default(),
+        out: a.out.clone(),
+        with_body: a.with_body,
+    })?;
+    let report = crate::progress::run_graph(graph, ctx, "simulate")?;
+    let s = summary();
+    let q = s.quality;
+    if !ctx.quiet {
+        let secs = report.wall.as_secs_f64();
+        println!(
+            "simulated {} ({vertices} vertices, {}) on {} frames {}..{} at {:.2} fps: {:.1} frames/s",
+            spec.name(),
+            a.fabric,
+            a.motion.display(),
+            frames.start,
+            frames.end,
+            motion.fps,
+            q.frames as f64 / secs.max(1e-9)
+        );
+        println!(
+            "quality: inside the body {:.3}% mean, {:.3}% worst frame; edge strain {:.2}% mean, {:.1}% max; {:.1} substeps/frame",
+            q.mean_inside_percent,
+            q.max_inside_percent,
+            q.mean_strain * 100.0,
+            q.max_strain * 100.0,
+            q.mean_substeps
+        );
+        for f in &s.files {
+            println!("wrote {}", f.display());
+        }
+    }
+    Ok(())
 }

@@ -10,3 +10,4 @@ pub use drape_pipeline as pipeline;
 pub use drape_sim as sim;
 
 pub mod demo;
+pub mod simulate;

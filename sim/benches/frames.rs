@@ -1,0 +1,55 @@
+//! Simulated frames per second on the default body: t-shirt and dress on walk and spin (30 fps clips).
+//! `cargo bench -p drape-sim --bench frames` (set `DRAPE_BENCH_FRAMES` to change the frame count).
+//! The settle before the first frame is timed separately: the rate is that of the motion frames.
+
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Instant;
+
+use drape_body::default_body::default_body;
+use drape_body::garment::{GarmentKind, GarmentParams, Topology, TopologyKind, skirt::skirt_topology, template};
+use drape_body::retarget::Retargeter;
+use drape_formats::motion::read_motion;
+use drape_sim::{Fabric, GarmentSim, SequenceConfig, SequenceQuality};
+
+fn main() {
+    let frames: usize = std::env::var("DRAPE_BENCH_FRAMES").ok().and_then(|s| s.parse().ok()).unwrap_or(30);
+    let model = Arc::new(default_body().unwrap());
+    println!("| garment | vertices | clip | frames | settle s | frames/s | substeps/frame | inside % | strain mean % | strain max % |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    for kind in [GarmentKind::TShirt, GarmentKind::Dress] {
+        let topo = match kind.topology() {
+            TopologyKind::Body => Topology::body(&model),
+            TopologyKind::Skirt => skirt_topology(&model).unwrap(),
+        };
+        let g = template::make(&model, &topo, kind, &GarmentParams::default_for(kind), &[]).unwrap();
+        for clip in ["walk", "spin"] {
+            let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../samples/motions/humanoid3d_{clip}.txt"));
+            let motion = read_motion(&path).unwrap();
+            let r = Retargeter::new(&model, &[], &motion).unwrap();
+            let mut sim =
+                GarmentSim::new(model.clone(), &topo, &g, &[], &Fabric::cotton(), motion.fps, SequenceConfig::default())
+                    .unwrap();
+            let t0 = Instant::now();
+            sim.advance(&r.pose(&motion, 0)).unwrap();
+            let settle = t0.elapsed().as_secs_f64();
+            let mut q = SequenceQuality::default();
+            let t1 = Instant::now();
+            let frames = frames.min(motion.frames() - 1);
+            for f in 1..=frames {
+                let out = sim.advance(&r.pose(&motion, f)).unwrap();
+                q.add(&out.quality, out.stats.substeps);
+            }
+            let fps = frames as f64 / t1.elapsed().as_secs_f64();
+            println!(
+                "| {} | {} | {clip} | {frames} | {settle:.2} | {fps:.1} | {:.1} | {:.3} | {:.2} | {:.1} |",
+                kind.name(),
+                g.num_vertices(),
+                q.mean_substeps,
+                q.mean_inside_percent,
+                q.mean_strain * 100.0,
+                q.max_strain * 100.0
+            );
+        }
+    }
+}

@@ -1,0 +1,234 @@
+//! Sequences on the default body against independent references: a point-in-mesh test by ray parity
+//! (not the simulator's closest-point signed distance), edge strain recomputed from the template's
+//! faces, and the shared clips with every fabric.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use drape_body::default_body::default_body;
+use drape_body::garment::{GarmentKind, GarmentParams, Topology, TopologyKind, skirt::skirt_topology, template};
+use drape_body::{BodyModel, BodyPose};
+use drape_formats::motion::read_motion;
+use drape_sim::sequence::top_boundary_loop;
+use drape_sim::{Fabric, GarmentSim, MotionFrames, SequenceConfig};
+use glam::{Quat, Vec3};
+
+fn motion_path(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../samples/motions/humanoid3d_{name}.txt"))
+}
+
+fn garment(model: &BodyModel, kind: GarmentKind) -> (Topology, drape_body::garment::Garment) {
+    let topo = match kind.topology() {
+        TopologyKind::Body => Topology::body(model),
+        TopologyKind::Skirt => skirt_topology(model).unwrap(),
+    };
+    let g = template::make(model, &topo, kind, &GarmentParams::default_for(kind), &[]).unwrap();
+    (topo, g)
+}
+
+/// Möller–Trumbore: does the ray from `o` along `d` cross triangle (a, b, c) at t > 0?
+fn ray_hits(o: Vec3, d: Vec3, a: Vec3, b: Vec3, c: Vec3) -> bool {
+    let (e1, e2) = (b - a, c - a);
+    let p = d.cross(e2);
+    let det = e1.dot(p);
+    if det.abs() < 1e-12 {
+        return false;
+    }
+    let inv = 1.0 / det;
+    let s = o - a;
+    let u = s.dot(p) * inv;
+    if !(0.0..=1.0).contains(&u) {
+        return false;
+    }
+    let q = s.cross(e1);
+    let v = d.dot(q) * inv;
+    if v < 0.0 || u + v > 1.0 {
+        return false;
+    }
+    e2.dot(q) * inv > 0.0
+}
+
+/// Share of `points` inside the closed-ish body mesh, percent: a point is inside when most of three
+/// skewed rays cross the surface an odd number of times (the vote absorbs rays through small holes
+/// and grazing hits). Brute force over all triangles: slow and simple on purpose.
+fn inside_percent_by_parity(points: &[Vec3], body: &[Vec3], faces: &[[u32; 3]]) -> f32 {
+    let dirs = [
+        Vec3::new(0.31, 0.93, 0.17).normalize(),
+        Vec3::new(-0.72, 0.11, 0.68).normalize(),
+        Vec3::new(0.05, -0.61, -0.79).normalize(),
+    ];
+    // Bounding box cull: a point outside the body's box is outside.
+    let (lo, hi) = body.iter().fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(l, h), p| {
+        (l.min(*p), h.max(*p))
+    });
+    let inside = points
+        .iter()
+        .filter(|&&p| {
+            if p.cmplt(lo).any() || p.cmpgt(hi).any() {
+                return false;
+            }
+            let votes = dirs
+                .iter()
+                .filter(|&&d| {
+                    let n = faces
+                        .iter()
+                        .filter(|f| ray_hits(p, d, body[f[0] as usize], body[f[1] as usize], body[f[2] as usize]))
+                        .count();
+                    n % 2 == 1
+                })
+                .count();
+            votes >= 2
+        })
+        .count();
+    100.0 * inside as f32 / points.len() as f32
+}
+
+/// (mean, max) |l − l₀| / l₀ over every face edge (each interior edge counted twice, which weights the
+/// mean the same way as counting once: every interior edge appears exactly twice).
+fn strain_by_faces(points: &[Vec3], rest: &[Vec3], faces: &[[u32; 3]]) -> (f32, f32) {
+    let (mut sum, mut n, mut max) = (0.0f64, 0usize, 0.0f32);
+    for f in faces {
+        for k in 0..3 {
+            let (a, b) = (f[k] as usize, f[(k + 1) % 3] as usize);
+            let l0 = rest[a].distance(rest[b]);
+            let s = (points[a].distance(points[b]) - l0).abs() / l0;
+            sum += s as f64;
+            n += 1;
+            max = max.max(s);
+        }
+    }
+    ((sum / n as f64) as f32, max)
+}
+
+#[test]
+fn t_shirt_on_walk_stays_outside_the_body_and_barely_stretches() {
+    let model = Arc::new(default_body().unwrap());
+    let (topo, g) = garment(&model, GarmentKind::TShirt);
+    let motion = read_motion(&motion_path("walk")).unwrap();
+    let frames = MotionFrames::new(
+        model.clone(),
+        &topo,
+        &g,
+        &[],
+        &Fabric::cotton(),
+        &motion,
+        0..24,
+        SequenceConfig::default(),
+    )
+    .unwrap();
+    let mut checked = 0;
+    for f in frames {
+        let f = f.unwrap();
+        assert_eq!(f.garment.len(), g.num_vertices(), "frames keep the template's vertex count");
+        assert!(f.garment.iter().all(|p| p.is_finite()), "frame {}", f.index);
+        if f.index % 6 != 0 {
+            continue;
+        }
+        checked += 1;
+        let inside = inside_percent_by_parity(&f.garment, &f.body, &model.faces);
+        let (mean, max) = strain_by_faces(&f.garment, &g.rest, &g.faces);
+        eprintln!(
+            "frame {}: inside {inside:.3}% (simulator says {:.3}%), strain mean {:.4} max {:.3} (simulator {:.4} / {:.3})",
+            f.index, f.quality.inside_percent, mean, max, f.quality.mean_strain, f.quality.max_strain
+        );
+        assert!(inside < 1.0, "frame {}: {inside}% of the t-shirt is inside the body", f.index);
+        assert!(mean < 0.03, "frame {}: mean edge strain {mean}", f.index);
+        // The simulator's own figures agree with the independent ones.
+        assert!((f.quality.mean_strain - mean).abs() < 1e-3);
+        assert!((f.quality.max_strain - max).abs() < 1e-3);
+        assert!((f.quality.inside_percent - inside).abs() < 0.5);
+    }
+    assert_eq!(checked, 4);
+}
+
+#[test]
+fn the_waistband_follows_the_skinned_body_and_the_settle_ends_on_frame_zero() {
+    let model = Arc::new(default_body().unwrap());
+    let (topo, g) = garment(&model, GarmentKind::Skirt);
+    let config = SequenceConfig::default();
+    let mut sim = GarmentSim::new(model.clone(), &topo, &g, &[], &Fabric::denim(), 30.0, config).unwrap();
+    // The carried vertices are the top loop: every one at least as high as any other boundary vertex
+    // of its loop's neighbourhood; here, simply above the skirt's mean height.
+    let band = sim.carried().to_vec();
+    assert_eq!(band, top_boundary_loop(&g.rest, &g.faces));
+    assert!(!band.is_empty());
+    let mean_y = g.rest.iter().map(|p| p.y).sum::<f32>() / g.rest.len() as f32;
+    assert!(band.iter().all(|&i| g.rest[i as usize].y > mean_y));
+    // A pose: hips turned 30° about Y and lifted, one thigh forward.
+    let mut pose = BodyPose::rest(model.num_joints());
+    pose.rotations[0] = Quat::from_rotation_y(0.5);
+    pose.trans = Vec3::new(0.3, 0.05, -0.2);
+    if let Some(j) = model.joint("LeftUpLeg") {
+        pose.rotations[j] = Quat::from_rotation_x(-0.4);
+    }
+    let f = sim.advance(&pose).unwrap();
+    // Reference: the body posed directly, and the band skinned the way the body is (rigid root
+    // transform about the rest root joint, since these vertices hang on the hips).
+    let body = model.pose(&[], &pose);
+    let max_body = f
+        .body
+        .iter()
+        .zip(&body.vertices)
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0f32, f32::max);
+    assert!(max_body < 1e-5, "the settle must end exactly on the first frame's pose: {max_body} m off");
+    let skinned = drape_body::unpose::GarmentFrame::new(&model, &topo.binding.subset(&g.vertices), &[], &pose).skin(&g.rest);
+    for &i in &band {
+        let d = f.garment[i as usize].distance(skinned[i as usize]);
+        assert!(d < 1e-4, "band vertex {i} is {d} m from its skinned place");
+    }
+    // And the skirt hangs below its waistband: nothing rose above it.
+    let top = band.iter().map(|&i| f.garment[i as usize].y).fold(f32::MIN, f32::max);
+    assert!(f.garment.iter().all(|p| p.y <= top + 0.01));
+}
+
+#[test]
+fn every_clip_with_every_fabric_stays_finite_and_on_the_body() {
+    let model = Arc::new(default_body().unwrap());
+    let (topo, g) = garment(&model, GarmentKind::Shorts);
+    let config = SequenceConfig {
+        blend_seconds: 0.3,
+        hold_seconds: 0.1,
+        ..SequenceConfig::default()
+    };
+    for clip in ["walk", "run", "kick", "spin", "jump", "backflip"] {
+        let motion = read_motion(&motion_path(clip)).unwrap();
+        // The fastest part of each clip: the 12 frames where the root moves most (plus their settle).
+        let n = motion.frames();
+        let speed = |f: usize| motion.root_translation[(f + 1).min(n - 1)].distance(motion.root_translation[f]);
+        let start = (0..n.saturating_sub(12)).max_by(|&a, &b| speed(a).total_cmp(&speed(b))).unwrap_or(0);
+        for fabric in Fabric::presets() {
+            let frames = MotionFrames::new(
+                model.clone(),
+                &topo,
+                &g,
+                &[],
+                &fabric,
+                &motion,
+                start..(start + 12).min(n),
+                config.clone(),
+            )
+            .unwrap();
+            let mut worst_inside = 0.0f32;
+            for f in frames {
+                let f = f.unwrap_or_else(|e| panic!("{clip}/{}: {e}", fabric.name));
+                assert!(f.garment.iter().all(|p| p.is_finite()), "{clip}/{}", fabric.name);
+                // No explosion: every vertex within 15 cm of the body's box, edges at most doubled.
+                let (lo, hi) = f.body.iter().fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(l, h), p| {
+                    (l.min(*p), h.max(*p))
+                });
+                let m = Vec3::splat(0.15);
+                assert!(
+                    f.garment.iter().all(|p| p.cmpge(lo - m).all() && p.cmple(hi + m).all()),
+                    "{clip}/{} frame {}: the garment left the body",
+                    fabric.name,
+                    f.index
+                );
+                let (mean, max) = strain_by_faces(&f.garment, &g.rest, &g.faces);
+                assert!(max < 1.0 && mean < 0.05, "{clip}/{} frame {}: strain {mean} / {max}", fabric.name, f.index);
+                worst_inside = worst_inside.max(f.quality.inside_percent);
+            }
+            eprintln!("{clip}/{}: worst inside {worst_inside:.3}%", fabric.name);
+        }
+    }
+}

@@ -1,0 +1,560 @@
+//! The simulation graph: ground truth from the reference cloth simulator (drape-sim).
+//!
+//! ```text
+//! pose (motion frames retargeted onto the body) ─▶ simulate (1 worker: the cloth state) ─┬▶ cache (USD | PC2 | GLB)
+//!                                                                                       ├▶ body cache (PC2 + --with-body)
+//!                                                                                       └▶ quality
+//! ```
+//!
+//! The simulator is stateful (frame t needs frame t − 1), so it runs one worker; the pose source runs
+//! ahead of it by the edge capacity. Cache sinks write under temporary names and rename on finish, so a
+//! cancelled or failed run leaves no file under the final name. [`run_dataset`] runs many such graphs,
+//! one per (motion, garment, fabric) item, on a pool of threads into a data set folder
+//! (`drape_sim::dataset`).
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+use drape_body::garment::{self, Garment, GarmentKind, GarmentParams, Topology, TopologyKind, file, mesh, register};
+use drape_body::retarget::Retargeter;
+use drape_body::{BodyModel, BodyPose};
+use drape_formats::cache::{
+    AnimatedMeshWriter, CacheMeta, GltfCacheDesc, GltfCacheWriter, MeshDesc, MeshFrame, MeshTopology, create_writer,
+};
+use drape_formats::motion::{Motion, read_motion};
+use drape_pipeline::{CancelToken, FrameMeta, Graph, PipelineError, Sink, SinkSpec, Spec, StageError, source_fn, transform_fn};
+use drape_sim::dataset::{self, DatasetIndex, FailedItem, ItemKey, ItemRecord};
+use drape_sim::{Fabric, GarmentSim, SequenceConfig, SequenceQuality, SimFrame};
+
+#[derive(Debug, thiserror::Error)]
+pub enum SimulateError {
+    #[error(
+        "unknown garment `{0}`: expected t-shirt, long-sleeve, shorts, trousers, skirt, dress or a garment .obj"
+    )]
+    Garment(String),
+    #[error("unknown fabric `{0}`: expected cotton, denim, silk or leather")]
+    Fabric(String),
+    #[error("{}: {message}", path.display())]
+    Output { path: PathBuf, message: String },
+    #[error("{}: registering the garment: {source}", path.display())]
+    Register {
+        path: PathBuf,
+        #[source]
+        source: register::RegisterError,
+    },
+    #[error(transparent)]
+    GarmentFile(#[from] file::GarmentFileError),
+    #[error(transparent)]
+    Obj(#[from] mesh::ObjError),
+    #[error(transparent)]
+    Template(#[from] garment::template::TemplateError),
+    #[error(transparent)]
+    Joint(#[from] garment::parts::MissingJoint),
+    #[error(transparent)]
+    Motion(#[from] drape_formats::motion::MotionError),
+    #[error(transparent)]
+    Sequence(#[from] drape_sim::SequenceError),
+    #[error(transparent)]
+    Retarget(#[from] drape_body::retarget::RetargetError),
+    #[error(transparent)]
+    Cache(#[from] drape_formats::cache::CacheError),
+    #[error(transparent)]
+    Pipeline(#[from] PipelineError),
+    #[error(transparent)]
+    Dataset(#[from] dataset::DatasetError),
+    #[error("{}: {message}", path.display())]
+    Io { path: PathBuf, message: String },
+}
+
+/// A garment named on the command line: a built-in kind or a garment OBJ.
+#[derive(Clone, Debug, PartialEq)]
+pub enum GarmentSpec {
+    Kind(GarmentKind),
+    /// An OBJ: with a `.garment.json` mask beside it, read as written by `drape garment`; otherwise
+    /// registered onto the body topology (rest pose, metres).
+    File(PathBuf),
+}
+
+impl GarmentSpec {
+    pub fn parse(s: &str) -> Result<Self, SimulateError> {
+        if let Some(k) = GarmentKind::parse(s) {
+            return Ok(Self::Kind(k));
+        }
+        if s.to_ascii_lowercase().ends_with(".obj") {
+            return Ok(Self::File(PathBuf::from(s)));
+        }
+        Err(SimulateError::Garment(s.to_string()))
+    }
+
+    pub fn name(&self) -> String {
+        match self {
+            Self::Kind(k) => k.name().to_string(),
+            Self::File(p) => p.file_stem().map_or("garment".into(), |s| s.to_string_lossy().into_owned()),
+        }
+    }
+}
+
+/// A garment and the topology it lives on.
+pub struct LoadedGarment {
+    pub garment: Garment,
+    pub topology: Topology,
+}
+
+/// Make or read the garment of `spec` on `model` (β = 0 template, as `drape garment make`).
+pub fn load_garment(model: &BodyModel, spec: &GarmentSpec) -> Result<LoadedGarment, SimulateError> {
+    let topo = |kind: TopologyKind| -> Result<Topology, SimulateError> {
+        Ok(match kind {
+            TopologyKind::Body => Topology::body(model),
+            TopologyKind::Skirt => garment::skirt::skirt_topology(model)?,
+        })
+    };
+    match spec {
+        GarmentSpec::Kind(k) => {
+            let topology = topo(k.topology())?;
+            let garment = garment::template::make(model, &topology, *k, &GarmentParams::default_for(*k), &[])?;
+            Ok(LoadedGarment { garment, topology })
+        }
+        GarmentSpec::File(path) if file::mask_path(path).exists() => {
+            let mask = file::read_mask(path)?;
+            let topology = topo(mask.topology)?;
+            let garment = file::read(path, &topology)?;
+            Ok(LoadedGarment { garment, topology })
+        }
+        GarmentSpec::File(path) => {
+            let (verts, faces) = mesh::read_obj(path)?;
+            let l = garment::parts::Landmarks::new(model, &model.joints(&[]))?;
+            let skirt_like =
+                garment::is_skirt_like(&verts, &faces, garment::crotch_height(model), l.ankle[0].y.max(l.ankle[1].y));
+            let topology = topo(if skirt_like { TopologyKind::Skirt } else { TopologyKind::Body })?;
+            let r = register::register(&spec.name(), &verts, &faces, &topology, &register::RegisterOptions::default())
+                .map_err(|source| SimulateError::Register {
+                    path: path.clone(),
+                    source,
+                })?;
+            Ok(LoadedGarment {
+                garment: r.garment,
+                topology,
+            })
+        }
+    }
+}
+
+pub fn fabric(name: &str) -> Result<Fabric, SimulateError> {
+    Fabric::by_name(name).ok_or_else(|| SimulateError::Fabric(name.to_string()))
+}
+
+/// One sequence to simulate.
+pub struct SimulateJob {
+    pub model: Arc<BodyModel>,
+    pub garment: Arc<LoadedGarment>,
+    pub motion: Arc<Motion>,
+    /// Motion frames to output (end exclusive).
+    pub frames: Range<usize>,
+    pub fabric: Fabric,
+    pub config: SequenceConfig,
+    /// The garment cache: .usdc, .usda, .usd, .pc2 or .glb.
+    pub out: PathBuf,
+    /// Also write the posed body: in the same cache (USD, GLB) or beside a .pc2 as `STEM.body.pc2`.
+    pub with_body: bool,
+}
+
+/// What a finished run measured and wrote.
+#[derive(Clone, Debug, Default)]
+pub struct SimulateSummary {
+    pub quality: SequenceQuality,
+    pub files: Vec<PathBuf>,
+}
+
+/// Which meshes a cache sink writes.
+#[derive(Clone, Copy, PartialEq)]
+enum Parts {
+    Garment,
+    Body,
+    Both,
+}
+
+/// Writes simulated frames to an animation cache; discards it on abort.
+struct CacheSink {
+    path: PathBuf,
+    writer: Option<Box<dyn AnimatedMeshWriter>>,
+    parts: Parts,
+    files: Arc<Mutex<Vec<PathBuf>>>,
+}
+
+fn as_arrays(p: &[glam::Vec3]) -> &[[f32; 3]] {
+    // glam::Vec3 is #[repr(C)] of three f32: the same layout as [f32; 3].
+    // SAFETY: same size, alignment 4 and field order; the slice length is unchanged.
+    unsafe { std::slice::from_raw_parts(p.as_ptr().cast::<[f32; 3]>(), p.len()) }
+}
+
+impl Sink for CacheSink {
+    type In = SimFrame;
+
+    fn write(&mut self, _meta: &FrameMeta, f: &SimFrame) -> Result<(), StageError> {
+        let w = self
+            .writer
+            .as_mut()
+            .ok_or_else(|| StageError::new(format!("{}: already finished", self.path.display())))?;
+        let (g, b) = (MeshFrame::points(as_arrays(&f.garment)), MeshFrame::points(as_arrays(&f.body)));
+        let frames: Vec<MeshFrame<'_>> = match self.parts {
+            Parts::Garment => vec![g],
+            Parts::Body => vec![b],
+            Parts::Both => vec![g, b],
+        };
+        w.write_frame(&frames).map_err(StageError::new)
+    }
+
+    fn finish(&mut self) -> Result<(), StageError> {
+        if let Some(w) = self.writer.take() {
+            let files = w.finish().map_err(StageError::new)?;
+            self.files.lock().map_err(|_| StageError::new("files lock"))?.extend(files);
+        }
+        Ok(())
+    }
+
+    fn abort(&mut self) {
+        if let Some(w) = self.writer.take() {
+            w.abort();
+        }
+    }
+}
+
+fn mesh_desc(name: &str, points: usize, faces: &[[u32; 3]]) -> MeshDesc {
+    MeshDesc {
+        name: name.into(),
+        topology: MeshTopology::triangles(points, faces),
+        has_normals: false,
+        has_velocities: false,
+    }
+}
+
+fn open_cache(path: &Path, meta: &CacheMeta) -> Result<Box<dyn AnimatedMeshWriter>, SimulateError> {
+    if path.extension().and_then(|e| e.to_str()) == Some("glb") {
+        let desc = GltfCacheDesc {
+            meta: meta.clone(),
+            skinned: None,
+        };
+        return Ok(Box::new(GltfCacheWriter::create(path, &desc)?));
+    }
+    Ok(create_writer(path, meta, None)?)
+}
+
+/// `STEM.body.pc2` beside a `.pc2` garment cache.
+pub fn body_cache_path(out: &Path) -> PathBuf {
+    let stem = out.file_stem().map_or("garment".into(), |s| s.to_string_lossy().into_owned());
+    out.with_file_name(format!("{stem}.body.pc2"))
+}
+
+/// Build the graph of one sequence. The returned closure reads the summary once the graph has run.
+pub fn simulate_graph(job: SimulateJob) -> Result<(Graph, impl FnOnce() -> SimulateSummary + use<>), SimulateError> {
+    let SimulateJob {
+        model,
+        garment,
+        motion,
+        frames,
+        fabric,
+        config,
+        out,
+        with_body,
+    } = job;
+    let g = &garment.garment;
+    let ext = out.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    if !["usd", "usda", "usdc", "pc2", "glb"].contains(&ext.as_str()) {
+        return Err(SimulateError::Output {
+            path: out,
+            message: "expected a .usdc, .usda, .usd, .pc2 or .glb cache".into(),
+        });
+    }
+    let sim = GarmentSim::new(
+        model.clone(),
+        &garment.topology,
+        g,
+        &[],
+        &fabric,
+        motion.fps,
+        config,
+    )?;
+    let retarget = Retargeter::new(&model, &[], &motion)?;
+    let meta = |meshes| CacheMeta {
+        root_name: "Drape".into(),
+        fps: motion.fps as f64,
+        start_frame: frames.start as i64,
+        meshes,
+    };
+    let garment_mesh = mesh_desc("garment", g.num_vertices(), &g.faces);
+    let body_mesh = mesh_desc("body", model.num_vertices(), &model.faces);
+    let files = Arc::new(Mutex::new(Vec::new()));
+    let mut sinks = vec![];
+    if with_body && ext != "pc2" {
+        let w = open_cache(&out, &meta(vec![garment_mesh, body_mesh]))?;
+        sinks.push((out.clone(), w, Parts::Both));
+    } else {
+        let w = open_cache(&out, &meta(vec![garment_mesh]))?;
+        sinks.push((out.clone(), w, Parts::Garment));
+        if with_body {
+            let p = body_cache_path(&out);
+            match open_cache(&p, &meta(vec![body_mesh])) {
+                Ok(w) => sinks.push((p, w, Parts::Body)),
+                Err(e) => {
+                    sinks.into_iter().for_each(|(_, w, _)| w.abort());
+                    return Err(e);
+                }
+            }
+        }
+    }
+
+    let total = frames.len() as u64;
+    let (source_motion, mut next, end, fps) = (motion.clone(), frames.start, frames.end, motion.fps as f64);
+    let source = source_fn(Some(total), move || {
+        if next >= end {
+            return Ok(None);
+        }
+        let k = (next - frames.start) as u32;
+        let meta = FrameMeta::new(0, k, k as f64 / fps).with_last(next + 1 == end);
+        let pose: BodyPose = retarget.pose(&source_motion, next);
+        next += 1;
+        Ok(Some((meta, pose)))
+    });
+    let mut sim = Some(sim);
+    let quality = Arc::new(Mutex::new(SequenceQuality::default()));
+    let q = quality.clone();
+    let quality_sink = drape_pipeline::sink_fn(move |_: &FrameMeta, f: &SimFrame| {
+        q.lock()
+            .map_err(|_| StageError::new("quality lock"))?
+            .add(&f.quality, f.stats.substeps);
+        Ok(())
+    });
+    let builder = Graph::source("pose", source).transform(Spec::new("simulate").capacity(2), move |_| {
+        // One worker: the cloth's state passes from frame to frame.
+        let mut sim = sim.take();
+        transform_fn(move |meta: &FrameMeta, pose: BodyPose| {
+            let s = sim
+                .as_mut()
+                .ok_or_else(|| StageError::new("the simulator runs one worker"))?;
+            let f = s.advance(&pose).map_err(StageError::new)?;
+            if f.garment.iter().any(|p| !p.is_finite()) {
+                return Err(StageError::new(format!("{meta}: the garment is not finite")));
+            }
+            Ok(f)
+        })
+    });
+    let mut set = builder.sink(SinkSpec::new("quality"), quality_sink);
+    for (path, writer, parts) in sinks {
+        let name = if parts == Parts::Body { "body cache" } else { "cache" };
+        set = set.sink(
+            SinkSpec::new(name),
+            CacheSink {
+                path,
+                writer: Some(writer),
+                parts,
+                files: files.clone(),
+            },
+        );
+    }
+    let graph = set.build()?;
+    let summary = move || SimulateSummary {
+        quality: quality.lock().map(|q| *q).unwrap_or_default(),
+        files: files.lock().map(|f| f.clone()).unwrap_or_default(),
+    };
+    Ok((graph, summary))
+}
+
+/// A data set to simulate: every motion × garment × fabric.
+pub struct DatasetJob {
+    pub model: Arc<BodyModel>,
+    /// The body's name, recorded in the index.
+    pub body_name: String,
+    pub motions: Vec<PathBuf>,
+    pub garments: Vec<GarmentSpec>,
+    pub fabrics: Vec<String>,
+    pub out: PathBuf,
+    /// Parallel items (threads), each a one-worker simulation graph.
+    pub jobs: usize,
+    pub config: SequenceConfig,
+}
+
+/// What happened to one item.
+#[derive(Clone, Debug)]
+pub enum ItemOutcome {
+    Done(ItemRecord),
+    /// Complete from an earlier run, verified.
+    Skipped(ItemRecord),
+    Failed(FailedItem),
+}
+
+/// The result of a data-set run; the index is written either way.
+#[derive(Clone, Debug)]
+pub struct DatasetReport {
+    pub index: PathBuf,
+    pub outcomes: Vec<ItemOutcome>,
+}
+
+impl DatasetReport {
+    pub fn failed(&self) -> usize {
+        self.outcomes
+            .iter()
+            .filter(|o| matches!(o, ItemOutcome::Failed(_)))
+            .count()
+    }
+}
+
+struct DatasetItem {
+    key: ItemKey,
+    motion: usize,
+    garment: usize,
+    fabric: Fabric,
+}
+
+fn io_err(path: &Path, e: impl std::fmt::Display) -> SimulateError {
+    SimulateError::Io {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+/// Run a data set: plan the items, skip the verified complete ones, simulate the rest on `jobs` threads
+/// (an item that fails is listed and the others go on), then write `index.json`. `on_item` is called as
+/// each item ends (for progress lines). Cancelling stops the running items (their files are discarded)
+/// and starts no more; the index then lists what is complete.
+pub fn run_dataset(
+    job: DatasetJob,
+    cancel: &CancelToken,
+    on_item: impl Fn(&ItemOutcome) + Sync,
+) -> Result<DatasetReport, SimulateError> {
+    let items_dir = job.out.join("items");
+    let garments_dir = job.out.join("garments");
+    for d in [&items_dir, &garments_dir] {
+        std::fs::create_dir_all(d).map_err(|e| io_err(d, e))?;
+    }
+    // Fabrics and garments first: a typo fails the run before any simulation starts.
+    let fabrics: Vec<Fabric> = job.fabrics.iter().map(|f| fabric(f)).collect::<Result<_, _>>()?;
+    let mut garments = Vec::new();
+    for spec in &job.garments {
+        let lg = load_garment(&job.model, spec)?;
+        let path = file::write(&garments_dir, &lg.garment, &lg.topology, None, &[])?;
+        let rel = path
+            .strip_prefix(&job.out)
+            .map_or_else(|_| path.clone(), Path::to_path_buf);
+        garments.push((spec.clone(), Arc::new(lg), rel.to_string_lossy().into_owned()));
+    }
+    let mut plan = Vec::new();
+    for (m, motion) in job.motions.iter().enumerate() {
+        for (g, (spec, ..)) in garments.iter().enumerate() {
+            for f in &fabrics {
+                plan.push(DatasetItem {
+                    key: ItemKey {
+                        motion: motion.to_string_lossy().into_owned(),
+                        garment: match spec {
+                            GarmentSpec::Kind(k) => k.name().to_string(),
+                            GarmentSpec::File(p) => p.to_string_lossy().into_owned(),
+                        },
+                        fabric: f.name.clone(),
+                    },
+                    motion: m,
+                    garment: g,
+                    fabric: f.clone(),
+                });
+            }
+        }
+    }
+    let motions: Vec<Mutex<Option<Arc<Motion>>>> = job.motions.iter().map(|_| Mutex::new(None)).collect();
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let outcomes: Mutex<Vec<(usize, ItemOutcome)>> = Mutex::new(Vec::new());
+    let run_item = |item: &DatasetItem| -> Result<ItemOutcome, String> {
+        let id = item.key.id();
+        // Motions are read once, by the first item that needs one.
+        let motion = {
+            let mut slot = motions[item.motion].lock().map_err(|_| "motion lock".to_string())?;
+            match &*slot {
+                Some(m) => m.clone(),
+                None => {
+                    let m = Arc::new(read_motion(&job.motions[item.motion]).map_err(|e| e.to_string())?);
+                    *slot = Some(m.clone());
+                    m
+                }
+            }
+        };
+        let frames = 0..motion.frames();
+        let record_path = items_dir.join(format!("{id}.json"));
+        if let Ok(rec) = dataset::read_json::<ItemRecord>(&record_path)
+            && dataset::verify_item(&job.out, &rec, &item.key, frames.start, frames.len()).is_ok()
+        {
+            return Ok(ItemOutcome::Skipped(rec));
+        }
+        // Not complete: whatever is there is stale or partial and is replaced.
+        let _ = std::fs::remove_file(&record_path);
+        let (_, garment, template) = &garments[item.garment];
+        let out = items_dir.join(format!("{id}.pc2"));
+        let (graph, summary) = simulate_graph(SimulateJob {
+            model: job.model.clone(),
+            garment: garment.clone(),
+            motion: motion.clone(),
+            frames: frames.clone(),
+            fabric: item.fabric.clone(),
+            config: job.config.clone(),
+            out: out.clone(),
+            with_body: false,
+        })
+        .map_err(|e| e.to_string())?;
+        graph.run_with(cancel, |_| {}).map_err(|e| e.to_string())?;
+        let s = summary();
+        let record = ItemRecord {
+            id: id.clone(),
+            key: item.key.clone(),
+            frames: frames.len(),
+            first_frame: frames.start,
+            fps: motion.fps,
+            vertices: garment.garment.num_vertices(),
+            output: format!("items/{id}.pc2"),
+            template: template.clone(),
+            quality: s.quality,
+        };
+        dataset::write_json_atomic(&record_path, &record).map_err(|e| e.to_string())?;
+        Ok(ItemOutcome::Done(record))
+    };
+    std::thread::scope(|scope| {
+        for _ in 0..job.jobs.max(1).min(plan.len().max(1)) {
+            scope.spawn(|| {
+                loop {
+                    if cancel.is_cancelled() {
+                        return;
+                    }
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some(item) = plan.get(i) else { return };
+                    let outcome = run_item(item).unwrap_or_else(|error| {
+                        ItemOutcome::Failed(FailedItem {
+                            id: item.key.id(),
+                            key: item.key.clone(),
+                            error,
+                        })
+                    });
+                    // A cancelled item is not a failure of the item: it is simply not done.
+                    if cancel.is_cancelled() && matches!(outcome, ItemOutcome::Failed(_)) {
+                        return;
+                    }
+                    on_item(&outcome);
+                    if let Ok(mut o) = outcomes.lock() {
+                        o.push((i, outcome));
+                    }
+                }
+            });
+        }
+    });
+    let mut outcomes = outcomes.into_inner().unwrap_or_else(|e| e.into_inner());
+    outcomes.sort_by_key(|(i, _)| *i);
+    let outcomes: Vec<ItemOutcome> = outcomes.into_iter().map(|(_, o)| o).collect();
+    let (mut items, mut failed) = (vec![], vec![]);
+    for o in &outcomes {
+        match o {
+            ItemOutcome::Done(r) | ItemOutcome::Skipped(r) => items.push(r.clone()),
+            ItemOutcome::Failed(f) => failed.push(f.clone()),
+        }
+    }
+    let index = job.out.join(dataset::INDEX_FILE);
+    dataset::write_json_atomic(&index, &DatasetIndex::new(job.body_name.clone(), items, failed))?;
+    if cancel.is_cancelled() {
+        return Err(PipelineError::Cancelled.into());
+    }
+    Ok(DatasetReport { index, outcomes })
+}
