@@ -44,7 +44,16 @@ fn simulate_writes_a_pc2_of_the_template_and_prints_quality() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("walk.pc2");
     let run = drape()
-        .args(["simulate", "--garment", "shorts", "--fabric", "denim", "--frames", "3..11", "--with-body"])
+        .args([
+            "simulate",
+            "--garment",
+            "shorts",
+            "--fabric",
+            "denim",
+            "--frames",
+            "3..11",
+            "--with-body",
+        ])
         .arg("--motion")
         .arg(motion("walk"))
         .arg("--out")
@@ -52,7 +61,11 @@ fn simulate_writes_a_pc2_of_the_template_and_prints_quality() {
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&run.stdout);
-    assert!(run.status.success(), "{}\n{stdout}", String::from_utf8_lossy(&run.stderr));
+    assert!(
+        run.status.success(),
+        "{}\n{stdout}",
+        String::from_utf8_lossy(&run.stderr)
+    );
     assert!(stdout.contains("quality: inside the body"), "{stdout}");
     // The same template `drape garment make` writes: the cache's point count is its vertex count.
     let made = drape()
@@ -73,7 +86,10 @@ fn simulate_writes_a_pc2_of_the_template_and_prints_quality() {
             .fold(0.0f32, f32::max)
     };
     let steps: Vec<f32> = frames.windows(2).map(|w| step(&w[0], &w[1])).collect();
-    assert!(steps.iter().all(|&s| s < 0.1) && steps.iter().any(|&s| s > 1e-3), "{steps:?}");
+    assert!(
+        steps.iter().all(|&s| s < 0.1) && steps.iter().any(|&s| s > 1e-3),
+        "{steps:?}"
+    );
     // The body went beside it, with the body's vertex count.
     let (body_points, _, body_frames) = read_pc2_independently(&dir.path().join("walk.body.pc2"));
     assert_eq!(body_frames.len(), 8);
@@ -108,7 +124,11 @@ fn simulate_refuses_bad_arguments_and_leaves_no_file() {
         assert_eq!(run.status.code(), Some(1), "{stderr}");
         assert!(stderr.contains(want), "{stderr}");
     }
-    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "a failed run left files");
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        0,
+        "a failed run left files"
+    );
 }
 
 #[test]
@@ -116,7 +136,15 @@ fn simulate_writes_usd_with_the_body() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("kick.usda");
     let run = drape()
-        .args(["simulate", "--garment", "shorts", "--frames", "0..3", "--with-body", "-q"])
+        .args([
+            "simulate",
+            "--garment",
+            "shorts",
+            "--frames",
+            "0..3",
+            "--with-body",
+            "-q",
+        ])
         .arg("--motion")
         .arg(motion("kick"))
         .arg("--out")
@@ -143,7 +171,16 @@ fn dataset_is_indexed_resumable_and_lists_failures() {
     let out = dir.path().join("set");
     let run = |extra: &[&str]| {
         drape()
-            .args(["dataset", "simulate", "--garments", "shorts", "--fabric", "cotton,silk", "--jobs", "2"])
+            .args([
+                "dataset",
+                "simulate",
+                "--garments",
+                "shorts",
+                "--fabric",
+                "cotton,silk",
+                "--jobs",
+                "2",
+            ])
             .args(extra)
             .arg("--motions")
             .arg(&motions)
@@ -154,7 +191,11 @@ fn dataset_is_indexed_resumable_and_lists_failures() {
     };
     let first = run(&[]);
     let stderr = String::from_utf8_lossy(&first.stderr);
-    assert_eq!(first.status.code(), Some(1), "the broken motion must fail the run: {stderr}");
+    assert_eq!(
+        first.status.code(),
+        Some(1),
+        "the broken motion must fail the run: {stderr}"
+    );
     assert!(stderr.contains("2 of 4 items failed"), "{stderr}");
     let index = std::fs::read_to_string(out.join("index.json")).unwrap();
     let count = |s: &str, pat: &str| s.matches(pat).count();
@@ -169,7 +210,9 @@ fn dataset_is_indexed_resumable_and_lists_failures() {
     let leftovers: Vec<_> = std::fs::read_dir(out.join("items"))
         .unwrap()
         .filter_map(|e| e.ok())
-        .filter(|e| !e.file_name().to_string_lossy().ends_with(".pc2") && !e.file_name().to_string_lossy().ends_with(".json"))
+        .filter(|e| {
+            !e.file_name().to_string_lossy().ends_with(".pc2") && !e.file_name().to_string_lossy().ends_with(".json")
+        })
         .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
 

@@ -13,9 +13,14 @@ use drape_formats::motion::read_motion;
 use drape_sim::{Fabric, GarmentSim, SequenceConfig, SequenceQuality};
 
 fn main() {
-    let frames: usize = std::env::var("DRAPE_BENCH_FRAMES").ok().and_then(|s| s.parse().ok()).unwrap_or(30);
+    let frames: usize = std::env::var("DRAPE_BENCH_FRAMES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(30);
     let model = Arc::new(default_body().unwrap());
-    println!("| garment | vertices | clip | frames | settle s | frames/s | substeps/frame | inside % | strain mean % | strain max % |");
+    println!(
+        "| garment | vertices | clip | frames | settle s | frames/s | substeps/frame | inside % | strain mean % | strain max % |"
+    );
     println!("|---|---|---|---|---|---|---|---|---|---|");
     for kind in [GarmentKind::TShirt, GarmentKind::Dress] {
         let topo = match kind.topology() {
@@ -27,9 +32,16 @@ fn main() {
             let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../samples/motions/humanoid3d_{clip}.txt"));
             let motion = read_motion(&path).unwrap();
             let r = Retargeter::new(&model, &[], &motion).unwrap();
-            let mut sim =
-                GarmentSim::new(model.clone(), &topo, &g, &[], &Fabric::cotton(), motion.fps, SequenceConfig::default())
-                    .unwrap();
+            let mut sim = GarmentSim::new(
+                model.clone(),
+                &topo,
+                &g,
+                &[],
+                &Fabric::cotton(),
+                motion.fps,
+                SequenceConfig::default(),
+            )
+            .unwrap();
             let t0 = Instant::now();
             sim.advance(&r.pose(&motion, 0)).unwrap();
             let settle = t0.elapsed().as_secs_f64();

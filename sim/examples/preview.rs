@@ -23,9 +23,22 @@ fn main() {
     let g = file::read(Path::new(&gpath), &topo).unwrap();
     let fabric = Fabric::by_name(&a[3]).unwrap();
     let count: usize = a.get(5).map_or(6, |s| s.parse().unwrap());
-    let n: usize = a.get(6).map_or(motion.frames(), |s| s.parse().unwrap()).min(motion.frames());
+    let n: usize = a
+        .get(6)
+        .map_or(motion.frames(), |s| s.parse().unwrap())
+        .min(motion.frames());
     let picks: Vec<usize> = (0..count).map(|i| i * (n - 1) / (count - 1).max(1)).collect();
-    let frames = MotionFrames::new(model.clone(), &topo, &g, &[], &fabric, &motion, 0..n, SequenceConfig::default()).unwrap();
+    let frames = MotionFrames::new(
+        model.clone(),
+        &topo,
+        &g,
+        &[],
+        &fabric,
+        &motion,
+        0..n,
+        SequenceConfig::default(),
+    )
+    .unwrap();
     let tile = 320;
     let mut sheet = ContactSheet::new(tile, tile, picks.len());
     let mut rows: [Vec<Image>; 2] = [vec![], vec![]];
@@ -35,12 +48,20 @@ fn main() {
         if !picks.contains(&f.index) {
             continue;
         }
-        eprintln!("frame {} inside {:.2}% strain {:.4}/{:.3}", f.index, f.quality.inside_percent, f.quality.mean_strain, f.quality.max_strain);
+        eprintln!(
+            "frame {} inside {:.2}% strain {:.4}/{:.3}",
+            f.index, f.quality.inside_percent, f.quality.mean_strain, f.quality.max_strain
+        );
         let centre = f.garment.iter().copied().sum::<Vec3>() / f.garment.len() as f32;
         let fwd = *fwd0.get_or_insert(Vec3::X);
         let left = Vec3::Y.cross(fwd);
         for (row, look) in [-fwd, -left].into_iter().enumerate() {
-            let cam = Camera { centre, forward: look, up: Vec3::Y, pixels_per_metre: tile as f32 / 1.4 };
+            let cam = Camera {
+                centre,
+                forward: look,
+                up: Vec3::Y,
+                pixels_per_metre: tile as f32 / 1.4,
+            };
             let mut img = Image::new(tile, tile, [235, 235, 230]);
             let y0 = cam.project(Vec3::new(centre.x, 0.0, centre.z), tile, tile).y;
             img.line(Vec2::new(0.0, y0), Vec2::new(tile as f32, y0), [120, 120, 120]);

@@ -58,10 +58,21 @@ impl ItemKey {
                 .file_stem()
                 .map_or_else(|| s.to_string(), |x| x.to_string_lossy().into_owned())
                 .chars()
-                .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+                .map(|c| {
+                    if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                        c
+                    } else {
+                        '_'
+                    }
+                })
                 .collect::<String>()
         };
-        format!("{}__{}__{}", stem(&self.motion), stem(&self.garment), stem(&self.fabric))
+        format!(
+            "{}__{}__{}",
+            stem(&self.motion),
+            stem(&self.garment),
+            stem(&self.fabric)
+        )
     }
 }
 

@@ -37,7 +37,9 @@ pub fn quality(
     // Only the body near the cloth matters: hash the triangles that reach the cloth's box.
     let (lo, hi) = points
         .iter()
-        .fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(l, h), p| (l.min(*p), h.max(*p)));
+        .fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(l, h), p| {
+            (l.min(*p), h.max(*p))
+        });
     let sweep = collider.sweep_within(frame, frame, depth, lo, hi);
     let inside = points
         .iter()

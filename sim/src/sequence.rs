@@ -102,6 +102,9 @@ pub struct SequenceConfig {
     /// How deep below the body surface the inside check looks, metres.
     pub quality_depth: f32,
     pub waistband: Waistband,
+    /// Friction while settling, as a fraction of the fabric's. Low, so the cloth slides out of the
+    /// compression the blend-in presses into it (static friction would freeze it there).
+    pub settle_friction: f32,
 }
 
 impl Default for SequenceConfig {
@@ -109,9 +112,10 @@ impl Default for SequenceConfig {
         Self {
             sim: SimConfig::default(),
             blend_seconds: 0.6,
-            hold_seconds: 0.4,
+            hold_seconds: 0.8,
             quality_depth: 0.05,
             waistband: Waistband::Auto,
+            settle_friction: 0.0,
         }
     }
 }
@@ -226,7 +230,11 @@ impl GarmentSim {
             Waistband::None => false,
             Waistband::Auto => garment.kind.is_some_and(|k: GarmentKind| !k.is_top()),
         };
-        let band = if carry { top_boundary_loop(&rest, &garment.faces) } else { vec![] };
+        let band = if carry {
+            top_boundary_loop(&rest, &garment.faces)
+        } else {
+            vec![]
+        };
         for &i in &band {
             sim.pin(i as usize);
         }
@@ -320,6 +328,7 @@ impl GarmentSim {
         let blend = (self.config.blend_seconds / self.dt).ceil() as usize;
         let hold = (self.config.hold_seconds / self.dt).ceil() as usize;
         let mut stats = StepStats::default();
+        self.sim.set_friction_scale(self.config.settle_friction);
         for k in 1..=blend + hold {
             let s = (k as f32 / blend.max(1) as f32).min(1.0);
             // Smoothstep: the body starts and ends the blend at rest, so the cloth is not jerked.
@@ -329,6 +338,7 @@ impl GarmentSim {
             }
             stats = self.step_to(&pose, "settle", k)?;
         }
+        self.sim.set_friction_scale(1.0);
         if blend + hold == 0 {
             self.body = Some(self.body_frame(target));
         }
@@ -346,7 +356,9 @@ impl GarmentSim {
 
     fn body_frame(&self, pose: &BodyPose) -> ColliderFrame {
         let posed = self.model.pose(&self.betas, pose);
-        self.collider.frame(posed.vertices).expect("the body model's own vertex count")
+        self.collider
+            .frame(posed.vertices)
+            .expect("the body model's own vertex count")
     }
 
     /// One step of `dt` while the body moves from its last pose to `pose`.

@@ -45,8 +45,12 @@ pub struct SimConfig {
     pub thickness: f32,
     /// Gravity, m/s² (Y up).
     pub gravity: [f32; 3],
-    /// Constraint passes per substep.
+    /// Stretch passes per substep.
     pub iterations: u32,
+    /// Bending passes per substep, interleaved with the first stretch passes. Bending is the costly
+    /// constraint (a dihedral angle and four gradients) and the soft one: stretch, the stiff one, is what
+    /// needs the extra passes to converge.
+    pub bending_iterations: u32,
 }
 
 impl Default for SimConfig {
@@ -57,7 +61,8 @@ impl Default for SimConfig {
             max_body_motion: 0.004,
             thickness: 0.004,
             gravity: [0.0, -9.81, 0.0],
-            iterations: 2,
+            iterations: 4,
+            bending_iterations: 2,
         }
     }
 }
@@ -96,6 +101,7 @@ pub struct Simulator {
     /// from the distance found; reduced every substep by the most any body vertex can have moved.
     slack: Vec<f32>,
     anchor: Vec<Vec3>,
+    friction_scale: f32,
 }
 
 impl Simulator {
@@ -122,6 +128,7 @@ impl Simulator {
             pin_paths: Vec::new(),
             slack: vec![0.0; n],
             anchor: mesh.rest.clone(),
+            friction_scale: 1.0,
         })
     }
 
@@ -173,6 +180,12 @@ impl Simulator {
             None => self.v.iter_mut().for_each(|v| *v = Vec3::ZERO),
         }
         Ok(())
+    }
+
+    /// Scale the fabric's friction against the collider (1 = the preset's). A settle without friction
+    /// lets the cloth slide out of the strain the blend-in pressed into it; static friction would hold it.
+    pub fn set_friction_scale(&mut self, scale: f32) {
+        self.friction_scale = scale.max(0.0);
     }
 
     /// Pin vertex `i` where it is (infinite mass).
@@ -234,7 +247,10 @@ impl Simulator {
                     hi = hi.max(x.max(y));
                 }
                 let pad = Vec3::splat(query_radius + REGION_MARGIN);
-                region = (lo - pad + Vec3::splat(query_radius), hi + pad - Vec3::splat(query_radius));
+                region = (
+                    lo - pad + Vec3::splat(query_radius),
+                    hi + pad - Vec3::splat(query_radius),
+                );
                 Some(c.sweep_within(from, to, query_radius, lo - pad, hi + pad))
             }
             None => None,
@@ -269,18 +285,24 @@ impl Simulator {
             let alpha_b = 1.0 / (self.fabric.bending_rigidity.max(1e-12) * h * h);
             self.lambda_stretch.iter_mut().for_each(|l| *l = 0.0);
             self.lambda_hinge.iter_mut().for_each(|l| *l = 0.0);
-            for it in 0..self.config.iterations.max(1) {
+            for it in 0..self.config.iterations.max(self.config.bending_iterations).max(1) {
                 // Symmetric Gauss–Seidel: alternate the sweep direction, so no constraint order is
-                // favoured (a one-way sweep sustains a sub-millimetre flutter in light fabric).
+                // favoured (a one-way sweep sustains a sub-millimetre flutter in light fabric). Pass
+                // counts are even for that reason.
                 let reverse = it % 2 == 1;
-                project_hinges(
-                    &mut self.p,
-                    &self.w,
-                    &self.hinges,
-                    &mut self.lambda_hinge,
-                    alpha_b,
-                    reverse,
-                );
+                if it < self.config.bending_iterations {
+                    project_hinges(
+                        &mut self.p,
+                        &self.w,
+                        &self.hinges,
+                        &mut self.lambda_hinge,
+                        alpha_b,
+                        reverse,
+                    );
+                }
+                if it >= self.config.iterations {
+                    continue;
+                }
                 project_links(
                     &mut self.p,
                     &self.w,
@@ -300,7 +322,8 @@ impl Simulator {
                         continue;
                     }
                     self.slack[i] -= body_sub;
-                    if self.slack[i] > 0.0 && self.p[i].distance_squared(self.anchor[i]) < self.slack[i] * self.slack[i] {
+                    if self.slack[i] > 0.0 && self.p[i].distance_squared(self.anchor[i]) < self.slack[i] * self.slack[i]
+                    {
                         // Distance to the body is Lipschitz in both the point and the surface: still
                         // clear of it by more than the thickness.
                         continue;
@@ -310,7 +333,9 @@ impl Simulator {
                         sweep.closest(p, s1)
                     } else {
                         let (c, from, to) = collider.expect("a sweep comes from a collider");
-                        full_sweep.get_or_init(|| c.sweep(from, to, query_radius)).closest(p, s1)
+                        full_sweep
+                            .get_or_init(|| c.sweep(from, to, query_radius))
+                            .closest(p, s1)
                     };
                     self.anchor[i] = self.p[i];
                     self.slack[i] = match &found {
@@ -334,7 +359,7 @@ impl Simulator {
                     let slip = (self.p[i] - self.x[i]) - body_motion;
                     let tangential = slip - c.normal * slip.dot(c.normal);
                     let t_len = tangential.length();
-                    let mu = self.fabric.friction;
+                    let mu = self.fabric.friction * self.friction_scale;
                     if t_len > 0.0 {
                         let cancel = if t_len < mu * depth {
                             1.0

@@ -23,15 +23,15 @@ use drape_formats::cache::{
     AnimatedMeshWriter, CacheMeta, GltfCacheDesc, GltfCacheWriter, MeshDesc, MeshFrame, MeshTopology, create_writer,
 };
 use drape_formats::motion::{Motion, read_motion};
-use drape_pipeline::{CancelToken, FrameMeta, Graph, PipelineError, Sink, SinkSpec, Spec, StageError, source_fn, transform_fn};
+use drape_pipeline::{
+    CancelToken, FrameMeta, Graph, PipelineError, Sink, SinkSpec, Spec, StageError, source_fn, transform_fn,
+};
 use drape_sim::dataset::{self, DatasetIndex, FailedItem, ItemKey, ItemRecord};
 use drape_sim::{Fabric, GarmentSim, SequenceConfig, SequenceQuality, SimFrame};
 
 #[derive(Debug, thiserror::Error)]
 pub enum SimulateError {
-    #[error(
-        "unknown garment `{0}`: expected t-shirt, long-sleeve, shorts, trousers, skirt, dress or a garment .obj"
-    )]
+    #[error("unknown garment `{0}`: expected t-shirt, long-sleeve, shorts, trousers, skirt, dress or a garment .obj")]
     Garment(String),
     #[error("unknown fabric `{0}`: expected cotton, denim, silk or leather")]
     Fabric(String),
@@ -90,7 +90,9 @@ impl GarmentSpec {
     pub fn name(&self) -> String {
         match self {
             Self::Kind(k) => k.name().to_string(),
-            Self::File(p) => p.file_stem().map_or("garment".into(), |s| s.to_string_lossy().into_owned()),
+            Self::File(p) => p
+                .file_stem()
+                .map_or("garment".into(), |s| s.to_string_lossy().into_owned()),
         }
     }
 }
@@ -124,14 +126,28 @@ pub fn load_garment(model: &BodyModel, spec: &GarmentSpec) -> Result<LoadedGarme
         GarmentSpec::File(path) => {
             let (verts, faces) = mesh::read_obj(path)?;
             let l = garment::parts::Landmarks::new(model, &model.joints(&[]))?;
-            let skirt_like =
-                garment::is_skirt_like(&verts, &faces, garment::crotch_height(model), l.ankle[0].y.max(l.ankle[1].y));
-            let topology = topo(if skirt_like { TopologyKind::Skirt } else { TopologyKind::Body })?;
-            let r = register::register(&spec.name(), &verts, &faces, &topology, &register::RegisterOptions::default())
-                .map_err(|source| SimulateError::Register {
-                    path: path.clone(),
-                    source,
-                })?;
+            let skirt_like = garment::is_skirt_like(
+                &verts,
+                &faces,
+                garment::crotch_height(model),
+                l.ankle[0].y.max(l.ankle[1].y),
+            );
+            let topology = topo(if skirt_like {
+                TopologyKind::Skirt
+            } else {
+                TopologyKind::Body
+            })?;
+            let r = register::register(
+                &spec.name(),
+                &verts,
+                &faces,
+                &topology,
+                &register::RegisterOptions::default(),
+            )
+            .map_err(|source| SimulateError::Register {
+                path: path.clone(),
+                source,
+            })?;
             Ok(LoadedGarment {
                 garment: r.garment,
                 topology,
@@ -196,7 +212,10 @@ impl Sink for CacheSink {
             .writer
             .as_mut()
             .ok_or_else(|| StageError::new(format!("{}: already finished", self.path.display())))?;
-        let (g, b) = (MeshFrame::points(as_arrays(&f.garment)), MeshFrame::points(as_arrays(&f.body)));
+        let (g, b) = (
+            MeshFrame::points(as_arrays(&f.garment)),
+            MeshFrame::points(as_arrays(&f.body)),
+        );
         let frames: Vec<MeshFrame<'_>> = match self.parts {
             Parts::Garment => vec![g],
             Parts::Body => vec![b],
@@ -208,7 +227,10 @@ impl Sink for CacheSink {
     fn finish(&mut self) -> Result<(), StageError> {
         if let Some(w) = self.writer.take() {
             let files = w.finish().map_err(StageError::new)?;
-            self.files.lock().map_err(|_| StageError::new("files lock"))?.extend(files);
+            self.files
+                .lock()
+                .map_err(|_| StageError::new("files lock"))?
+                .extend(files);
         }
         Ok(())
     }
@@ -242,7 +264,9 @@ fn open_cache(path: &Path, meta: &CacheMeta) -> Result<Box<dyn AnimatedMeshWrite
 
 /// `STEM.body.pc2` beside a `.pc2` garment cache.
 pub fn body_cache_path(out: &Path) -> PathBuf {
-    let stem = out.file_stem().map_or("garment".into(), |s| s.to_string_lossy().into_owned());
+    let stem = out
+        .file_stem()
+        .map_or("garment".into(), |s| s.to_string_lossy().into_owned());
     out.with_file_name(format!("{stem}.body.pc2"))
 }
 
@@ -259,22 +283,18 @@ pub fn simulate_graph(job: SimulateJob) -> Result<(Graph, impl FnOnce() -> Simul
         with_body,
     } = job;
     let g = &garment.garment;
-    let ext = out.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let ext = out
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
     if !["usd", "usda", "usdc", "pc2", "glb"].contains(&ext.as_str()) {
         return Err(SimulateError::Output {
             path: out,
             message: "expected a .usdc, .usda, .usd, .pc2 or .glb cache".into(),
         });
     }
-    let sim = GarmentSim::new(
-        model.clone(),
-        &garment.topology,
-        g,
-        &[],
-        &fabric,
-        motion.fps,
-        config,
-    )?;
+    let sim = GarmentSim::new(model.clone(), &garment.topology, g, &[], &fabric, motion.fps, config)?;
     let retarget = Retargeter::new(&model, &[], &motion)?;
     let meta = |meshes| CacheMeta {
         root_name: "Drape".into(),
