@@ -432,6 +432,9 @@ pub struct MotionFrames<'m> {
 }
 
 impl<'m> MotionFrames<'m> {
+    // Each argument is a distinct input of the run (body, topology, garment, shape, fabric, motion,
+    // frames, settings); bundling them would only move the list into a struct literal.
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         model: Arc<BodyModel>,
         topology: &Topology,
