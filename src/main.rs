@@ -81,7 +81,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
-            eprintln!("error: {err:#}");
+            eprintln!("error: {}", error_chain(&err));
             // 130 is the shell's code for "ended by SIGINT", what scripts expect after Ctrl-C.
             let cancelled = err
                 .downcast_ref::<PipelineError>()
@@ -89,4 +89,18 @@ fn main() -> ExitCode {
             ExitCode::from(if cancelled { 130 } else { 1 })
         }
     }
+}
+
+/// The error and its causes, each cause only when its text is not already in the message (pipeline and
+/// stage errors quote their source, so `{:#}` would print it twice).
+fn error_chain(err: &anyhow::Error) -> String {
+    let mut msg = err.to_string();
+    for cause in err.chain().skip(1) {
+        let c = cause.to_string();
+        if !msg.contains(&c) {
+            msg.push_str(": ");
+            msg.push_str(&c);
+        }
+    }
+    msg
 }

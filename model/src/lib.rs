@@ -30,7 +30,7 @@ pub use backend::BackendKind;
 pub use config::PyramidConfig;
 pub use error::ModelError;
 pub use info::{ModelInfo, PartCount};
-pub use pyramid::{Conditions, Latents, LevelImages, Pyramid, PyramidOutput, Reconstruction, SampleOptions};
+pub use pyramid::{Conditions, Latents, LevelImages, LevelStep, Pyramid, PyramidOutput, Reconstruction, SampleOptions};
 
 /// burn itself, for callers that build tensors for the model.
 pub use burn;

@@ -150,6 +150,15 @@ pub struct Latents {
     pub vae_norm: Tensor<4>,
 }
 
+/// What one level of the sampling path hands on.
+#[derive(Clone, Debug)]
+pub struct LevelStep {
+    /// The accumulated prediction at this level's resolution `[B, 3, h, w]`, masked.
+    pub prediction: Tensor<4>,
+    /// The prediction upscaled for the next level `[B, 3, 2h, 2w]`; `None` after the last level.
+    pub upscaled: Option<Tensor<4>>,
+}
+
 #[derive(Clone, Debug)]
 pub struct PyramidOutput {
     /// The accumulated prediction after each level that ran, at that level's resolution, masked.
@@ -249,7 +258,27 @@ impl Pyramid {
             });
         }
         let last = stop_after.unwrap_or(self.levels.len() - 1).min(self.levels.len() - 1);
+        let (z_cond, normals) = self.condition_code(conds, &latents.vae_norm);
+        let mut outputs = Vec::with_capacity(last + 1);
+        let mut carry: Option<Tensor<4>> = None;
+        for i in 0..=last {
+            let step = self.sample_level(i, conds, &z_cond, latents.levels[i].clone(), carry.take(), i == last);
+            outputs.push(step.prediction);
+            carry = step.upscaled;
+        }
+        let uv = self.to_atlas(last, outputs[last].clone(), conds);
+        Ok(PyramidOutput {
+            levels: outputs,
+            uv,
+            normals,
+        })
+    }
 
+    /// The condition code `[B, Cc, 8, 4]` and the normals image `[B, 3, H, W]` it used: VAE_norm decodes
+    /// `vae_norm_latent` `[B, Cv, 8, 4]` unless `conds` carries normals. Computed once per frame and
+    /// shared by every level (the first step of the sampling path, split out so a graph can run the
+    /// levels as separate stages).
+    pub fn condition_code(&self, conds: &Conditions, vae_norm_latent: &Tensor<4>) -> (Tensor<4>, Tensor<4>) {
         let z_tb = self
             .conditions
             .encode_template_body(conds.template.clone(), conds.body.clone()); // [B, Ct+Cb, 8, 4]
@@ -257,33 +286,38 @@ impl Pyramid {
             Some(n) => n.clone(),
             None => self
                 .vae_norm
-                .decode(latents.vae_norm.clone(), z_tb.clone(), conds.mask.clone()), // [B, 3, H, W]
+                .decode(vae_norm_latent.clone(), z_tb.clone(), conds.mask.clone()), // [B, 3, H, W]
         };
-        let z_cond = self.conditions.with_normals(z_tb, normals.clone()); // [B, Cc, 8, 4]
+        (self.conditions.with_normals(z_tb, normals.clone()), normals)
+    }
 
-        let mut outputs = Vec::with_capacity(last + 1);
-        let mut out: Option<Tensor<4>> = None;
-        for (i, level) in self.levels.iter().enumerate().take(last + 1) {
-            let mask = conds.level_masks[i].clone(); // [B, 1, h, w]
-            let level_out = level.decode(latents.levels[i].clone(), z_cond.clone(), mask.clone()); // [B, 3, h, w]
-            let acc = match out.take() {
-                None => level_out,
-                Some(prev) => prev + level_out, // [B, 3, h, w]
-            };
-            outputs.push(acc.clone());
-            if i < last {
-                out = Some(self.upscale(i, acc, mask, conds.level_masks[i + 1].clone())); // [B, 3, 2h, 2w]
-            } else {
-                out = Some(acc);
-            }
-        }
-        let final_level = out.expect("at least one level ran");
-        let uv = self.to_atlas(last, final_level, conds);
-        Ok(PyramidOutput {
-            levels: outputs,
-            uv,
-            normals,
-        })
+    /// One level of the sampling path: decode `latent` `[B, C, 8, 4]` with the condition code, add the
+    /// previous level's upscaled prediction `previous` `[B, 3, h, w]` (None at level 0), and, unless this
+    /// is the last level to run, upscale the sum for level `i + 1`.
+    pub fn sample_level(
+        &self,
+        i: usize,
+        conds: &Conditions,
+        z_cond: &Tensor<4>,
+        latent: Tensor<4>,
+        previous: Option<Tensor<4>>,
+        last: bool,
+    ) -> LevelStep {
+        let mask = conds.level_masks[i].clone(); // [B, 1, h, w]
+        let level_out = self.levels[i].decode(latent, z_cond.clone(), mask.clone()); // [B, 3, h, w]
+        let prediction = match previous {
+            None => level_out,
+            Some(prev) => prev + level_out, // [B, 3, h, w]
+        };
+        let upscaled = (!last && i + 1 < self.levels.len())
+            .then(|| self.upscale(i, prediction.clone(), mask, conds.level_masks[i + 1].clone())); // [B, 3, 2h, 2w]
+        LevelStep { prediction, upscaled }
+    }
+
+    /// Level `i`'s accumulated prediction brought to atlas resolution `[B, 3, H, W]` and masked (the
+    /// last step of the sampling path when it stops after level `i`).
+    pub fn prediction_at_atlas(&self, i: usize, prediction: Tensor<4>, conds: &Conditions) -> Tensor<4> {
+        self.to_atlas(i, prediction, conds)
     }
 
     /// The reconstruction path: level 0 encodes the absolute target, later levels the residual to the

@@ -1,9 +1,199 @@
-//! `drape run`: drape a motion end to end into USD, glTF and PC2 caches.
+//! `drape run`: drape one motion with one garment (or K samples of it) into animation caches.
 
-use super::{Ctx, Pending, not_built};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
-pub type Args = Pending;
+use anyhow::Context as _;
+use drape_stages::body::default_body::load_body;
+use drape_stages::drape::{self, GraphOptions};
+use drape_stages::garment::{BodyAssets, GarmentSpec};
+use drape_stages::pyramids::choose_models;
+use drape_stages::sequence::{FrameRange, RunOptions, SequenceSpec};
+use drape_stages::summary;
 
-pub fn run(_args: Args, _ctx: &Ctx) -> anyhow::Result<()> {
-    not_built("run", "drape a motion end to end into USD, glTF and PC2 caches")
+use super::Ctx;
+use crate::progress::run_graph;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Motion file: AMASS .npz, .bvh, DeepMimic .txt, .gltf/.glb, CLOTH3D info.mat.
+    #[arg(long)]
+    pub motion: PathBuf,
+    /// Body model (.dbody or SMPL .npz); default the embedded MakeHuman body.
+    #[arg(long)]
+    pub body: Option<PathBuf>,
+    /// A built-in garment (t-shirt, long-sleeve, shorts, trousers, skirt, dress) or an OBJ: registered
+    /// (with NAME.garment.json beside it) or a raw rest-pose mesh, registered now.
+    #[arg(long)]
+    pub garment: String,
+    #[command(flatten)]
+    pub mode: ModeArgs,
+    /// Output file(s); the extension picks the format: .usdc .usda .usd .glb .pc2 .obj (a folder of
+    /// per-frame OBJs) .png (a preview contact sheet). Repeat for several.
+    #[arg(long, required = true)]
+    pub out: Vec<PathBuf>,
+    /// Seed of the latents (fixed over the sequence).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Write K different drapes (seeds S, S+1, ...) as NAME_s0.EXT, NAME_s1.EXT, ...
+    #[arg(long, default_value_t = 1)]
+    pub samples: usize,
+    /// Frames `A..B` of the motion (end exclusive); default all.
+    #[arg(long)]
+    pub frames: Option<String>,
+    /// Add the posed body to the caches as a second mesh.
+    #[arg(long)]
+    pub with_body: bool,
+    #[command(flatten)]
+    pub output: OutputArgs,
+}
+
+/// How the garment is draped: the network (and how much of it), or the skinned template.
+#[derive(clap::Args, Debug)]
+pub struct ModeArgs {
+    /// Trained pyramid checkpoint folder (one checkpoint, or body/ and skirt/ checkpoints inside).
+    #[arg(long, conflicts_with = "baseline")]
+    pub model: Option<PathBuf>,
+    /// Skin the template without the network (the paper's baseline).
+    #[arg(long)]
+    pub baseline: bool,
+    /// Run only the first N pyramid levels (detail control).
+    #[arg(long)]
+    pub levels: Option<usize>,
+    /// Where the network runs: cpu, or gpu (a build with `--features drape-model/wgpu`).
+    #[arg(long, default_value = "cpu")]
+    pub device: String,
+    /// Body shape coefficients (default: the mean shape).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub betas: Vec<f32>,
+}
+
+/// How outputs are written.
+#[derive(clap::Args, Debug)]
+pub struct OutputArgs {
+    /// Write USD caches as value clips of N frames (for long shots); default one layer.
+    #[arg(long)]
+    pub clip_frames: Option<usize>,
+    /// Leave garment vertices that end up inside the body where they are.
+    #[arg(long)]
+    pub no_push_out: bool,
+    /// Distance the push-out leaves between a pushed vertex and the body, mm.
+    #[arg(long, default_value_t = 4.0)]
+    pub push_out_mm: f32,
+    /// Frames on each preview sheet (.png outputs).
+    #[arg(long, default_value_t = 8)]
+    pub preview_frames: usize,
+}
+
+impl OutputArgs {
+    pub fn graph_options(&self) -> anyhow::Result<GraphOptions> {
+        anyhow::ensure!(self.clip_frames != Some(0), "--clip-frames must be at least 1");
+        anyhow::ensure!(
+            self.push_out_mm.is_finite() && self.push_out_mm >= 0.0,
+            "--push-out-mm must be a distance >= 0"
+        );
+        Ok(GraphOptions {
+            clip_frames: self.clip_frames,
+            preview_frames: self.preview_frames,
+            push_out: (!self.no_push_out).then_some(self.push_out_mm * 1e-3),
+            ..GraphOptions::default()
+        })
+    }
+}
+
+impl ModeArgs {
+    /// The run options: the body, and the models unless the baseline is asked for or no weights exist.
+    pub fn run_options(&self, body: Option<&Path>, with_body: bool, ctx: &Ctx) -> anyhow::Result<RunOptions> {
+        if let Some(l) = self.levels {
+            anyhow::ensure!(l >= 1, "--levels must be at least 1");
+        }
+        let (models, warning) =
+            choose_models(self.baseline, self.model.as_deref(), &self.device).map_err(anyhow::Error::msg)?;
+        if let (Some(w), false) = (warning, ctx.quiet) {
+            eprintln!("warning: {w}");
+        }
+        Ok(RunOptions {
+            assets: Arc::new(BodyAssets::new(load_body(body)?)),
+            betas: self.betas.clone(),
+            model: models,
+            levels: self.levels,
+            with_body,
+        })
+    }
+}
+
+/// `DIR/name.ext` → `DIR/name_s{k}.ext`.
+fn sample_path(p: &Path, k: usize) -> PathBuf {
+    let stem = p
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let name = match p.extension() {
+        Some(e) => format!("{stem}_s{k}.{}", e.to_string_lossy()),
+        None => format!("{stem}_s{k}"),
+    };
+    p.with_file_name(name)
+}
+
+pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
+    let garment = GarmentSpec::parse(&a.garment)?;
+    let frames = match &a.frames {
+        Some(s) => FrameRange::parse(s).map_err(anyhow::Error::msg).context("--frames")?,
+        None => FrameRange::default(),
+    };
+    anyhow::ensure!(a.samples >= 1, "--samples must be at least 1");
+    let opts = a.mode.run_options(a.body.as_deref(), a.with_body, ctx)?;
+    anyhow::ensure!(
+        a.samples == 1 || opts.model.is_some(),
+        "--samples {}: the baseline is deterministic, so every sample would be the same drape; give --model",
+        a.samples
+    );
+    let motion_name = a
+        .motion
+        .file_stem()
+        .map_or_else(|| "motion".into(), |s| s.to_string_lossy().into_owned());
+    let specs: Vec<SequenceSpec> = (0..a.samples)
+        .map(|k| SequenceSpec {
+            name: if a.samples == 1 {
+                format!("{motion_name}_{}", garment.name())
+            } else {
+                format!("{motion_name}_{}_s{k}", garment.name())
+            },
+            motion: a.motion.clone(),
+            garment: garment.clone(),
+            frames,
+            seed: a.seed + k as u64,
+            outputs: if a.samples == 1 {
+                a.out.clone()
+            } else {
+                a.out.iter().map(|p| sample_path(p, k)).collect()
+            },
+        })
+        .collect();
+    let mode = if opts.model.is_some() { "model" } else { "baseline" };
+    let run = drape::build(specs, opts, &a.output.graph_options()?, None)?;
+    let report = run_graph(run.graph, ctx, "draping")?;
+    let log = run.log.lock().expect("run log");
+    if let Some(e) = log.failed.first() {
+        anyhow::bail!("{e}");
+    }
+    if !ctx.quiet {
+        for s in &log.started {
+            if let Some((mean, max)) = s.registration {
+                println!(
+                    "{}: garment registered on the body, error mean {:.2} mm, max {:.2} mm",
+                    s.name,
+                    mean * 1e3,
+                    max * 1e3
+                );
+            }
+        }
+        print!("{}", summary::table(&run.completion.completed()));
+        println!(
+            "{mode} mode: {:.1} frames/s over {:.2} s",
+            report.frames_per_second(),
+            report.wall.as_secs_f64()
+        );
+    }
+    Ok(())
 }

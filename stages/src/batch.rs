@@ -1,0 +1,522 @@
+//! `drape batch JOB.toml`: many motions × garments × samples through one graph.
+//!
+//! Every item writes `OUT/ITEM.EXT` per format and, once all of them are final, the manifest
+//! `OUT/ITEM.done.json`: the item's settings fingerprint and every file's size and FNV-1a 64 hash. On a
+//! re-run an item is skipped only when its manifest matches the job and every file still matches it;
+//! a file without a manifest is never trusted (it is rewritten). Writers write hidden temporaries and
+//! rename them, so an interrupted run leaves complete items and temporaries, never a partial file under
+//! a final name. One batch at a time per output folder (a lock file says who holds it).
+//!
+//! The job file (paths relative to it; see `samples/jobs/example.toml`):
+//! ```toml
+//! out = "out/example"              # output folder
+//! formats = ["usdc", "glb"]        # one file per format per item: usdc usda usd glb pc2 obj png
+//! garments = ["t-shirt", "dress"]  # built-in kinds or garment OBJs
+//! baseline = true                  # or: model = "path/to/checkpoint"
+//! # levels = 4, seed = 0, samples = 1, with_body = false, clip_frames = 250, device = "cpu",
+//! # push_out_mm = 4.0 (or push_out = false), betas = [], body = "my.dbody"
+//!
+//! [[motions]]
+//! path = "../motions/humanoid3d_walk.txt"
+//! frames = "0..60"                 # optional, end exclusive
+//! name = "walk"                    # optional, default the file stem
+//! ```
+
+use std::collections::BTreeSet;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::garment::GarmentSpec;
+use crate::sequence::{FrameRange, OUTPUT_EXTENSIONS, SequenceSpec};
+use crate::sinks::completion::CompletedSequence;
+use crate::sinks::metrics::SequenceMetrics;
+
+/// A job file as written.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct JobFile {
+    pub out: PathBuf,
+    pub formats: Vec<String>,
+    pub garments: Vec<String>,
+    pub motions: Vec<JobMotion>,
+    #[serde(default)]
+    pub baseline: bool,
+    #[serde(default)]
+    pub model: Option<PathBuf>,
+    #[serde(default)]
+    pub levels: Option<usize>,
+    #[serde(default)]
+    pub seed: u64,
+    #[serde(default = "one")]
+    pub samples: usize,
+    #[serde(default)]
+    pub with_body: bool,
+    #[serde(default)]
+    pub clip_frames: Option<usize>,
+    #[serde(default = "cpu")]
+    pub device: String,
+    #[serde(default = "yes")]
+    pub push_out: bool,
+    #[serde(default = "four")]
+    pub push_out_mm: f32,
+    #[serde(default)]
+    pub betas: Vec<f32>,
+    #[serde(default)]
+    pub body: Option<PathBuf>,
+    #[serde(default = "eight")]
+    pub preview_frames: usize,
+}
+
+fn one() -> usize {
+    1
+}
+fn eight() -> usize {
+    8
+}
+fn four() -> f32 {
+    4.0
+}
+fn yes() -> bool {
+    true
+}
+fn cpu() -> String {
+    "cpu".into()
+}
+
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct JobMotion {
+    pub path: PathBuf,
+    #[serde(default)]
+    pub frames: FrameRange,
+    #[serde(default)]
+    pub name: Option<String>,
+}
+
+/// Why a job file cannot run; names the file and the field.
+#[derive(Debug, thiserror::Error)]
+pub enum JobError {
+    #[error("{path}: {message}")]
+    Read { path: PathBuf, message: String },
+    #[error("{path}: {field}: {message}")]
+    Field {
+        path: PathBuf,
+        field: &'static str,
+        message: String,
+    },
+}
+
+/// A job with its paths resolved against the job file's folder, expanded into items.
+#[derive(Clone, Debug)]
+pub struct Job {
+    pub file: PathBuf,
+    pub spec: JobFile,
+    pub out: PathBuf,
+    pub items: Vec<SequenceSpec>,
+}
+
+impl Job {
+    pub fn read(path: &Path) -> Result<Job, JobError> {
+        let text = std::fs::read_to_string(path).map_err(|e| JobError::Read {
+            path: path.into(),
+            message: e.to_string(),
+        })?;
+        Job::parse(path, &text)
+    }
+
+    pub fn parse(path: &Path, text: &str) -> Result<Job, JobError> {
+        let mut spec: JobFile = toml::from_str(text).map_err(|e| JobError::Read {
+            path: path.into(),
+            message: e.to_string(),
+        })?;
+        let field = |field: &'static str, message: String| JobError::Field {
+            path: path.into(),
+            field,
+            message,
+        };
+        let base = path.parent().unwrap_or(Path::new("")).to_path_buf();
+        let rel = |p: &Path| if p.is_absolute() { p.to_path_buf() } else { base.join(p) };
+        if spec.formats.is_empty() {
+            return Err(field("formats", "give at least one format".into()));
+        }
+        for f in &mut spec.formats {
+            *f = f.trim_start_matches('.').to_ascii_lowercase();
+            if !OUTPUT_EXTENSIONS.contains(&f.as_str()) {
+                return Err(field(
+                    "formats",
+                    format!(
+                        "unknown format `{f}` (expected one of {})",
+                        OUTPUT_EXTENSIONS.join(", ")
+                    ),
+                ));
+            }
+        }
+        if spec.garments.is_empty() {
+            return Err(field("garments", "give at least one garment".into()));
+        }
+        if spec.motions.is_empty() {
+            return Err(field("motions", "give at least one [[motions]] entry".into()));
+        }
+        if spec.samples == 0 {
+            return Err(field("samples", "must be at least 1".into()));
+        }
+        if spec.baseline && spec.model.is_some() {
+            return Err(field(
+                "model",
+                "give either `model` or `baseline = true`, not both".into(),
+            ));
+        }
+        if spec.baseline && spec.samples > 1 {
+            return Err(field(
+                "samples",
+                "the baseline is deterministic: every sample would be the same drape".into(),
+            ));
+        }
+        let garments = spec
+            .garments
+            .iter()
+            .map(|g| {
+                let parsed = GarmentSpec::parse(g).map_err(|e| field("garments", e.to_string()))?;
+                Ok(match parsed {
+                    GarmentSpec::Obj(p) => GarmentSpec::Obj(rel(&p)),
+                    k => k,
+                })
+            })
+            .collect::<Result<Vec<_>, JobError>>()?;
+        let out = rel(&spec.out);
+        let mut items = Vec::new();
+        let mut names = BTreeSet::new();
+        for m in &spec.motions {
+            let mname = m.name.clone().unwrap_or_else(|| {
+                m.path
+                    .file_stem()
+                    .map_or_else(|| "motion".into(), |s| s.to_string_lossy().into_owned())
+            });
+            for g in &garments {
+                for k in 0..spec.samples {
+                    let mut name = format!("{mname}_{}", g.name());
+                    if spec.samples > 1 {
+                        name.push_str(&format!("_s{k}"));
+                    }
+                    if !names.insert(name.clone()) {
+                        return Err(field(
+                            "motions",
+                            format!("two items are both named `{name}`: give the motions distinct `name`s"),
+                        ));
+                    }
+                    items.push(SequenceSpec {
+                        outputs: spec.formats.iter().map(|f| out.join(format!("{name}.{f}"))).collect(),
+                        name,
+                        motion: rel(&m.path),
+                        garment: g.clone(),
+                        frames: m.frames,
+                        seed: spec.seed + k as u64,
+                    });
+                }
+            }
+        }
+        if let Some(m) = &spec.model {
+            spec.model = Some(rel(m));
+        }
+        if let Some(b) = &spec.body {
+            spec.body = Some(rel(b));
+        }
+        Ok(Job {
+            file: path.into(),
+            spec,
+            out,
+            items,
+        })
+    }
+
+    /// The settings an item's outputs depend on, as a fingerprint stored in its manifest: a change to
+    /// any of them makes the item run again.
+    pub fn fingerprint(&self, item: &SequenceSpec) -> String {
+        let s = &self.spec;
+        let settings = serde_json::json!({
+            "drape": env!("CARGO_PKG_VERSION"),
+            "item": item,
+            "baseline": s.baseline,
+            "model": s.model,
+            "levels": s.levels,
+            "with_body": s.with_body,
+            "clip_frames": s.clip_frames,
+            "push_out": s.push_out,
+            "push_out_mm": s.push_out_mm,
+            "betas": s.betas,
+            "body": s.body,
+            "preview_frames": s.preview_frames,
+        });
+        format!("{:016x}", fnv1a(settings.to_string().as_bytes(), FNV_OFFSET))
+    }
+
+    pub fn manifest_path(&self, item: &SequenceSpec) -> PathBuf {
+        self.out.join(format!("{}.done.json", item.name))
+    }
+}
+
+/// FNV-1a 64: a fast content hash for "is this the file we wrote" (not a security hash).
+const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+fn fnv1a(bytes: &[u8], mut h: u64) -> u64 {
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+/// One file of a manifest.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct FileRecord {
+    pub path: PathBuf,
+    pub bytes: u64,
+    pub fnv1a64: String,
+}
+
+/// What an item's manifest holds.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Manifest {
+    pub item: String,
+    pub fingerprint: String,
+    pub files: Vec<FileRecord>,
+    pub metrics: Option<SequenceMetrics>,
+}
+
+/// Every plain file under `path` (itself if a file; OBJ outputs are folders), sorted.
+fn files_under(path: &Path) -> std::io::Result<Vec<PathBuf>> {
+    if path.is_dir() {
+        let mut v = Vec::new();
+        for e in std::fs::read_dir(path)? {
+            v.extend(files_under(&e?.path())?);
+        }
+        v.sort();
+        Ok(v)
+    } else {
+        Ok(vec![path.to_path_buf()])
+    }
+}
+
+fn record(path: &Path) -> std::io::Result<FileRecord> {
+    let mut h = FNV_OFFSET;
+    let mut f = std::fs::File::open(path)?;
+    let mut buf = vec![0u8; 1 << 20];
+    let mut bytes = 0u64;
+    loop {
+        let n = std::io::Read::read(&mut f, &mut buf)?;
+        if n == 0 {
+            break;
+        }
+        h = fnv1a(&buf[..n], h);
+        bytes += n as u64;
+    }
+    Ok(FileRecord {
+        path: path.into(),
+        bytes,
+        fnv1a64: format!("{h:016x}"),
+    })
+}
+
+impl Job {
+    /// Write the manifest of a completed item (atomically: temporary, fsync, rename).
+    pub fn write_manifest(&self, item: &SequenceSpec, done: &CompletedSequence) -> Result<(), String> {
+        let mut files = Vec::new();
+        for f in &done.files {
+            for p in files_under(f).map_err(|e| format!("{}: {e}", f.display()))? {
+                files.push(record(&p).map_err(|e| format!("{}: {e}", p.display()))?);
+            }
+        }
+        let m = Manifest {
+            item: item.name.clone(),
+            fingerprint: self.fingerprint(item),
+            files,
+            metrics: done.metrics.clone(),
+        };
+        let path = self.manifest_path(item);
+        let tmp = path.with_file_name(format!(".{}.{}.tmp", item.name, std::process::id()));
+        let text = serde_json::to_string_pretty(&m).expect("manifest serialises");
+        let write = || -> std::io::Result<()> {
+            let mut f = std::fs::File::create(&tmp)?;
+            f.write_all(text.as_bytes())?;
+            f.sync_all()?;
+            std::fs::rename(&tmp, &path)
+        };
+        write().map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            format!("{}: {e}", path.display())
+        })
+    }
+
+    /// Is `item` complete from an earlier run: a manifest that matches this job's settings, and every
+    /// file it lists present with the same size and hash? Returns why not, for the log.
+    pub fn check_complete(&self, item: &SequenceSpec) -> Result<Manifest, String> {
+        let path = self.manifest_path(item);
+        let text = std::fs::read_to_string(&path).map_err(|_| "no manifest".to_string())?;
+        let m: Manifest = serde_json::from_str(&text).map_err(|e| format!("{}: unreadable: {e}", path.display()))?;
+        if m.fingerprint != self.fingerprint(item) {
+            return Err("its settings changed".into());
+        }
+        for out in &item.outputs {
+            let want = if crate::sequence::output_kind(out) == Some("obj") {
+                crate::sinks::obj::obj_folder(out)
+            } else {
+                out.clone()
+            };
+            if !m.files.iter().any(|f| f.path.starts_with(&want)) {
+                return Err(format!("{} is not in its manifest", want.display()));
+            }
+        }
+        for f in &m.files {
+            let now = record(&f.path).map_err(|e| format!("{}: {e}", f.path.display()))?;
+            if now != *f {
+                return Err(format!("{} changed since it was written", f.path.display()));
+            }
+        }
+        Ok(m)
+    }
+}
+
+/// The output folder's lock: one batch at a time writes there. A lock left by a process that is gone
+/// (killed) is taken over.
+pub struct OutLock {
+    path: PathBuf,
+}
+
+impl OutLock {
+    pub fn take(out: &Path) -> Result<OutLock, String> {
+        std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+        let path = out.join(".drape-batch.lock");
+        for _ in 0..2 {
+            match std::fs::OpenOptions::new().write(true).create_new(true).open(&path) {
+                Ok(mut f) => {
+                    let _ = write!(f, "{}", std::process::id());
+                    return Ok(OutLock { path });
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let pid = std::fs::read_to_string(&path).unwrap_or_default();
+                    let alive = pid
+                        .trim()
+                        .parse::<u32>()
+                        .is_ok_and(|p| Path::new(&format!("/proc/{p}")).exists());
+                    if alive {
+                        return Err(format!(
+                            "{}: another batch (pid {}) is writing to this folder",
+                            out.display(),
+                            pid.trim()
+                        ));
+                    }
+                    let _ = std::fs::remove_file(&path);
+                }
+                Err(e) => return Err(format!("{}: {e}", path.display())),
+            }
+        }
+        Err(format!("{}: could not take the lock", path.display()))
+    }
+
+    /// Remove the hidden temporaries an interrupted run left in the folder (we hold the lock, so no
+    /// live writer owns them).
+    pub fn clean_temporaries(&self) -> usize {
+        let Some(dir) = self.path.parent() else { return 0 };
+        let Ok(rd) = std::fs::read_dir(dir) else { return 0 };
+        let mut n = 0;
+        for e in rd.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let ours = name.starts_with('.')
+                && (name.ends_with(".tmp") || name.ends_with(".partial") || name.ends_with(".tmp.png"));
+            if ours {
+                let p = e.path();
+                let ok = if p.is_dir() {
+                    std::fs::remove_dir_all(&p)
+                } else {
+                    std::fs::remove_file(&p)
+                };
+                n += ok.is_ok() as usize;
+            }
+        }
+        n
+    }
+}
+
+impl Drop for OutLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const JOB: &str = r#"
+out = "out"
+formats = ["usdc", ".PC2"]
+garments = ["t-shirt", "garments/coat.obj"]
+baseline = true
+
+[[motions]]
+path = "m/walk.txt"
+frames = "0..10"
+
+[[motions]]
+path = "m/spin.txt"
+name = "turn"
+"#;
+
+    #[test]
+    fn a_job_expands_into_items_with_resolved_paths() {
+        let job = Job::parse(Path::new("/jobs/a.toml"), JOB).unwrap();
+        let names: Vec<&str> = job.items.iter().map(|i| i.name.as_str()).collect();
+        assert_eq!(names, ["walk_t-shirt", "walk_coat", "turn_t-shirt", "turn_coat"]);
+        let i = &job.items[1];
+        assert_eq!(i.motion, Path::new("/jobs/m/walk.txt"));
+        assert_eq!(i.garment, GarmentSpec::Obj("/jobs/garments/coat.obj".into()));
+        assert_eq!(i.frames.resolve(100).unwrap(), 0..10);
+        assert_eq!(
+            i.outputs,
+            [
+                PathBuf::from("/jobs/out/walk_coat.usdc"),
+                PathBuf::from("/jobs/out/walk_coat.pc2")
+            ]
+        );
+        // The fingerprint follows the settings.
+        let mut other = job.clone();
+        other.spec.push_out_mm = 2.0;
+        assert_ne!(job.fingerprint(i), other.fingerprint(i));
+        assert_eq!(job.fingerprint(i), job.clone().fingerprint(i));
+    }
+
+    #[test]
+    fn bad_jobs_name_the_field() {
+        let bad = |text: &str, field: &str| {
+            let e = Job::parse(Path::new("j.toml"), text).unwrap_err().to_string();
+            assert!(e.contains("j.toml") && e.contains(field), "{e}");
+        };
+        bad(&JOB.replace("\"usdc\"", "\"abc\""), "formats");
+        bad(&JOB.replace("\"t-shirt\", ", "\"poncho\", "), "garments");
+        bad(
+            &JOB.replace("baseline = true", "baseline = true\nsamples = 2"),
+            "samples",
+        );
+        bad(&JOB.replace("name = \"turn\"", "name = \"walk\""), "motions");
+        bad(&JOB.replace("baseline", "basline"), "basline");
+    }
+
+    #[test]
+    fn the_shipped_example_job_reads() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../samples/jobs/example.toml");
+        let job = Job::read(&path).unwrap();
+        assert_eq!(job.items.len(), 4, "2 motions x 2 garments");
+        for item in &job.items {
+            assert!(item.motion.is_file(), "{} does not exist", item.motion.display());
+            assert_eq!(item.outputs.len(), 3);
+        }
+    }
+
+    #[test]
+    fn fnv_matches_the_published_test_vectors() {
+        assert_eq!(fnv1a(b"", FNV_OFFSET), 0xcbf29ce484222325);
+        assert_eq!(fnv1a(b"a", FNV_OFFSET), 0xaf63dc4c8601ec8c);
+        assert_eq!(fnv1a(b"foobar", FNV_OFFSET), 0x85944171f73967e8);
+    }
+}

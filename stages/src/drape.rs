@@ -1,0 +1,145 @@
+//! Graph assembly: the drape graph of DESIGN.md §1 from a list of sequences.
+//!
+//! ```text
+//! read ─▶ pose ─▶ [encode ─▶ level0 ─▶ level1 ─▶ level2 ─▶ level3] ─▶ skin ─▶ post ─▶ cache | obj | preview | metrics
+//! ```
+//! The bracketed stages run in model mode only. Each level is a stage of its own, so level 0 of frame
+//! t+1 overlaps level 3 of frame t; every edge is bounded, so memory does not grow with the sequence.
+
+use std::sync::Arc;
+
+use drape_pipeline::{Graph, PipelineError, SinkSpec, Spec};
+
+use crate::encode::EncodeConditions;
+use crate::level::PyramidLevelStage;
+use crate::pose_body::PoseBody;
+use crate::post::PostProcess;
+use crate::pyramids::ModelSet;
+use crate::read_motion::{MotionSource, RunLog, SharedLog};
+use crate::sequence::{RunOptions, Sequence, SequenceSpec};
+use crate::sinks::cache::CacheSink;
+use crate::sinks::completion::{CompletedSequence, Completion};
+use crate::sinks::metrics::MetricsSink;
+use crate::sinks::obj::ObjFramesSink;
+use crate::sinks::preview::PreviewSink;
+use crate::skin::ReconstructSkin;
+
+/// The graph's shape: capacities, workers and the post-processing settings.
+#[derive(Clone, Debug)]
+pub struct GraphOptions {
+    /// Capacity of every edge (frames).
+    pub capacity: usize,
+    /// Workers of the parallel stages (pose, encode, post); the levels and skinning run one each.
+    pub workers: usize,
+    /// USD value clips of this many frames; `None`: one layer per cache.
+    pub clip_frames: Option<usize>,
+    /// Frames on each preview sheet.
+    pub preview_frames: usize,
+    /// Push garment vertices inside the body out to this distance (m); `None`: leave them.
+    pub push_out: Option<f32>,
+}
+
+impl Default for GraphOptions {
+    fn default() -> Self {
+        GraphOptions {
+            capacity: 4,
+            workers: 2,
+            clip_frames: None,
+            preview_frames: 8,
+            push_out: Some(0.004),
+        }
+    }
+}
+
+/// A built drape graph and what reports on it.
+pub struct DrapeRun {
+    pub graph: Graph,
+    pub log: SharedLog,
+    pub completion: Arc<Completion>,
+}
+
+/// Called when a sequence's outputs are all final (a batch writes the item's manifest).
+pub type OnComplete = Box<dyn Fn(&Sequence, &CompletedSequence) -> Result<(), String> + Send + Sync>;
+
+/// Number of sinks, each of which reports every sequence to [`Completion`].
+const SINKS: usize = 4;
+
+/// The per-worker copies of the models (burn modules clone cheaply; parameters are shared).
+fn worker_models(set: &Option<Arc<ModelSet>>) -> [Option<(drape_model::Pyramid, drape_model::PyramidConfig)>; 2] {
+    use drape_body::garment::TopologyKind;
+    match set {
+        None => [None, None],
+        Some(s) => [s.get(TopologyKind::Body).cloned(), s.get(TopologyKind::Skirt).cloned()],
+    }
+}
+
+pub fn build(
+    specs: Vec<SequenceSpec>,
+    opts: RunOptions,
+    g: &GraphOptions,
+    on_complete: Option<OnComplete>,
+) -> Result<DrapeRun, PipelineError> {
+    let log: SharedLog = Arc::new(std::sync::Mutex::new(RunLog::default()));
+    let completion = Completion::new(SINKS, on_complete);
+    let model = opts.model.clone();
+    let levels = match &model {
+        None => 0,
+        Some(set) => {
+            use drape_body::garment::TopologyKind;
+            let n = |k| set.get(k).map_or(0, |(_, c)| c.levels.len());
+            n(TopologyKind::Body).max(n(TopologyKind::Skirt))
+        }
+    };
+    let cap = g.capacity.max(1);
+    let w = g.workers.max(1);
+    let source = MotionSource::new(specs, opts, log.clone());
+    let mut b = Graph::source("read", source).transform(Spec::new("pose").workers(w).capacity(cap), |_| PoseBody);
+    if let Some(set) = &model {
+        let device = set.device.clone();
+        let m = model.clone();
+        b = b.transform(Spec::new("encode").workers(w).capacity(cap), move |_| {
+            EncodeConditions {
+                models: worker_models(&m),
+                device: device.clone(),
+            }
+        });
+        for level in 0..levels {
+            let device = set.device.clone();
+            let m = model.clone();
+            b = b.transform(Spec::new(format!("level{level}")).workers(1).capacity(cap), move |_| {
+                PyramidLevelStage {
+                    level,
+                    models: worker_models(&m),
+                    device: device.clone(),
+                }
+            });
+        }
+    }
+    let m = model.clone();
+    let push_out = g.push_out;
+    let graph = b
+        .transform(Spec::new("skin").workers(1).capacity(cap), move |_| ReconstructSkin {
+            models: worker_models(&m),
+        })
+        .transform(Spec::new("post").workers(w).capacity(cap), move |_| PostProcess {
+            push_out,
+        })
+        .sink(
+            SinkSpec::new("cache").capacity(cap),
+            CacheSink::new(g.clip_frames, completion.clone()),
+        )
+        .sink(
+            SinkSpec::new("obj").capacity(cap),
+            ObjFramesSink::new(completion.clone()),
+        )
+        .sink(
+            SinkSpec::new("preview").capacity(cap),
+            PreviewSink::new(g.preview_frames, completion.clone()),
+        )
+        .sink(
+            SinkSpec::new("metrics").capacity(cap),
+            MetricsSink::new(completion.clone()),
+        )
+        .build()?;
+    Ok(DrapeRun { graph, log, completion })
+}

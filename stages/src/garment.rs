@@ -1,0 +1,223 @@
+//! Garments as a job names them: a built-in kind (`t-shirt`), a registered garment OBJ (with its
+//! `NAME.garment.json` mask beside it), or a user's raw OBJ in rest pose, registered on the body now.
+//! Also the body's two topologies and their atlases, made once per body and shared by every item.
+
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, OnceLock};
+
+use drape_body::BodyModel;
+use drape_body::garment::{
+    self, Garment, GarmentKind, GarmentParams, Topology, TopologyKind, file, mesh, parts::Landmarks, register, template,
+};
+use drape_body::uv::UvAtlas;
+
+/// Why a garment could not be put on the body; every variant names the garment.
+#[derive(Debug, thiserror::Error)]
+pub enum GarmentError {
+    #[error(
+        "garment `{spec}`: not a built-in kind (t-shirt, long-sleeve, shorts, trousers, skirt, dress) and not an .obj file"
+    )]
+    Unknown { spec: String },
+    #[error("garment {path}: {message}")]
+    Load { path: PathBuf, message: String },
+    #[error("garment `{spec}`: {message}")]
+    Make { spec: String, message: String },
+}
+
+/// A garment as named on the command line or in a job file.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub enum GarmentSpec {
+    Kind(GarmentKind),
+    Obj(PathBuf),
+}
+
+impl GarmentSpec {
+    /// A kind name, or a path ending in `.obj`.
+    pub fn parse(spec: &str) -> Result<GarmentSpec, GarmentError> {
+        if let Some(k) = GarmentKind::parse(spec) {
+            return Ok(GarmentSpec::Kind(k));
+        }
+        if spec.to_ascii_lowercase().ends_with(".obj") {
+            return Ok(GarmentSpec::Obj(PathBuf::from(spec)));
+        }
+        Err(GarmentError::Unknown { spec: spec.into() })
+    }
+
+    /// A short name for output files: the kind, or the OBJ's stem.
+    pub fn name(&self) -> String {
+        match self {
+            GarmentSpec::Kind(k) => k.name().into(),
+            GarmentSpec::Obj(p) => p
+                .file_stem()
+                .map_or_else(|| "garment".into(), |s| s.to_string_lossy().into_owned()),
+        }
+    }
+}
+
+impl std::fmt::Display for GarmentSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            GarmentSpec::Kind(k) => f.write_str(k.name()),
+            GarmentSpec::Obj(p) => write!(f, "{}", p.display()),
+        }
+    }
+}
+
+/// One topology of the body with its UV atlas.
+pub struct TopologyAtlas {
+    pub topology: Topology,
+    pub atlas: UvAtlas,
+}
+
+/// A body model with its topologies and atlases, each made on first use (the skirt topology and the
+/// atlases cost tens of milliseconds) and then shared by every sequence of a run.
+pub struct BodyAssets {
+    pub model: BodyModel,
+    body: OnceLock<Result<Arc<TopologyAtlas>, String>>,
+    skirt: OnceLock<Result<Arc<TopologyAtlas>, String>>,
+}
+
+impl BodyAssets {
+    pub fn new(model: BodyModel) -> BodyAssets {
+        BodyAssets {
+            model,
+            body: OnceLock::new(),
+            skirt: OnceLock::new(),
+        }
+    }
+
+    /// The topology (and atlas) of `kind`.
+    pub fn topology(&self, kind: TopologyKind) -> Result<Arc<TopologyAtlas>, String> {
+        let cell = match kind {
+            TopologyKind::Body => &self.body,
+            TopologyKind::Skirt => &self.skirt,
+        };
+        cell.get_or_init(|| {
+            let topology = match kind {
+                TopologyKind::Body => Topology::body(&self.model),
+                TopologyKind::Skirt => garment::skirt::skirt_topology(&self.model).map_err(|e| e.to_string())?,
+            };
+            let atlas = UvAtlas::build(&self.model, &topology).map_err(|e| e.to_string())?;
+            Ok(Arc::new(TopologyAtlas { topology, atlas }))
+        })
+        .clone()
+    }
+
+    /// Put `spec` on the body: the garment, its topology with the atlas, and for a raw OBJ the
+    /// registration report (mean, max error in metres).
+    pub fn garment(&self, spec: &GarmentSpec) -> Result<LoadedGarment, GarmentError> {
+        let make = |message: String| GarmentError::Make {
+            spec: spec.to_string(),
+            message,
+        };
+        match spec {
+            GarmentSpec::Kind(kind) => {
+                let topo = self.topology(kind.topology()).map_err(make)?;
+                let g = template::make(
+                    &self.model,
+                    &topo.topology,
+                    *kind,
+                    &GarmentParams::default_for(*kind),
+                    &[],
+                )
+                .map_err(|e| make(e.to_string()))?;
+                Ok(LoadedGarment {
+                    garment: g,
+                    topology: topo,
+                    registration: None,
+                })
+            }
+            GarmentSpec::Obj(path) => self.garment_obj(path),
+        }
+    }
+
+    fn garment_obj(&self, path: &Path) -> Result<LoadedGarment, GarmentError> {
+        let load = |message: String| GarmentError::Load {
+            path: path.into(),
+            message,
+        };
+        if !path.is_file() {
+            return Err(load("no such file".into()));
+        }
+        if file::mask_path(path).is_file() {
+            // Registered already (`drape garment make|register`): rest positions + mask.
+            let m = file::read_mask(path).map_err(|e| load(e.to_string()))?;
+            let topo = self.topology(m.topology).map_err(load)?;
+            let g = file::read(path, &topo.topology).map_err(|e| load(e.to_string()))?;
+            return Ok(LoadedGarment {
+                garment: g,
+                topology: topo,
+                registration: None,
+            });
+        }
+        // A raw OBJ: register it on the topology its shape asks for (the skirt rule of the paper).
+        let (verts, faces) = mesh::read_obj(path).map_err(|e| load(e.to_string()))?;
+        let joints = self.model.joints(&[]);
+        let l = Landmarks::new(&self.model, &joints).map_err(|e| load(e.to_string()))?;
+        let skirt_like = garment::is_skirt_like(
+            &verts,
+            &faces,
+            garment::crotch_height(&self.model),
+            l.ankle[0].y.max(l.ankle[1].y),
+        );
+        let kind = if skirt_like {
+            TopologyKind::Skirt
+        } else {
+            TopologyKind::Body
+        };
+        let topo = self.topology(kind).map_err(load)?;
+        let name = GarmentSpec::Obj(path.into()).name();
+        let r = register::register(
+            &name,
+            &verts,
+            &faces,
+            &topo.topology,
+            &register::RegisterOptions::default(),
+        )
+        .map_err(|e| load(e.to_string()))?;
+        Ok(LoadedGarment {
+            garment: r.garment,
+            topology: topo,
+            registration: Some((r.error_mean, r.error_max)),
+        })
+    }
+}
+
+/// A garment on the body, ready to drape.
+pub struct LoadedGarment {
+    pub garment: Garment,
+    pub topology: Arc<TopologyAtlas>,
+    /// Mean and max registration error in metres, for an OBJ registered on load.
+    pub registration: Option<(f32, f32)>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn specs_parse_kinds_and_objs_and_refuse_the_rest() {
+        assert_eq!(
+            GarmentSpec::parse("dress").unwrap(),
+            GarmentSpec::Kind(GarmentKind::Dress)
+        );
+        assert_eq!(
+            GarmentSpec::parse("a/b/Coat.OBJ").unwrap(),
+            GarmentSpec::Obj("a/b/Coat.OBJ".into())
+        );
+        assert_eq!(GarmentSpec::parse("a/b/Coat.OBJ").unwrap().name(), "Coat");
+        let e = GarmentSpec::parse("poncho").unwrap_err().to_string();
+        assert!(e.contains("poncho") && e.contains("t-shirt"), "{e}");
+    }
+
+    #[test]
+    fn a_missing_obj_is_named() {
+        let assets = BodyAssets::new(drape_body::default_body::default_body().unwrap());
+        let e = assets
+            .garment(&GarmentSpec::Obj("/nonexistent/coat.obj".into()))
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("/nonexistent/coat.obj") && e.contains("no such file"), "{e}");
+    }
+}

@@ -1,0 +1,276 @@
+//! One sequence of a job (a motion × a garment × a seed), prepared once before its frames stream: the
+//! motion read and retargeted, the garment put on the body, the outputs named, and in model mode the
+//! per-sequence condition images and latents. Shared by every frame of the sequence through an `Arc`.
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use drape_body::garment::{Garment, SkinBinding, TopologyKind};
+use drape_body::retarget::Retargeter;
+use drape_formats::motion::{Motion, read_motion};
+use serde::{Deserialize, Serialize};
+
+use crate::garment::{BodyAssets, GarmentSpec, LoadedGarment, TopologyAtlas};
+use crate::pyramids::{ModelSet, SequenceModel};
+
+/// A frame range `A..B` (end exclusive; either side may be left out).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub struct FrameRange {
+    pub start: Option<usize>,
+    pub end: Option<usize>,
+}
+
+impl FrameRange {
+    pub fn parse(s: &str) -> Result<FrameRange, String> {
+        let (a, b) = s
+            .split_once("..")
+            .ok_or_else(|| format!("frames `{s}`: expected A..B (end exclusive)"))?;
+        let num = |x: &str, what: &str| -> Result<Option<usize>, String> {
+            if x.trim().is_empty() {
+                Ok(None)
+            } else {
+                x.trim()
+                    .parse()
+                    .map(Some)
+                    .map_err(|_| format!("frames `{s}`: bad {what} `{x}`"))
+            }
+        };
+        Ok(FrameRange {
+            start: num(a, "start")?,
+            end: num(b, "end")?,
+        })
+    }
+
+    /// The range within a motion of `frames` frames, or why it is empty or outside.
+    pub fn resolve(&self, frames: usize) -> Result<Range<usize>, String> {
+        let (a, b) = (self.start.unwrap_or(0), self.end.unwrap_or(frames));
+        if a >= b || b > frames {
+            return Err(format!(
+                "frames {a}..{b} is empty or outside the motion's {frames} frames"
+            ));
+        }
+        Ok(a..b)
+    }
+}
+
+impl TryFrom<String> for FrameRange {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        FrameRange::parse(&s)
+    }
+}
+
+impl From<FrameRange> for String {
+    fn from(r: FrameRange) -> String {
+        let f = |x: Option<usize>| x.map(|v| v.to_string()).unwrap_or_default();
+        format!("{}..{}", f(r.start), f(r.end))
+    }
+}
+
+/// What a sequence is, before anything is read.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SequenceSpec {
+    /// Names the sequence in messages and reports (`walk_t-shirt_s1`).
+    pub name: String,
+    pub motion: PathBuf,
+    #[serde(with = "garment_spec_serde")]
+    pub garment: GarmentSpec,
+    #[serde(default)]
+    pub frames: FrameRange,
+    /// Seed of the latents (fixed over the whole sequence, so frames do not flicker).
+    pub seed: u64,
+    /// Output files; the extension picks the writer (.usdc .usda .usd .glb .pc2 .obj .png).
+    pub outputs: Vec<PathBuf>,
+}
+
+mod garment_spec_serde {
+    use super::GarmentSpec;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(g: &GarmentSpec, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&g.to_string())
+    }
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<GarmentSpec, D::Error> {
+        let s = String::deserialize(d)?;
+        GarmentSpec::parse(&s).map_err(serde::de::Error::custom)
+    }
+}
+
+/// Why a sequence could not be prepared: names the sequence and the file at fault.
+#[derive(Debug, thiserror::Error)]
+#[error("{sequence}: {message}")]
+pub struct SequenceError {
+    pub sequence: String,
+    pub message: String,
+}
+
+/// A sequence ready to stream.
+pub struct Sequence {
+    /// Position in the run (the pipeline's sequence id).
+    pub id: u64,
+    pub spec: SequenceSpec,
+    pub motion: Motion,
+    pub retargeter: Retargeter,
+    pub frames: Range<usize>,
+    pub fps: f64,
+    pub assets: Arc<BodyAssets>,
+    pub garment: Garment,
+    pub topology: Arc<TopologyAtlas>,
+    /// The garment vertices' skinning binding (a subset of the topology's).
+    pub binding: SkinBinding,
+    /// Body shape (empty: the mean shape).
+    pub betas: Vec<f32>,
+    /// Mean and max registration error (m) when the garment was a raw OBJ registered on load.
+    pub registration: Option<(f32, f32)>,
+    /// Model mode: the per-sequence condition images and latents; `None` in baseline mode.
+    pub model: Option<SequenceModel>,
+    /// Add the posed body to the caches as a second mesh.
+    pub with_body: bool,
+}
+
+/// Options shared by every sequence of a run.
+#[derive(Clone)]
+pub struct RunOptions {
+    pub assets: Arc<BodyAssets>,
+    pub betas: Vec<f32>,
+    /// `None`: baseline (the template skinned, no network).
+    pub model: Option<Arc<ModelSet>>,
+    /// Stop after this many pyramid levels (detail control); `None`: all.
+    pub levels: Option<usize>,
+    pub with_body: bool,
+}
+
+impl Sequence {
+    /// Read and check everything the sequence needs, so that a bad input fails here, before any frame
+    /// reaches a sink (and, in a batch, fails only its own item).
+    pub fn prepare(id: u64, spec: SequenceSpec, opts: &RunOptions) -> Result<Sequence, SequenceError> {
+        let fail = |message: String| SequenceError {
+            sequence: spec.name.clone(),
+            message,
+        };
+        let motion = read_motion(&spec.motion).map_err(|e| fail(e.to_string()))?;
+        let frames = spec
+            .frames
+            .resolve(motion.frames())
+            .map_err(|m| fail(format!("{}: {m}", spec.motion.display())))?;
+        for f in frames.clone() {
+            let t = motion.root_translation[f];
+            if !t.is_finite() {
+                return Err(fail(format!(
+                    "{}: frame {f}: root translation is not finite ({t})",
+                    spec.motion.display()
+                )));
+            }
+        }
+        let model = &opts.assets.model;
+        let retargeter = Retargeter::new(model, &opts.betas, &motion)
+            .map_err(|e| fail(format!("{}: {e}", spec.motion.display())))?;
+        // Every pose of the range, so a broken frame fails the sequence here rather than mid-stream.
+        for f in frames.clone() {
+            let pose = retargeter.pose(&motion, f);
+            if let Some(j) = pose.rotations.iter().position(|q| !q.is_finite()) {
+                return Err(fail(format!(
+                    "{}: frame {f}: joint {j} rotation is not finite",
+                    spec.motion.display()
+                )));
+            }
+        }
+        let LoadedGarment {
+            garment,
+            topology,
+            registration,
+        } = opts.assets.garment(&spec.garment).map_err(|e| fail(e.to_string()))?;
+        for out in &spec.outputs {
+            check_output(out).map_err(fail)?;
+        }
+        let binding = topology.topology.binding.subset(&garment.vertices);
+        let seq_model = match &opts.model {
+            None => None,
+            Some(set) => Some(
+                SequenceModel::prepare(set, &opts.assets, &topology, &garment, spec.seed, opts.levels).map_err(fail)?,
+            ),
+        };
+        Ok(Sequence {
+            id,
+            fps: motion.fps as f64,
+            motion,
+            retargeter,
+            frames,
+            assets: opts.assets.clone(),
+            garment,
+            topology,
+            binding,
+            betas: opts.betas.clone(),
+            registration,
+            model: seq_model,
+            with_body: opts.with_body,
+            spec,
+        })
+    }
+
+    pub fn name(&self) -> &str {
+        &self.spec.name
+    }
+
+    pub fn topology_kind(&self) -> TopologyKind {
+        self.topology.topology.kind
+    }
+}
+
+/// Output extensions the sinks write.
+pub const OUTPUT_EXTENSIONS: [&str; 7] = ["usdc", "usda", "usd", "glb", "pc2", "obj", "png"];
+
+/// The lower-case extension of an output path, if it is one the sinks write.
+pub fn output_kind(path: &Path) -> Option<&'static str> {
+    let ext = path.extension()?.to_str()?.to_ascii_lowercase();
+    OUTPUT_EXTENSIONS.iter().copied().find(|e| *e == ext)
+}
+
+/// An output must have a known extension and a folder it can be written in (made if missing).
+fn check_output(path: &Path) -> Result<(), String> {
+    if output_kind(path).is_none() {
+        return Err(format!(
+            "output {}: unknown extension (expected one of .{})",
+            path.display(),
+            OUTPUT_EXTENSIONS.join(" .")
+        ));
+    }
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    std::fs::create_dir_all(dir).map_err(|e| format!("output {}: cannot create its folder: {e}", path.display()))?;
+    if path.is_dir() {
+        return Err(format!("output {}: is a folder", path.display()));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frame_ranges_parse_resolve_and_round_trip() {
+        let r = FrameRange::parse("10..20").unwrap();
+        assert_eq!(r.resolve(30).unwrap(), 10..20);
+        assert_eq!(FrameRange::parse("..5").unwrap().resolve(30).unwrap(), 0..5);
+        assert_eq!(FrameRange::parse("25..").unwrap().resolve(30).unwrap(), 25..30);
+        assert!(FrameRange::parse("5..5").unwrap().resolve(30).is_err());
+        assert!(FrameRange::parse("0..31").unwrap().resolve(30).is_err());
+        assert!(FrameRange::parse("7").is_err());
+        assert!(FrameRange::parse("a..3").is_err());
+        assert_eq!(String::from(r), "10..20");
+        assert_eq!(String::from(FrameRange::default()), "..");
+    }
+
+    #[test]
+    fn outputs_need_a_known_extension() {
+        assert_eq!(output_kind(Path::new("a/b.USDC")), Some("usdc"));
+        assert_eq!(output_kind(Path::new("a/b.abc")), None);
+        let e = check_output(Path::new("/tmp/x.abc")).unwrap_err();
+        assert!(e.contains("/tmp/x.abc") && e.contains(".usdc"), "{e}");
+    }
+}

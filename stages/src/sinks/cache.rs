@@ -1,0 +1,296 @@
+//! `CacheSink`: the animation caches of each sequence, by output extension — USD (.usdc/.usda/.usd,
+//! optionally as value-clip chunks), glTF binary (.glb: the garment as morph targets, the body as a
+//! skinned mesh animated by its joints) and PC2 (one mesh per file: with the body, the body goes to
+//! `NAME.body.pc2` beside). Garment first, then the body.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use drape_body::BodyModel;
+use drape_formats::cache::{
+    AnimatedMeshWriter, CacheMeta, GltfCacheDesc, GltfCacheWriter, MeshDesc, MeshFrame, MeshTopology, Skeleton,
+    SkinnedMeshDesc, Trs, create_writer,
+};
+use drape_pipeline::{FrameMeta, Sink, StageError};
+
+use crate::frame::DrapedFrame;
+use crate::sequence::{Sequence, output_kind};
+use crate::sinks::completion::Completion;
+
+/// One open cache file and which meshes each of its frames carries.
+struct Cache {
+    writer: Writer,
+    garment: bool,
+    /// The body as a mesh of points each frame (USD, PC2; GLB when it cannot be skinned).
+    body_points: bool,
+}
+
+enum Writer {
+    Any(Box<dyn AnimatedMeshWriter>),
+    /// A GLB whose body is skinned: frames carry the joints' local transforms.
+    SkinnedGlb(Box<GltfCacheWriter>),
+}
+
+pub struct CacheSink {
+    /// USD value clips of this many frames; `None` writes one layer.
+    pub clip_frames: Option<usize>,
+    pub completion: Arc<Completion>,
+    open: Option<(u64, Vec<Cache>)>,
+}
+
+/// The body as a glTF skinned mesh: bind pose = the shaped rest body, one glTF joint per body joint
+/// with world-aligned rest frames (SMPL's convention), so that glTF's skinning reproduces the body's
+/// linear blend skinning exactly. `None` when it cannot (pose blend shapes, more than 4 influences).
+pub fn gltf_body(model: &BodyModel, betas: &[f32]) -> Option<SkinnedMeshDesc> {
+    if model.posedirs.is_some() || model.skin.per_vertex > 4 {
+        return None;
+    }
+    let rest = model.joints(betas); // [J] metres
+    let k = model.skin.per_vertex;
+    let n = model.num_vertices();
+    let (mut joints, mut weights) = (vec![[0u16; 4]; n], vec![[0f32; 4]; n]);
+    for v in 0..n {
+        for s in 0..k {
+            joints[v][s] = model.skin.joints[v * k + s];
+            weights[v][s] = model.skin.weights[v * k + s];
+        }
+    }
+    let local = |j: usize| match model.parents[j] {
+        None => rest[j],
+        Some(p) => rest[j] - rest[p],
+    };
+    Some(SkinnedMeshDesc {
+        name: "body".into(),
+        topology: MeshTopology::triangles(n, &model.faces),
+        bind_points: model.shaped(betas).iter().map(|p| p.to_array()).collect(),
+        bind_normals: None,
+        joints,
+        weights,
+        skeleton: Skeleton {
+            joint_names: model.joint_names.iter().map(|s| identifier(s)).collect(),
+            parents: model.parents.clone(),
+            inverse_bind: rest
+                .iter()
+                .map(|j| [1., 0., 0., 0., 0., 1., 0., 0., 0., 0., 1., 0., -j.x, -j.y, -j.z, 1.])
+                .collect(),
+            rest: (0..rest.len())
+                .map(|j| Trs {
+                    translation: local(j).to_array(),
+                    ..Trs::IDENTITY
+                })
+                .collect(),
+        },
+    })
+}
+
+/// The joints' local transforms of a pose for [`gltf_body`]'s skeleton.
+fn joint_trs(model: &BodyModel, betas: &[f32], pose: &drape_body::BodyPose) -> Vec<Trs> {
+    let rest = model.joints(betas);
+    (0..rest.len())
+        .map(|j| {
+            let t = match model.parents[j] {
+                None => rest[j] + pose.trans,
+                Some(p) => rest[j] - rest[p],
+            };
+            Trs {
+                translation: t.to_array(),
+                rotation: pose.rotations[j].to_array(),
+                scale: [1.0; 3],
+            }
+        })
+        .collect()
+}
+
+/// glTF node names: identifiers (other characters become `_`).
+fn identifier(s: &str) -> String {
+    let mut out: String = s
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() || c == '_' { c } else { '_' })
+        .collect();
+    if !out.starts_with(|c: char| c.is_ascii_alphabetic() || c == '_') {
+        out.insert(0, '_');
+    }
+    out
+}
+
+impl CacheSink {
+    pub fn new(clip_frames: Option<usize>, completion: Arc<Completion>) -> CacheSink {
+        CacheSink {
+            clip_frames,
+            completion,
+            open: None,
+        }
+    }
+
+    fn open_caches(&self, seq: &Sequence) -> Result<Vec<Cache>, String> {
+        let garment = MeshDesc {
+            name: "garment".into(),
+            topology: MeshTopology::triangles(seq.garment.num_vertices(), &seq.garment.faces),
+            has_normals: true,
+            has_velocities: false,
+        };
+        let model = &seq.assets.model;
+        let body = MeshDesc {
+            name: "body".into(),
+            topology: MeshTopology::triangles(model.num_vertices(), &model.faces),
+            has_normals: false,
+            has_velocities: false,
+        };
+        let meta = |meshes: Vec<MeshDesc>| CacheMeta {
+            root_name: "Drape".into(),
+            fps: seq.fps,
+            start_frame: seq.frames.start as i64,
+            meshes,
+        };
+        let mut caches: Vec<Cache> = Vec::new();
+        let result = (|| {
+            for out in &seq.spec.outputs {
+                match output_kind(out) {
+                    Some("usdc" | "usda" | "usd") => {
+                        let mut meshes = vec![garment.clone()];
+                        if seq.with_body {
+                            meshes.push(body.clone());
+                        }
+                        caches.push(Cache {
+                            writer: Writer::Any(create_writer(out, &meta(meshes), self.clip_frames)?),
+                            garment: true,
+                            body_points: seq.with_body,
+                        });
+                    }
+                    Some("glb") => {
+                        let skinned = if seq.with_body {
+                            gltf_body(model, &seq.betas)
+                        } else {
+                            None
+                        };
+                        let points = seq.with_body && skinned.is_none();
+                        let mut meshes = vec![garment.clone()];
+                        if points {
+                            meshes.push(body.clone());
+                        }
+                        let desc = GltfCacheDesc {
+                            meta: meta(meshes),
+                            skinned: skinned.clone(),
+                        };
+                        let w = Box::new(GltfCacheWriter::create(out, &desc)?);
+                        caches.push(Cache {
+                            writer: if skinned.is_some() {
+                                Writer::SkinnedGlb(w)
+                            } else {
+                                Writer::Any(w)
+                            },
+                            garment: true,
+                            body_points: points,
+                        });
+                    }
+                    Some("pc2") => {
+                        caches.push(Cache {
+                            writer: Writer::Any(create_writer(out, &meta(vec![garment.clone()]), None)?),
+                            garment: true,
+                            body_points: false,
+                        });
+                        if seq.with_body {
+                            let bp = out.with_extension("body.pc2");
+                            caches.push(Cache {
+                                writer: Writer::Any(create_writer(&bp, &meta(vec![body.clone()]), None)?),
+                                garment: false,
+                                body_points: true,
+                            });
+                        }
+                    }
+                    _ => {}
+                }
+            }
+            Ok::<(), drape_formats::cache::CacheError>(())
+        })();
+        match result {
+            Ok(()) => Ok(caches),
+            Err(e) => {
+                caches.into_iter().for_each(|c| c.abort());
+                Err(e.to_string())
+            }
+        }
+    }
+}
+
+impl Cache {
+    fn write(&mut self, f: &DrapedFrame) -> Result<(), String> {
+        let mut frames = Vec::with_capacity(2);
+        if self.garment {
+            frames.push(MeshFrame {
+                points: &f.garment,
+                normals: Some(&f.normals),
+                velocities: None,
+            });
+        }
+        if self.body_points {
+            frames.push(MeshFrame::points(&f.body));
+        }
+        let r = match &mut self.writer {
+            Writer::Any(w) => w.write_frame(&frames),
+            Writer::SkinnedGlb(w) => {
+                let trs = joint_trs(&f.seq.assets.model, &f.seq.betas, &f.pose);
+                w.write_posed_frame(&frames, Some(&trs))
+            }
+        };
+        r.map_err(|e| e.to_string())
+    }
+
+    fn finish(self) -> Result<Vec<PathBuf>, String> {
+        let r = match self.writer {
+            Writer::Any(w) => w.finish(),
+            Writer::SkinnedGlb(w) => AnimatedMeshWriter::finish(w),
+        };
+        r.map_err(|e| e.to_string())
+    }
+
+    fn abort(self) {
+        match self.writer {
+            Writer::Any(w) => w.abort(),
+            Writer::SkinnedGlb(w) => AnimatedMeshWriter::abort(w),
+        }
+    }
+}
+
+impl Sink for CacheSink {
+    type In = DrapedFrame;
+
+    fn write(&mut self, meta: &FrameMeta, f: &DrapedFrame) -> Result<(), StageError> {
+        let seq = &f.seq;
+        let fail = |e: String| StageError::new(format!("{}: frame {}: {e}", seq.name(), f.motion_frame));
+        if self.open.as_ref().is_none_or(|(id, _)| *id != seq.id) {
+            self.abort();
+            self.open = Some((seq.id, self.open_caches(seq).map_err(fail)?));
+        }
+        let (_, caches) = self.open.as_mut().expect("opened above");
+        for c in caches.iter_mut() {
+            c.write(f).map_err(fail)?;
+        }
+        if meta.last {
+            let (_, caches) = self.open.take().expect("open");
+            let mut files = Vec::new();
+            let mut error = None;
+            for c in caches {
+                if error.is_some() {
+                    c.abort();
+                    continue;
+                }
+                match c.finish() {
+                    Ok(fs) => files.extend(fs),
+                    Err(e) => error = Some(e),
+                }
+            }
+            if let Some(e) = error {
+                return Err(StageError::new(format!("{}: {e}", seq.name())));
+            }
+            self.completion.report(seq, files, None)?;
+        }
+        Ok(())
+    }
+
+    fn abort(&mut self) {
+        if let Some((_, caches)) = self.open.take() {
+            caches.into_iter().for_each(|c| c.abort());
+        }
+    }
+}

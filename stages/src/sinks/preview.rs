@@ -1,0 +1,119 @@
+//! `PreviewSink`: a PNG contact sheet per sequence (`.png` outputs) of a few frames spread evenly over
+//! it, the garment drawn over the body from the front and the side, so a drape can be looked at.
+//! Keeps only the picked frames' meshes (bounded memory); written to a temporary name, then renamed.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use drape_body::preview::{BODY_COLOUR, PreviewMesh, contact_sheet_meshes};
+use drape_pipeline::{FrameMeta, Sink, StageError};
+use glam::Vec3;
+
+use crate::frame::DrapedFrame;
+use crate::sequence::{Sequence, output_kind};
+use crate::sinks::completion::Completion;
+
+const GARMENT_COLOUR: [f32; 3] = [0.85, 0.45, 0.3];
+
+/// A picked frame: (tile centre, garment, body), metres.
+type Picked = (Vec3, Vec<Vec3>, Vec<Vec3>);
+
+pub struct PreviewSink {
+    /// Frames per sheet.
+    pub count: usize,
+    pub completion: Arc<Completion>,
+    /// (sequence id, picked frames so far: (root, garment, body)).
+    open: Option<(u64, Vec<Picked>)>,
+}
+
+impl PreviewSink {
+    pub fn new(count: usize, completion: Arc<Completion>) -> PreviewSink {
+        PreviewSink {
+            count: count.max(1),
+            completion,
+            open: None,
+        }
+    }
+
+    fn outputs(seq: &Sequence) -> Vec<PathBuf> {
+        seq.spec
+            .outputs
+            .iter()
+            .filter(|p| output_kind(p) == Some("png"))
+            .cloned()
+            .collect()
+    }
+
+    /// Is frame `i` (0-based in the sequence's range of `n`) one of the `count` evenly spread picks?
+    fn picked(&self, i: usize, n: usize) -> bool {
+        let k = self.count.min(n);
+        (0..k).any(|j| j * (n - 1) / (k - 1).max(1) == i)
+    }
+
+    fn write_sheets(&self, seq: &Sequence, frames: &[Picked]) -> Result<Vec<PathBuf>, String> {
+        let model = &seq.assets.model;
+        let layers: Vec<(Vec3, Vec<PreviewMesh<'_>>)> = frames
+            .iter()
+            .map(|(root, g, b)| {
+                let meshes = vec![
+                    PreviewMesh {
+                        vertices: b,
+                        faces: &model.faces,
+                        colour: BODY_COLOUR,
+                    },
+                    PreviewMesh {
+                        vertices: g,
+                        faces: &seq.garment.faces,
+                        colour: GARMENT_COLOUR,
+                    },
+                ];
+                (*root, meshes)
+            })
+            .collect();
+        let facing = seq.retargeter.pose(&seq.motion, seq.frames.start).rotations[0];
+        let sheet = contact_sheet_meshes(&layers, facing);
+        let mut written = Vec::new();
+        for out in Self::outputs(seq) {
+            let tmp = out.with_file_name(format!(
+                ".{}.{}.tmp.png",
+                out.file_name().map(|s| s.to_string_lossy()).unwrap_or_default(),
+                std::process::id()
+            ));
+            sheet.write_png(&tmp).map_err(|e| format!("{}: {e}", out.display()))?;
+            std::fs::rename(&tmp, &out).map_err(|e| format!("{}: {e}", out.display()))?;
+            written.push(out);
+        }
+        Ok(written)
+    }
+}
+
+impl Sink for PreviewSink {
+    type In = DrapedFrame;
+
+    fn write(&mut self, meta: &FrameMeta, f: &DrapedFrame) -> Result<(), StageError> {
+        let seq = &f.seq;
+        let wanted = !Self::outputs(seq).is_empty();
+        if self.open.as_ref().is_none_or(|(id, _)| *id != seq.id) {
+            self.open = Some((seq.id, Vec::new()));
+        }
+        if wanted && self.picked(meta.frame as usize, seq.frames.len()) {
+            let v = |p: &[[f32; 3]]| p.iter().map(|&x| Vec3::from(x)).collect::<Vec<_>>();
+            let body = v(&f.body);
+            // The root: the body's centroid is near enough to centre a tile.
+            let root = body.iter().copied().sum::<Vec3>() / body.len().max(1) as f32;
+            let open = self.open.as_mut().expect("set above");
+            open.1.push((root, v(&f.garment), body));
+        }
+        if meta.last {
+            let (_, frames) = self.open.take().expect("open");
+            let files = if wanted {
+                self.write_sheets(seq, &frames)
+                    .map_err(|e| StageError::new(format!("{}: preview {e}", seq.name())))?
+            } else {
+                Vec::new()
+            };
+            self.completion.report(seq, files, None)?;
+        }
+        Ok(())
+    }
+}

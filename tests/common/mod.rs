@@ -1,0 +1,92 @@
+//! Helpers of the end-to-end tests: the binary, the repo, the validators (installed once through
+//! scripts/setup-tools.sh when missing: a test that quietly skips is not a test).
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::Mutex;
+
+pub fn drape() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_drape"));
+    c.current_dir(repo());
+    c
+}
+
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn motion(name: &str) -> PathBuf {
+    repo().join("samples/motions").join(format!("humanoid3d_{name}.txt"))
+}
+
+static SETUP: Mutex<()> = Mutex::new(());
+
+fn ensure(tool: &Path) {
+    let _g = SETUP.lock().unwrap_or_else(|e| e.into_inner());
+    if !tool.exists() {
+        let st = Command::new("bash")
+            .arg(repo().join("scripts/setup-tools.sh"))
+            .status()
+            .expect("run setup-tools.sh");
+        assert!(st.success(), "scripts/setup-tools.sh failed");
+    }
+    assert!(tool.exists(), "{} missing after scripts/setup-tools.sh", tool.display());
+}
+
+/// The test virtualenv's python (usd-core, numpy).
+pub fn python() -> PathBuf {
+    let p = repo().join(".venv/bin/python");
+    ensure(&p);
+    ensure(&repo().join("node_modules/gltf-validator/package.json"));
+    p
+}
+
+/// Runs `cmd`, panicking with its output unless it succeeds.
+pub fn ok(cmd: &mut Command) -> Output {
+    let out = cmd.output().expect("spawn");
+    assert!(
+        out.status.success(),
+        "{cmd:?} failed ({:?}):\n{}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// Runs a validator script (python, or node for .cjs) and panics with its report if it fails.
+pub fn validator(script: &str, args: &[&dyn AsRef<std::ffi::OsStr>]) -> String {
+    let path = repo().join("tests/validators").join(script);
+    let mut c = if script.ends_with(".cjs") {
+        python();
+        Command::new("node")
+    } else {
+        Command::new(python())
+    };
+    c.arg(path);
+    for a in args {
+        c.arg(a);
+    }
+    String::from_utf8_lossy(&ok(&mut c).stdout).into_owned()
+}
+
+/// Every file under `dir` (recursive), relative, sorted.
+pub fn tree(dir: &Path) -> Vec<PathBuf> {
+    fn walk(base: &Path, d: &Path, out: &mut Vec<PathBuf>) {
+        for e in std::fs::read_dir(d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(base, &p, out);
+            } else {
+                out.push(p.strip_prefix(base).unwrap().to_path_buf());
+            }
+        }
+    }
+    let mut v = Vec::new();
+    if dir.exists() {
+        walk(dir, dir, &mut v);
+    }
+    v.sort();
+    v
+}

@@ -1,0 +1,176 @@
+//! `drape run` end to end: the caches it writes agree with each other (usd-core, an own GLB reader,
+//! numpy's PC2), validate (UsdValidation, the Khronos glTF validator), and hold the drape an independent
+//! computation gives; bad inputs fail with the file named and leave nothing behind.
+
+mod common;
+
+use std::path::Path;
+
+use common::{drape, motion, ok, tree, validator};
+use drape_stages::body::default_body::default_body;
+use drape_stages::body::{retarget, skin};
+use drape_stages::formats::cache::read_pc2;
+use drape_stages::formats::motion::read_motion;
+use drape_stages::garment::{BodyAssets, GarmentSpec};
+
+const FRAMES: usize = 12;
+
+/// The baseline drape of garment `kind` on motion `m` frames 0..FRAMES, computed without the stages:
+/// the body's template with the garment's rest positions at the garment's vertices, skinned by the
+/// body crate's own forward kinematics and blend skinning of whole poses (global orientation
+/// included; the stages skin in canonical space and restore the orientation after).
+fn reference_baseline(m: &Path, kind: &str) -> Vec<Vec<[f32; 3]>> {
+    let model = default_body().unwrap();
+    let assets = BodyAssets::new(model.clone());
+    let g = assets.garment(&GarmentSpec::parse(kind).unwrap()).unwrap().garment;
+    let mut dressed = model.template.clone();
+    for (i, &v) in g.vertices.iter().enumerate() {
+        dressed[v as usize] = g.rest[i];
+    }
+    let joints = model.joints(&[]);
+    let motion = read_motion(m).unwrap();
+    retarget::retarget(&model, &[], &motion, 0..FRAMES)
+        .unwrap()
+        .iter()
+        .map(|pose| {
+            let world = skin::forward_kinematics(&model.parents, &joints, pose);
+            let posed = skin::blend(&model, &dressed, &joints, &world);
+            g.vertices.iter().map(|&v| posed[v as usize].to_array()).collect()
+        })
+        .collect()
+}
+
+#[test]
+fn baseline_caches_agree_validate_and_match_an_independent_skinning() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let out = drape()
+        .args([
+            "run",
+            "--garment",
+            "t-shirt",
+            "--baseline",
+            "--with-body",
+            "--no-push-out",
+        ])
+        .arg("--motion")
+        .arg(motion("walk"))
+        .args(["--frames", &format!("0..{FRAMES}")])
+        .arg("--out")
+        .arg(d.join("walk.usdc"))
+        .arg("--out")
+        .arg(d.join("walk.glb"))
+        .arg("--out")
+        .arg(d.join("walk.pc2"))
+        .arg("--out")
+        .arg(d.join("walk.png"))
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("jitter") && stdout.contains("walk_t-shirt"), "{stdout}");
+    assert_eq!(
+        tree(d),
+        ["walk.body.pc2", "walk.glb", "walk.pc2", "walk.png", "walk.usdc"].map(std::path::PathBuf::from),
+        "exactly the outputs, no temporaries"
+    );
+    let report = validator(
+        "drape_outputs_check.py",
+        &[
+            &d.join("walk.pc2"),
+            &FRAMES.to_string(),
+            &"--usd",
+            &d.join("walk.usdc"),
+            &"--glb",
+            &d.join("walk.glb"),
+            &"--body-pc2",
+            &d.join("walk.body.pc2"),
+        ],
+    );
+    assert!(report.contains("\"usd_validation_errors\": 0"), "{report}");
+    validator("gltf_check.cjs", &[&d.join("walk.glb")]);
+
+    // The garment is the template skinned with the body, to float precision of two code paths.
+    let want = reference_baseline(&motion("walk"), "t-shirt");
+    let got = read_pc2(&d.join("walk.pc2")).unwrap();
+    assert_eq!(got.frames.len(), FRAMES);
+    let mut worst = 0f32;
+    for (g, w) in got.frames.iter().zip(&want) {
+        for (a, b) in g.iter().zip(w) {
+            worst = worst.max((0..3).map(|k| (a[k] - b[k]).abs()).fold(0.0, f32::max));
+        }
+    }
+    assert!(worst < 1e-4, "baseline garment differs from the reference by {worst} m");
+    // The body mesh is the posed body.
+    let model = default_body().unwrap();
+    let m = read_motion(&motion("walk")).unwrap();
+    let pose = retarget::retarget(&model, &[], &m, 5..6).unwrap().remove(0);
+    let body = model.pose(&[], &pose).vertices;
+    let got_body = &read_pc2(&d.join("walk.body.pc2")).unwrap().frames[5];
+    let e = got_body
+        .iter()
+        .zip(&body)
+        .map(|(a, b)| (glam::Vec3::from(*a) - *b).length())
+        .fold(0.0, f32::max);
+    assert!(e < 1e-5, "body frame 5 off by {e} m");
+}
+
+#[test]
+fn bad_inputs_name_the_file_and_leave_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let broken = d.join("broken.txt");
+    std::fs::write(&broken, "{\"Loop\": \"none\", \"Frames\": [[0.03, 1, 2]]}").unwrap();
+    let cases: [(&[&str], &str); 4] = [
+        (&["--motion", "/nonexistent/walk.bvh"], "/nonexistent/walk.bvh"),
+        (&["--motion", broken.to_str().unwrap()], "broken.txt"),
+        (&["--garment", "poncho"], "poncho"),
+        (&["--frames", "5..1"], "frames"),
+    ];
+    for (args, named) in cases {
+        let mut c = drape();
+        c.args(["run", "--baseline", "--out"]).arg(d.join("out.usdc"));
+        let has = |f: &str| args.contains(&f);
+        if !has("--motion") {
+            c.arg("--motion").arg(motion("walk"));
+        }
+        if !has("--garment") {
+            c.args(["--garment", "t-shirt"]);
+        }
+        let out = c.args(args).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {stderr}");
+        assert!(
+            stderr.contains(named),
+            "{args:?}: the error should name {named}: {stderr}"
+        );
+        assert_eq!(tree(d), [std::path::PathBuf::from("broken.txt")], "{args:?} left files");
+    }
+    // K samples of a deterministic baseline would all be the same: refused.
+    let out = drape()
+        .args(["run", "--baseline", "--samples", "2", "--garment", "t-shirt", "--out"])
+        .arg(d.join("x.pc2"))
+        .arg("--motion")
+        .arg(motion("walk"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("deterministic"));
+}
+
+#[test]
+fn without_weights_it_warns_and_drapes_the_baseline() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = ok(drape()
+        .args(["run", "--garment", "shorts", "--frames", "0..3", "--out"])
+        .arg(dir.path().join("s.pc2"))
+        .arg("--motion")
+        .arg(motion("kick")));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("falling back to the baseline"), "{stderr}");
+    assert_eq!(read_pc2(&dir.path().join("s.pc2")).unwrap().frames.len(), 3);
+}
