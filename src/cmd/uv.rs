@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context as _;
 use drape_stages::body::default_body::load_body;
 use drape_stages::body::garment::{self, GarmentKind, GarmentParams, Topology, TopologyKind, file, template};
+use drape_stages::body::uv::preview::{PreviewKind, preview};
 use drape_stages::body::uv::{UvAtlas, UvImage, encode, reconstruct, resample};
 use drape_stages::body::{BodyModel, retarget};
 use drape_stages::formats::image::{FloatImage, write_exr, write_png};
@@ -20,7 +21,8 @@ pub struct Args {
 
 #[derive(clap::Subcommand, Debug)]
 pub enum UvCommand {
-    /// Write the front/back atlases of both topologies (body, skirt) and print their metrics.
+    /// Write the front/back atlases of both topologies (body, skirt) with their pictures (NAME.png,
+    /// NAME.anisotropy.png) and print their metrics.
     Atlas {
         #[arg(long)]
         out: PathBuf,
@@ -120,10 +122,22 @@ fn atlas(out: &Path, body: Option<&Path>, ctx: &Ctx) -> anyhow::Result<()> {
     for (topo, a) in [&t.body, &t.skirt] {
         let path = out.join(format!("{}.uvatlas", topo.kind.name()));
         std::fs::write(&path, a.to_bytes()).with_context(|| format!("writing {}", path.display()))?;
+        // Pictures beside it: rest position with the mesh drawn, and the distortion heat map.
+        for (kind, suffix) in [(PreviewKind::Position, ""), (PreviewKind::Anisotropy, ".anisotropy")] {
+            let img = preview(a, &topo.rest, &topo.faces, 2, kind);
+            let rgb = FloatImage {
+                height: img.height,
+                width: img.width,
+                channels: 3,
+                data: img.data,
+            };
+            let png = out.join(format!("{}{suffix}.png", topo.kind.name()));
+            write_png(&png, &rgb, [0.0; 3], [1.0; 3], Some(&img.mask), [255, 255, 255])?;
+        }
         let m = a.metrics(&topo.rest, &topo.faces);
         if !ctx.quiet {
             println!(
-                "{}: {} faces; pixels used {:.1}%; folded faces {}; overlapping pixels {}; anisotropy worst {:.1}, 99th percentile {:.2}; area scale {:.3}..{:.2} of the median; vertices without UV {}",
+                "{}: {} faces; pixels used {:.1}%; folded faces {}; overlapping pixels {}; anisotropy worst {:.1}, 99th percentile {:.2}, area-weighted mean {:.2}; area scale {:.3}..{:.2} of the median; vertices without UV {}",
                 path.display(),
                 m.faces,
                 m.pixels_used * 100.0,
@@ -131,6 +145,7 @@ fn atlas(out: &Path, body: Option<&Path>, ctx: &Ctx) -> anyhow::Result<()> {
                 m.overlap_pixels,
                 m.worst_anisotropy,
                 m.p99_anisotropy,
+                m.mean_anisotropy,
                 m.area_scale_min,
                 m.area_scale_max,
                 m.vertices_without_uv
