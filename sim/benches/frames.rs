@@ -1,6 +1,7 @@
 //! Simulated frames per second on the default body: t-shirt and dress on walk and spin (30 fps clips).
 //! `cargo bench -p drape-sim --bench frames` (set `DRAPE_BENCH_FRAMES` to change the frame count).
 //! The settle before the first frame is timed separately: the rate is that of the motion frames.
+//! `DRAPE_BENCH_GARMENTS=t-shirt,long-sleeve,trousers,dress` and `DRAPE_BENCH_CLIPS=walk,spin` pick rows.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -22,13 +23,26 @@ fn main() {
         "| garment | vertices | clip | frames | settle s | frames/s | substeps/frame | inside % | strain mean % | strain max % |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|");
-    for kind in [GarmentKind::TShirt, GarmentKind::Dress] {
+    let list = |var: &str, default: &str| -> Vec<String> {
+        std::env::var(var)
+            .unwrap_or_else(|_| default.into())
+            .split(',')
+            .map(|s| s.trim().to_string())
+            .filter(|s| !s.is_empty())
+            .collect()
+    };
+    let kinds: Vec<GarmentKind> = list("DRAPE_BENCH_GARMENTS", "t-shirt,long-sleeve,dress")
+        .iter()
+        .map(|s| GarmentKind::parse(s).unwrap_or_else(|| panic!("unknown garment `{s}`")))
+        .collect();
+    let clips = list("DRAPE_BENCH_CLIPS", "walk,spin");
+    for kind in kinds {
         let topo = match kind.topology() {
             TopologyKind::Body => Topology::body(&model),
             TopologyKind::Skirt => skirt_topology(&model).unwrap(),
         };
         let g = template::make(&model, &topo, kind, &GarmentParams::default_for(kind), &[]).unwrap();
-        for clip in ["walk", "spin"] {
+        for clip in &clips {
             let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../samples/motions/humanoid3d_{clip}.txt"));
             let motion = read_motion(&path).unwrap();
             let r = Retargeter::new(&model, &[], &motion).unwrap();
@@ -46,13 +60,32 @@ fn main() {
             sim.advance(&r.pose(&motion, 0)).unwrap();
             let settle = t0.elapsed().as_secs_f64();
             let mut q = SequenceQuality::default();
+            let (mut phases, mut queries) = ([0.0f32; 5], 0u64);
             let t1 = Instant::now();
             let frames = frames.min(motion.frames() - 1);
             for f in 1..=frames {
                 let out = sim.advance(&r.pose(&motion, f)).unwrap();
                 q.add(&out.quality, out.stats.substeps);
+                queries += out.stats.queries;
+                for (a, b) in phases.iter_mut().zip(out.stats.seconds) {
+                    *a += b;
+                }
             }
-            let fps = frames as f64 / t1.elapsed().as_secs_f64();
+            let total = t1.elapsed().as_secs_f64();
+            let fps = frames as f64 / total;
+            let share = phases.map(|s| 100.0 * s as f64 / total);
+            eprintln!(
+                "{} {clip}: hash {:.0}%, integrate {:.0}%, bending {:.0}%, stretch {:.0}%, collision {:.0}% \
+                 ({:.0} queries/frame), rest {:.0}%",
+                kind.name(),
+                share[0],
+                share[1],
+                share[2],
+                share[3],
+                share[4],
+                queries as f64 / frames as f64,
+                100.0 - share.iter().sum::<f64>()
+            );
             println!(
                 "| {} | {} | {clip} | {frames} | {settle:.2} | {fps:.1} | {:.1} | {:.3} | {:.2} | {:.1} |",
                 kind.name(),

@@ -1,5 +1,7 @@
 //! The XPBD cloth solver: small steps, one constraint pass per substep, collisions last.
 
+use std::time::Instant;
+
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
@@ -73,6 +75,11 @@ pub struct StepStats {
     pub substeps: u32,
     /// Vertex-substeps in contact with the collider.
     pub contacts: u64,
+    /// Collision queries made (vertex-substeps not culled).
+    pub queries: u64,
+    /// Wall-clock seconds per phase: [body hash and substep count, integration, bending, stretch,
+    /// collision]. For profiling (the bench prints them).
+    pub seconds: [f32; 5],
 }
 
 /// The state of one garment being simulated.
@@ -256,6 +263,13 @@ impl Simulator {
             None => None,
         };
         let full_sweep = std::cell::OnceCell::new();
+        let mut clock = Instant::now();
+        let mut seconds = [0.0f32; 5];
+        let mut lap = |k: usize| {
+            let now = Instant::now();
+            seconds[k] += (now - clock).as_secs_f32();
+            clock = now;
+        };
         // Substeps: enough that the body near the cloth moves at most `max_body_motion` in each.
         let motion = sweep.as_ref().map_or(0.0, |s| s.max_motion_near(&self.x));
         // The culling bound must hold for every body vertex, not just those found near the cloth.
@@ -267,7 +281,11 @@ impl Simulator {
         let h = dt / substeps as f32;
         let gravity = Vec3::from_array(self.config.gravity);
         let keep = (-self.fabric.damping * h).exp();
-        let mut stats = StepStats { substeps, contacts: 0 };
+        let mut stats = StepStats {
+            substeps,
+            ..StepStats::default()
+        };
+        lap(0);
         for sub in 0..substeps {
             for i in 0..self.x.len() {
                 if self.w[i] > 0.0 {
@@ -285,6 +303,7 @@ impl Simulator {
             let alpha_b = 1.0 / (self.fabric.bending_rigidity.max(1e-12) * h * h);
             self.lambda_stretch.iter_mut().for_each(|l| *l = 0.0);
             self.lambda_hinge.iter_mut().for_each(|l| *l = 0.0);
+            lap(1);
             for it in 0..self.config.iterations.max(self.config.bending_iterations).max(1) {
                 // Symmetric Gauss–Seidel: alternate the sweep direction, so no constraint order is
                 // favoured (a one-way sweep sustains a sub-millimetre flutter in light fabric). Pass
@@ -299,6 +318,7 @@ impl Simulator {
                         alpha_b,
                         reverse,
                     );
+                    lap(2);
                 }
                 if it >= self.config.iterations {
                     continue;
@@ -311,6 +331,7 @@ impl Simulator {
                     alpha_s,
                     reverse,
                 );
+                lap(3);
             }
             if let Some(sweep) = &sweep {
                 let (s0, s1) = (sub as f32 / substeps as f32, (sub + 1) as f32 / substeps as f32);
@@ -337,6 +358,7 @@ impl Simulator {
                             .get_or_init(|| c.sweep(from, to, query_radius))
                             .closest(p, s1)
                     };
+                    stats.queries += 1;
                     self.anchor[i] = self.p[i];
                     self.slack[i] = match &found {
                         None => query_radius - self.config.thickness,
@@ -370,6 +392,7 @@ impl Simulator {
                     }
                 }
             }
+            lap(4);
             for i in 0..self.x.len() {
                 let p = self.p[i];
                 if !p.is_finite() {
@@ -383,6 +406,8 @@ impl Simulator {
                 self.x[i] = p;
             }
         }
+        lap(1);
+        stats.seconds = seconds;
         self.pin_paths.clear();
         Ok(stats)
     }

@@ -238,9 +238,13 @@ fn every_clip_with_every_fabric_stays_finite_and_on_the_body() {
                 let m = Vec3::splat(0.15);
                 assert!(
                     f.garment.iter().all(|p| p.cmpge(lo - m).all() && p.cmple(hi + m).all()),
-                    "{clip}/{} frame {}: the garment left the body",
+                    "{clip}/{} frame {}: the garment left the body: a vertex {:.3} m outside its box",
                     fabric.name,
-                    f.index
+                    f.index,
+                    f.garment
+                        .iter()
+                        .map(|p| (lo - *p).max(*p - hi).max_element())
+                        .fold(f32::MIN, f32::max)
                 );
                 let (mean, max) = strain_by_faces(&f.garment, &g.rest, &g.faces);
                 let longest = g
