@@ -50,6 +50,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    drape_stages::memory::single_malloc_arena();
     let cli = Cli::parse();
     let cancel = CancelToken::new();
     {

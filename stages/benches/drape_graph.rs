@@ -86,7 +86,11 @@ fn child_memory(frames: usize) {
         "t-shirt",
         None,
         None,
-        vec![dir.path().join("x.usdc"), dir.path().join("x.pc2")],
+        vec![
+            dir.path().join("x.usdc"),
+            dir.path().join("x.pc2"),
+            dir.path().join("x.png"),
+        ],
     );
     println!(
         "{frames} {} {:.1} {:.2}",
@@ -97,6 +101,8 @@ fn child_memory(frames: usize) {
 }
 
 fn main() {
+    // As the drape binary does (stages/src/memory.rs).
+    drape_stages::memory::single_malloc_arena();
     let args: Vec<String> = std::env::args().collect();
     if let Some(i) = args.iter().position(|a| a == "--child-memory") {
         child_memory(args[i + 1].parse().unwrap());
@@ -142,7 +148,7 @@ fn main() {
     for (name, r) in &reports {
         println!("\n{name}:\n{r}");
     }
-    println!("\npeak memory by sequence length (baseline t-shirt, .usdc in 250-frame clips + .pc2)");
+    println!("\npeak memory by sequence length (baseline t-shirt, .usdc in 250-frame clips + .pc2 + .png)");
     println!(
         "{:>8} {:>14} {:>10} {:>8}",
         "frames", "peak RSS MiB", "frames/s", "wall s"

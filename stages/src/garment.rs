@@ -63,14 +63,53 @@ impl std::fmt::Display for GarmentSpec {
     }
 }
 
-/// One topology of the body with its UV atlas.
+/// The atlases made once from the default body (`drape uv atlas`), embedded like the body itself.
+static BODY_ATLAS: &[u8] = include_bytes!("../../samples/atlas/body.uvatlas");
+static SKIRT_ATLAS: &[u8] = include_bytes!("../../samples/atlas/skirt.uvatlas");
+
+/// One topology of the body with its UV atlas (made on first use: baseline runs never need it).
 pub struct TopologyAtlas {
     pub topology: Topology,
-    pub atlas: UvAtlas,
+    atlas: OnceLock<Result<UvAtlas, String>>,
 }
 
-/// A body model with its topologies and atlases, each made on first use (the skirt topology and the
-/// atlases cost tens of milliseconds) and then shared by every sequence of a run.
+impl TopologyAtlas {
+    pub fn new(topology: Topology) -> TopologyAtlas {
+        TopologyAtlas {
+            topology,
+            atlas: OnceLock::new(),
+        }
+    }
+
+    /// The atlas: the shipped one when `model` is the default body it was made from, else built now.
+    pub fn atlas(&self, model: &BodyModel) -> Result<&UvAtlas, String> {
+        self.atlas
+            .get_or_init(|| {
+                let shipped = match self.topology.kind {
+                    TopologyKind::Body => BODY_ATLAS,
+                    TopologyKind::Skirt => SKIRT_ATLAS,
+                };
+                let fits = |a: &UvAtlas| {
+                    model.name == DEFAULT_BODY_NAME
+                        && a.topology == self.topology.kind
+                        && a.uv[0].len() == self.topology.rest.len()
+                        && a.face_half.len() == self.topology.faces.len()
+                };
+                match UvAtlas::from_bytes(shipped) {
+                    Some(a) if fits(&a) => Ok(a),
+                    _ => UvAtlas::try_build(model, &self.topology).map_err(|e| e.to_string()),
+                }
+            })
+            .as_ref()
+            .map_err(Clone::clone)
+    }
+}
+
+/// The name of the default (MakeHuman) body the shipped atlases belong to.
+const DEFAULT_BODY_NAME: &str = "makehuman-cmu_mb";
+
+/// A body model with its topologies and atlases, each made on first use (building
+/// an atlas for a body other than the default takes about half a second) and shared by every sequence.
 pub struct BodyAssets {
     pub model: BodyModel,
     body: OnceLock<Result<Arc<TopologyAtlas>, String>>,
@@ -86,7 +125,7 @@ impl BodyAssets {
         }
     }
 
-    /// The topology (and atlas) of `kind`.
+    /// The topology of `kind` (with its atlas, made when first asked for).
     pub fn topology(&self, kind: TopologyKind) -> Result<Arc<TopologyAtlas>, String> {
         let cell = match kind {
             TopologyKind::Body => &self.body,
@@ -97,8 +136,7 @@ impl BodyAssets {
                 TopologyKind::Body => Topology::body(&self.model),
                 TopologyKind::Skirt => garment::skirt::skirt_topology(&self.model).map_err(|e| e.to_string())?,
             };
-            let atlas = UvAtlas::build(&self.model, &topology).map_err(|e| e.to_string())?;
-            Ok(Arc::new(TopologyAtlas { topology, atlas }))
+            Ok(Arc::new(TopologyAtlas::new(topology)))
         })
         .clone()
     }
@@ -208,6 +246,24 @@ mod tests {
         assert_eq!(GarmentSpec::parse("a/b/Coat.OBJ").unwrap().name(), "Coat");
         let e = GarmentSpec::parse("poncho").unwrap_err().to_string();
         assert!(e.contains("poncho") && e.contains("t-shirt"), "{e}");
+    }
+
+    #[test]
+    fn the_shipped_atlases_are_the_default_body_s() {
+        let assets = BodyAssets::new(drape_body::default_body::default_body().unwrap());
+        for kind in [TopologyKind::Body, TopologyKind::Skirt] {
+            let t = assets.topology(kind).unwrap();
+            let shipped = match kind {
+                TopologyKind::Body => BODY_ATLAS,
+                TopologyKind::Skirt => SKIRT_ATLAS,
+            };
+            // The atlas the stages use is the shipped one (bytes: its UVs hold NaN where a vertex is
+            // in one half only), and it covers the topology.
+            let a = t.atlas(&assets.model).unwrap();
+            assert!(a.to_bytes() == shipped, "{kind:?}: not the shipped atlas");
+            assert_eq!(a.face_half.len(), t.topology.faces.len());
+            assert_eq!(a.uv[0].len(), t.topology.rest.len());
+        }
     }
 
     #[test]

@@ -20,6 +20,7 @@ pub mod encode;
 pub mod frame;
 pub mod garment;
 pub mod level;
+pub mod memory;
 pub mod pose_body;
 pub mod post;
 pub mod pyramids;

@@ -22,6 +22,24 @@ pub struct PostProcess {
 /// interpolated body normal there: `(index, closest point, outward unit normal)`.
 pub fn inside_vertices(garment: &[Vec3], body: &[Vec3], faces: &[[u32; 3]]) -> Vec<(usize, Vec3, Vec3)> {
     let normals = vertex_normals(body, faces); // [V] unit
+    // Only the body faces near the garment can be its closest (a t-shirt needs the torso and arms).
+    let (lo, hi) = garment
+        .iter()
+        .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), &p| {
+            (lo.min(p), hi.max(p))
+        });
+    let (lo, hi) = (lo - Vec3::splat(SEARCH_RADIUS_M), hi + Vec3::splat(SEARCH_RADIUS_M));
+    let near: Vec<[u32; 3]> = faces
+        .iter()
+        .filter(|t| {
+            t.iter().any(|&i| {
+                let p = body[i as usize];
+                p.cmpge(lo).all() && p.cmple(hi).all()
+            })
+        })
+        .copied()
+        .collect();
+    let faces = &near;
     let grid = TriangleGrid::new(body, faces, SEARCH_RADIUS_M);
     garment
         .iter()

@@ -124,7 +124,7 @@ pub struct SequenceModel {
 impl SequenceModel {
     pub fn prepare(
         set: &ModelSet,
-        _assets: &BodyAssets,
+        assets: &BodyAssets,
         topo: &TopologyAtlas,
         g: &Garment,
         seed: u64,
@@ -150,12 +150,13 @@ impl SequenceModel {
                 set.dir.display()
             ));
         }
+        let atlas = topo.atlas(&assets.model)?;
         let rest: Vec<f32> = g.rest.iter().flat_map(|p| p.to_array()).collect();
-        let template = at_resolution(RasterPlan::new(&topo.atlas, g, HEIGHT, WIDTH).rasterize(&rest, 3), h, w);
+        let template = at_resolution(RasterPlan::new(atlas, g, HEIGHT, WIDTH).rasterize(&rest, 3), h, w);
         let body_garment = whole_topology(&topo.topology);
         let body_binding = topo.topology.binding.subset(&body_garment.vertices);
-        let body_plan = RasterPlan::new(&topo.atlas, &body_garment, HEIGHT, WIDTH);
-        let garment_plan = RasterPlan::new(&topo.atlas, g, h, w);
+        let body_plan = RasterPlan::new(atlas, &body_garment, HEIGHT, WIDTH);
+        let garment_plan = RasterPlan::new(atlas, g, h, w);
         let lat = pyramid.seeded_latents(1, seed, config.latent_hw(), &set.device);
         let flat = |t: &Tensor<4>| -> Result<(Vec<f32>, [usize; 4]), String> {
             let v = t

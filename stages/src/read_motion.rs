@@ -5,7 +5,7 @@
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 
-use drape_formats::motion::read_motion;
+use drape_formats::motion::{Motion, read_motion};
 use drape_pipeline::{FrameMeta, Source, StageError};
 
 use crate::frame::DrapeFrame;
@@ -30,7 +30,8 @@ pub struct StartedSequence {
 pub type SharedLog = Arc<Mutex<RunLog>>;
 
 pub struct MotionSource {
-    pending: VecDeque<SequenceSpec>,
+    /// Sequences to come, with the motion already read for the first (counting its frames read it).
+    pending: VecDeque<(SequenceSpec, Option<Motion>)>,
     opts: RunOptions,
     log: SharedLog,
     next_id: u64,
@@ -42,17 +43,20 @@ impl MotionSource {
     /// `total` frames for the progress bar come from a cheap first read of each motion (a motion that
     /// fails to read counts 0 and fails again, with its message, when its turn comes).
     pub fn new(specs: Vec<SequenceSpec>, opts: RunOptions, log: SharedLog) -> MotionSource {
-        let total = specs
-            .iter()
-            .map(|s| {
-                read_motion(&s.motion)
-                    .ok()
-                    .and_then(|m| s.frames.resolve(m.frames()).ok())
-                    .map_or(0, |r| r.len() as u64)
-            })
-            .sum();
+        let mut total = 0;
+        let mut pending = VecDeque::with_capacity(specs.len());
+        for (i, s) in specs.into_iter().enumerate() {
+            let m = read_motion(&s.motion).ok();
+            total += m
+                .as_ref()
+                .and_then(|m| s.frames.resolve(m.frames()).ok())
+                .map_or(0, |r| r.len() as u64);
+            // Keep the first motion (it is prepared at once); later ones are read again in turn, so
+            // that a batch holds one motion at a time.
+            pending.push_back((s, if i == 0 { m } else { None }));
+        }
         MotionSource {
-            pending: specs.into(),
+            pending,
             opts,
             log,
             next_id: 0,
@@ -63,10 +67,10 @@ impl MotionSource {
 
     /// The next sequence that prepares, recording the ones that fail.
     fn next_sequence(&mut self) -> Option<Arc<Sequence>> {
-        while let Some(spec) = self.pending.pop_front() {
+        while let Some((spec, motion)) = self.pending.pop_front() {
             let id = self.next_id;
             self.next_id += 1;
-            match Sequence::prepare(id, spec, &self.opts) {
+            match Sequence::prepare(id, spec, motion, &self.opts) {
                 Ok(s) => {
                     let mut log = self.log.lock().expect("run log");
                     log.started.push(StartedSequence {

@@ -145,12 +145,21 @@ pub struct RunOptions {
 impl Sequence {
     /// Read and check everything the sequence needs, so that a bad input fails here, before any frame
     /// reaches a sink (and, in a batch, fails only its own item).
-    pub fn prepare(id: u64, spec: SequenceSpec, opts: &RunOptions) -> Result<Sequence, SequenceError> {
+    /// `motion`: the motion if already read from `spec.motion`.
+    pub fn prepare(
+        id: u64,
+        spec: SequenceSpec,
+        motion: Option<Motion>,
+        opts: &RunOptions,
+    ) -> Result<Sequence, SequenceError> {
         let fail = |message: String| SequenceError {
             sequence: spec.name.clone(),
             message,
         };
-        let motion = read_motion(&spec.motion).map_err(|e| fail(e.to_string()))?;
+        let motion = match motion {
+            Some(m) => m,
+            None => read_motion(&spec.motion).map_err(|e| fail(e.to_string()))?,
+        };
         let frames = spec
             .frames
             .resolve(motion.frames())

@@ -38,6 +38,7 @@ fn reference(
     let assets = BodyAssets::new(model.clone());
     let lg = assets.garment(&GarmentSpec::parse("t-shirt").unwrap()).unwrap();
     let (g, ta) = (&lg.garment, &lg.topology);
+    let atlas = ta.atlas(&model).unwrap();
     let motion = read_motion(&walk()).unwrap();
     let [h, w] = config.atlas;
     let binding = ta.topology.binding.subset(&g.vertices);
@@ -45,7 +46,7 @@ fn reference(
         .unwrap()
         .iter()
         .map(|pose| {
-            let enc = encode_frame(&model, &ta.topology, &ta.atlas, g, &[], pose, None);
+            let enc = encode_frame(&model, &ta.topology, atlas, g, &[], pose, None);
             let img = |name: &str| {
                 let full = &enc.images.iter().find(|(n, _)| *n == name).unwrap().1;
                 resample::downscale(full, h, w)
@@ -64,7 +65,7 @@ fn reference(
             let uv = pyramid.sample(&conds, opts).unwrap().uv;
             let values = uv.into_data().try_to_vec::<f32>().unwrap();
             let flat = reconstruct::bilinear(
-                &RasterPlan::new(&ta.atlas, g, h, w),
+                &RasterPlan::new(atlas, g, h, w),
                 &channel_last(&values, &t.mask, h, w, 3),
             );
             let canonical: Vec<Vec3> = (0..g.num_vertices())

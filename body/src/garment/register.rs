@@ -113,6 +113,9 @@ pub struct TriangleGrid<'a> {
     faces: &'a [[u32; 3]],
     cell: f32,
     cells: HashMap<[i32; 3], Vec<u32>>,
+    /// [F] bounding sphere (centre, radius) of each face: most faces of a cell are rejected by it
+    /// without the exact closest-point test.
+    spheres: Vec<(Vec3, f32)>,
 }
 
 impl<'a> TriangleGrid<'a> {
@@ -130,11 +133,23 @@ impl<'a> TriangleGrid<'a> {
                 }
             }
         }
+        let spheres = faces
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| verts[i as usize]);
+                let centre = (a + b + c) / 3.0;
+                (
+                    centre,
+                    centre.distance(a).max(centre.distance(b)).max(centre.distance(c)),
+                )
+            })
+            .collect();
         TriangleGrid {
             verts,
             faces,
             cell,
             cells,
+            spheres,
         }
     }
 
@@ -142,20 +157,26 @@ impl<'a> TriangleGrid<'a> {
     pub fn closest(&self, p: Vec3, radius: f32) -> Option<(u32, [f32; 3], f32)> {
         let k = (p / self.cell).floor().as_ivec3();
         let mut best: Option<(u32, [f32; 3], f32)> = None;
-        for dx in -1..=1 {
-            for dy in -1..=1 {
-                for dz in -1..=1 {
-                    let Some(list) = self.cells.get(&[k.x + dx, k.y + dy, k.z + dz]) else {
-                        continue;
-                    };
-                    for &f in list {
-                        let [a, b, c] = self.faces[f as usize].map(|i| self.verts[i as usize]);
-                        let w = closest_on_triangle(p, a, b, c);
-                        let d = p.distance(a * w[0] + b * w[1] + c * w[2]);
-                        if d <= radius && best.is_none_or(|x| d < x.2) {
-                            best = Some((f, w, d));
-                        }
-                    }
+        // The point's own cell first: its faces usually give a close bound that rejects the rest.
+        let own = std::iter::once([0, 0, 0]);
+        let around = (-1..=1)
+            .flat_map(|dx| (-1..=1).flat_map(move |dy| (-1..=1).map(move |dz| [dx, dy, dz])))
+            .filter(|d| *d != [0, 0, 0]);
+        for [dx, dy, dz] in own.chain(around) {
+            let Some(list) = self.cells.get(&[k.x + dx, k.y + dy, k.z + dz]) else {
+                continue;
+            };
+            for &f in list {
+                let bound = best.map_or(radius, |b| b.2.min(radius));
+                let (c, r) = self.spheres[f as usize];
+                if p.distance(c) - r > bound {
+                    continue;
+                }
+                let [a, b, c] = self.faces[f as usize].map(|i| self.verts[i as usize]);
+                let w = closest_on_triangle(p, a, b, c);
+                let d = p.distance(a * w[0] + b * w[1] + c * w[2]);
+                if d <= radius && best.is_none_or(|x| d < x.2) {
+                    best = Some((f, w, d));
                 }
             }
         }

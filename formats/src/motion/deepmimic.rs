@@ -89,17 +89,95 @@ pub fn humanoid_skeleton() -> Skeleton {
 #[derive(Deserialize)]
 struct Clip {
     #[serde(rename = "Frames")]
-    frames: Vec<Vec<f64>>,
+    frames: Frames,
+}
+
+/// `[[f64; ...]; F]` parsed into one flat array (with each row's length), not a `Vec` per frame: a long
+/// clip then costs one allocation, returned to the system when parsing ends, instead of thousands of
+/// small ones that stay in the heap and raise the process's peak memory with the clip's length.
+struct Frames {
+    /// [sum of row lengths] every value, row-major, as f32 (what the motion keeps; a value beyond f32's
+    /// range becomes infinite and is refused as not finite).
+    values: Vec<f32>,
+    /// [F] each row's end in `values`.
+    ends: Vec<usize>,
+}
+
+impl Frames {
+    fn len(&self) -> usize {
+        self.ends.len()
+    }
+
+    fn is_empty(&self) -> bool {
+        self.ends.is_empty()
+    }
+
+    fn row(&self, f: usize) -> &[f32] {
+        let start = if f == 0 { 0 } else { self.ends[f - 1] };
+        &self.values[start..self.ends[f]]
+    }
+}
+
+impl<'de> Deserialize<'de> for Frames {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Rows;
+        struct Row<'a>(&'a mut Vec<f32>);
+        impl<'de> serde::de::Visitor<'de> for Rows {
+            type Value = Frames;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("an array of frames, each an array of numbers")
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<Frames, A::Error> {
+                let mut out = Frames {
+                    values: Vec::with_capacity(seq.size_hint().unwrap_or(0) * FRAME_LEN),
+                    ends: Vec::with_capacity(seq.size_hint().unwrap_or(0)),
+                };
+                while seq.next_element_seed(Row(&mut out.values))?.is_some() {
+                    out.ends.push(out.values.len());
+                }
+                Ok(out)
+            }
+        }
+        impl<'de> serde::de::DeserializeSeed<'de> for Row<'_> {
+            type Value = ();
+            fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+                d.deserialize_seq(self)
+            }
+        }
+        impl<'de> serde::de::Visitor<'de> for Row<'_> {
+            type Value = ();
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a frame: an array of numbers")
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
+                while let Some(x) = seq.next_element::<f64>()? {
+                    self.0.push(x as f32);
+                }
+                Ok(())
+            }
+        }
+        d.deserialize_seq(Rows)
+    }
 }
 
 /// Read a DeepMimic clip from a file.
+/// Streams the file through the parser (a long clip's text is never held whole in memory).
 pub fn read(path: &Path) -> Result<Motion, MotionError> {
-    parse(path, &super::read_bytes(path)?)
+    let file = std::fs::File::open(path).map_err(|e| MotionError::io(path, e))?;
+    let clip = serde_json::from_reader(std::io::BufReader::with_capacity(1 << 16, file));
+    from_clip(path, clip)
 }
 
 /// Parse a DeepMimic clip from bytes; `path` is only for errors.
 pub fn parse(path: &Path, bytes: &[u8]) -> Result<Motion, MotionError> {
-    let clip: Clip = serde_json::from_slice(bytes).map_err(|e| {
+    from_clip(path, serde_json::from_slice(bytes))
+}
+
+fn from_clip(path: &Path, clip: Result<Clip, serde_json::Error>) -> Result<Motion, MotionError> {
+    let clip = clip.map_err(|e| {
+        if e.is_io() {
+            return MotionError::invalid(path, At::default(), "Frames", format!("reading: {e}"));
+        }
         MotionError::invalid(
             path,
             At {
@@ -123,7 +201,8 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<Motion, MotionError> {
     let mut root = Vec::with_capacity(clip.frames.len());
     let mut rotations = Vec::with_capacity(clip.frames.len() * jn);
     let mut dts = Vec::with_capacity(clip.frames.len());
-    for (f, row) in clip.frames.iter().enumerate() {
+    for f in 0..clip.frames.len() {
+        let row = clip.frames.row(f);
         let at = At {
             line: None,
             frame: Some(f),
@@ -139,15 +218,15 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<Motion, MotionError> {
         if let Some(i) = row.iter().position(|x| !x.is_finite()) {
             return Err(MotionError::invalid(path, at, field_of(i), "is not finite"));
         }
-        dts.push(row[0]);
-        root.push(Vec3::new(row[1] as f32, row[2] as f32, row[3] as f32));
+        dts.push(row[0] as f64);
+        root.push(Vec3::new(row[1], row[2], row[3]));
         rotations.push(quat_wxyz(path, at, "root rotation", &row[4..8])?);
         let mut k = 8;
         for (name, n) in &LAYOUT[1..] {
             let q = if *n == 4 {
                 quat_wxyz(path, at, name, &row[k..k + 4])?
             } else {
-                Quat::from_rotation_z(row[k] as f32)
+                Quat::from_rotation_z(row[k])
             };
             rotations.push(q);
             k += n;
@@ -212,8 +291,8 @@ fn field_of(i: usize) -> &'static str {
     }
 }
 
-fn quat_wxyz(path: &Path, at: At, field: &str, v: &[f64]) -> Result<Quat, MotionError> {
-    let q = Quat::from_xyzw(v[1] as f32, v[2] as f32, v[3] as f32, v[0] as f32);
+fn quat_wxyz(path: &Path, at: At, field: &str, v: &[f32]) -> Result<Quat, MotionError> {
+    let q = Quat::from_xyzw(v[1], v[2], v[3], v[0]);
     let len = q.length();
     // Clips store rounded quaternions; renormalise, but a zero or wildly off one is corrupt data.
     if !(0.5..=1.5).contains(&len) {
