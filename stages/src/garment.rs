@@ -15,7 +15,7 @@ use drape_body::uv::UvAtlas;
 #[derive(Debug, thiserror::Error)]
 pub enum GarmentError {
     #[error(
-        "garment `{spec}`: not a built-in kind (t-shirt, long-sleeve, shorts, trousers, skirt, dress) and not an .obj file"
+        "unknown garment `{spec}`: expected t-shirt, long-sleeve, shorts, trousers, skirt, dress or a garment .obj"
     )]
     Unknown { spec: String },
     #[error("garment {path}: {message}")]

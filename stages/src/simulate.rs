@@ -16,7 +16,7 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
-use drape_body::garment::{self, Garment, GarmentKind, GarmentParams, Topology, TopologyKind, file, mesh, register};
+use drape_body::garment::{self, Garment, Topology, file};
 use drape_body::retarget::Retargeter;
 use drape_body::{BodyModel, BodyPose};
 use drape_formats::cache::{
@@ -31,24 +31,14 @@ use drape_sim::{Fabric, GarmentSim, SequenceConfig, SequenceQuality, SimFrame};
 
 #[derive(Debug, thiserror::Error)]
 pub enum SimulateError {
-    #[error("unknown garment `{0}`: expected t-shirt, long-sleeve, shorts, trousers, skirt, dress or a garment .obj")]
-    Garment(String),
+    #[error(transparent)]
+    Garment(#[from] crate::garment::GarmentError),
     #[error("unknown fabric `{0}`: expected cotton, denim, silk or leather")]
     Fabric(String),
     #[error("{}: {message}", path.display())]
     Output { path: PathBuf, message: String },
-    #[error("{}: registering the garment: {source}", path.display())]
-    Register {
-        path: PathBuf,
-        #[source]
-        source: register::RegisterError,
-    },
     #[error(transparent)]
     GarmentFile(#[from] file::GarmentFileError),
-    #[error(transparent)]
-    Obj(#[from] mesh::ObjError),
-    #[error(transparent)]
-    Template(#[from] garment::template::TemplateError),
     #[error(transparent)]
     Joint(#[from] garment::parts::MissingJoint),
     #[error(transparent)]
@@ -67,35 +57,7 @@ pub enum SimulateError {
     Io { path: PathBuf, message: String },
 }
 
-/// A garment named on the command line: a built-in kind or a garment OBJ.
-#[derive(Clone, Debug, PartialEq)]
-pub enum GarmentSpec {
-    Kind(GarmentKind),
-    /// An OBJ: with a `.garment.json` mask beside it, read as written by `drape garment`; otherwise
-    /// registered onto the body topology (rest pose, metres).
-    File(PathBuf),
-}
-
-impl GarmentSpec {
-    pub fn parse(s: &str) -> Result<Self, SimulateError> {
-        if let Some(k) = GarmentKind::parse(s) {
-            return Ok(Self::Kind(k));
-        }
-        if s.to_ascii_lowercase().ends_with(".obj") {
-            return Ok(Self::File(PathBuf::from(s)));
-        }
-        Err(SimulateError::Garment(s.to_string()))
-    }
-
-    pub fn name(&self) -> String {
-        match self {
-            Self::Kind(k) => k.name().to_string(),
-            Self::File(p) => p
-                .file_stem()
-                .map_or("garment".into(), |s| s.to_string_lossy().into_owned()),
-        }
-    }
-}
+pub use crate::garment::GarmentSpec;
 
 /// A garment and the topology it lives on.
 pub struct LoadedGarment {
@@ -103,57 +65,14 @@ pub struct LoadedGarment {
     pub topology: Topology,
 }
 
-/// Make or read the garment of `spec` on `model` (β = 0 template, as `drape garment make`).
+/// Make or read the garment of `spec` on `model` (β = 0 template, as `drape garment make`; a raw OBJ
+/// is registered) — the same loading as `drape run` ([`crate::garment::BodyAssets::garment`]).
 pub fn load_garment(model: &BodyModel, spec: &GarmentSpec) -> Result<LoadedGarment, SimulateError> {
-    let topo = |kind: TopologyKind| -> Result<Topology, SimulateError> {
-        Ok(match kind {
-            TopologyKind::Body => Topology::body(model),
-            TopologyKind::Skirt => garment::skirt::skirt_topology(model)?,
-        })
-    };
-    match spec {
-        GarmentSpec::Kind(k) => {
-            let topology = topo(k.topology())?;
-            let garment = garment::template::make(model, &topology, *k, &GarmentParams::default_for(*k), &[])?;
-            Ok(LoadedGarment { garment, topology })
-        }
-        GarmentSpec::File(path) if file::mask_path(path).exists() => {
-            let mask = file::read_mask(path)?;
-            let topology = topo(mask.topology)?;
-            let garment = file::read(path, &topology)?;
-            Ok(LoadedGarment { garment, topology })
-        }
-        GarmentSpec::File(path) => {
-            let (verts, faces) = mesh::read_obj(path)?;
-            let l = garment::parts::Landmarks::new(model, &model.joints(&[]))?;
-            let skirt_like = garment::is_skirt_like(
-                &verts,
-                &faces,
-                garment::crotch_height(model),
-                l.ankle[0].y.max(l.ankle[1].y),
-            );
-            let topology = topo(if skirt_like {
-                TopologyKind::Skirt
-            } else {
-                TopologyKind::Body
-            })?;
-            let r = register::register(
-                &spec.name(),
-                &verts,
-                &faces,
-                &topology,
-                &register::RegisterOptions::default(),
-            )
-            .map_err(|source| SimulateError::Register {
-                path: path.clone(),
-                source,
-            })?;
-            Ok(LoadedGarment {
-                garment: r.garment,
-                topology,
-            })
-        }
-    }
+    let lg = crate::garment::BodyAssets::new(model.clone()).garment(spec)?;
+    Ok(LoadedGarment {
+        garment: lg.garment,
+        topology: lg.topology.topology.clone(),
+    })
 }
 
 pub fn fabric(name: &str) -> Result<Fabric, SimulateError> {
@@ -467,7 +386,7 @@ pub fn run_dataset(
                         motion: motion.to_string_lossy().into_owned(),
                         garment: match spec {
                             GarmentSpec::Kind(k) => k.name().to_string(),
-                            GarmentSpec::File(p) => p.to_string_lossy().into_owned(),
+                            GarmentSpec::Obj(p) => p.to_string_lossy().into_owned(),
                         },
                         fabric: f.name.clone(),
                     },
