@@ -1,0 +1,86 @@
+//! `drape run` on motions in BVH and AMASS form, not only DeepMimic: the caches validate (usd-core,
+//! UsdValidation, numpy's PC2 reader) and hold the same drape as the same motion in another form.
+
+mod common;
+
+use std::process::Command;
+
+use common::{drape, motion, ok, python, validator};
+use drape_stages::formats::cache::read_pc2;
+use drape_stages::formats::motion::{bvh, read_motion};
+
+const FRAMES: usize = 10;
+
+/// Drape `m` with the trousers (baseline) into `.usdc` + `.pc2`, validate, return the PC2 frames.
+fn drape_and_check(m: &std::path::Path, dir: &std::path::Path) -> Vec<Vec<[f32; 3]>> {
+    let (usd, pc2) = (dir.join("t.usdc"), dir.join("t.pc2"));
+    ok(drape()
+        .args(["run", "--garment", "trousers", "--baseline", "--quiet", "--no-push-out"])
+        .args(["--frames", &format!("0..{FRAMES}")])
+        .arg("--motion")
+        .arg(m)
+        .arg("--out")
+        .arg(&usd)
+        .arg("--out")
+        .arg(&pc2));
+    let report = validator("drape_outputs_check.py", &[&pc2, &FRAMES.to_string(), &"--usd", &usd]);
+    assert!(report.contains("\"usd_validation_errors\": 0"), "{report}");
+    read_pc2(&pc2).unwrap().frames
+}
+
+fn max_diff(a: &[Vec<[f32; 3]>], b: &[Vec<[f32; 3]>]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .flat_map(|(x, y)| x.iter().zip(y))
+        .map(|(p, q)| (0..3).map(|k| (p[k] - q[k]).abs()).fold(0.0, f32::max))
+        .fold(0.0, f32::max)
+}
+
+#[test]
+fn a_bvh_of_the_walk_drapes_like_the_deepmimic_walk() {
+    let dir = tempfile::tempdir().unwrap();
+    let walk = read_motion(&motion("walk")).unwrap();
+    let bvh_path = dir.path().join("walk.bvh");
+    std::fs::write(&bvh_path, bvh::write(&walk)).unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    std::fs::create_dir_all(&a).unwrap();
+    std::fs::create_dir_all(&b).unwrap();
+    let from_bvh = drape_and_check(&bvh_path, &a);
+    let from_deepmimic = drape_and_check(&motion("walk"), &b);
+    let d = max_diff(&from_bvh, &from_deepmimic);
+    assert!(d < 1e-3, "the BVH and the DeepMimic walk drape {d} m apart");
+}
+
+#[test]
+fn an_amass_npz_drapes_and_moves_the_legs() {
+    let dir = tempfile::tempdir().unwrap();
+    let npz = dir.path().join("stride.npz");
+    // A synthetic AMASS (SMPL-H, 156 values a frame) stride: hips swing ±0.5 rad about x in opposite
+    // phase at 60 fps, the root walks forward 1 m/s.
+    let script = format!(
+        "import numpy as np\n\
+         f = {FRAMES}\n\
+         t = np.arange(f) / 60.0\n\
+         poses = np.zeros((f, 156))\n\
+         poses[:, 3] = 0.5 * np.sin(2 * np.pi * t * 3)\n\
+         poses[:, 6] = -0.5 * np.sin(2 * np.pi * t * 3)\n\
+         trans = np.stack([np.zeros(f), np.full(f, 0.9), t], axis=1)\n\
+         np.savez(r'{}', poses=poses, trans=trans, betas=np.zeros(16), mocap_framerate=np.array(60.0), gender=np.array('neutral'))\n",
+        npz.display()
+    );
+    ok(Command::new(python()).args(["-c", &script]));
+    let frames = drape_and_check(&npz, dir.path());
+    // The legs swing: trouser vertices below the knees move between frames 0 and 4 by several cm.
+    let low: Vec<usize> = (0..frames[0].len()).filter(|&i| frames[0][i][1] < 0.4).collect();
+    assert!(low.len() > 50, "no trouser vertices below the knee");
+    let moved = low
+        .iter()
+        .map(|&i| {
+            let (p, q) = (frames[0][i], frames[4][i]);
+            ((p[0] - q[0]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+        })
+        .fold(0.0, f32::max);
+    // Root travel in 4 frames is 6.7 cm; the swing adds to it at the ankles.
+    assert!(moved > 0.08, "lower legs moved only {moved} m");
+}
