@@ -222,16 +222,21 @@ mod tests {
         let erf = |x: f64| -> f64 {
             // erf from the Numerical Recipes erfc approximation (fractional error < 1.2e-7).
             let t = 1.0 / (1.0 + 0.5 * x.abs());
-            let y = 1.0
-                - t * (-x * x - 1.26551223
-                    + t * (1.00002368
-                        + t * (0.37409196
-                            + t * (0.09678418
-                                + t * (-0.18628806
-                                    + t * (0.27886807
-                                        + t * (-1.13520398
-                                            + t * (1.48851587 + t * (-0.82215223 + t * 0.17087277)))))))))
-                    .exp();
+            // Horner form, c0 + t·(c1 + t·(…)): a nested literal expression makes rustfmt take minutes.
+            const C: [f64; 10] = [
+                -1.26551223,
+                1.00002368,
+                0.37409196,
+                0.09678418,
+                -0.18628806,
+                0.27886807,
+                -1.13520398,
+                1.48851587,
+                -0.82215223,
+                0.17087277,
+            ];
+            let poly = C.iter().rev().fold(0.0, |acc, &c| c + t * acc);
+            let y = 1.0 - t * (-x * x + poly).exp();
             if x >= 0.0 { y } else { -y }
         };
         for i in 0..h {

@@ -1,7 +1,8 @@
 //! Simulated frames per second on the default body: t-shirt and dress on walk and spin (30 fps clips).
 //! `cargo bench -p drape-sim --bench frames` (set `DRAPE_BENCH_FRAMES` to change the frame count).
 //! The settle before the first frame is timed separately: the rate is that of the motion frames.
-//! `DRAPE_BENCH_GARMENTS=t-shirt,long-sleeve,trousers,dress` and `DRAPE_BENCH_CLIPS=walk,spin` pick rows.
+//! `DRAPE_BENCH_GARMENTS=t-shirt,long-sleeve,trousers,dress` and `DRAPE_BENCH_CLIPS=walk,spin` pick rows;
+//! `DRAPE_BENCH_THREADS` sets the solver threads (default: all cores).
 
 use std::path::Path;
 use std::sync::Arc;
@@ -18,6 +19,12 @@ fn main() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(30);
+    // Solver threads: all cores by default (`DRAPE_BENCH_THREADS=1` for the single-threaded figure).
+    let threads: usize = std::env::var("DRAPE_BENCH_THREADS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    eprintln!("solver threads: {threads}");
     let model = Arc::new(default_body().unwrap());
     println!(
         "| garment | vertices | clip | frames | settle s | frames/s | substeps/frame | inside % | strain mean % | strain max % |"
@@ -56,6 +63,7 @@ fn main() {
                 SequenceConfig::default(),
             )
             .unwrap();
+            sim.set_threads(threads).unwrap();
             let t0 = Instant::now();
             sim.advance(&r.pose(&motion, 0)).unwrap();
             let settle = t0.elapsed().as_secs_f64();

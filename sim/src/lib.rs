@@ -18,6 +18,7 @@ pub mod dataset;
 pub mod fabric;
 pub mod geometry;
 pub mod metrics;
+pub mod partition;
 pub mod sequence;
 pub mod solver;
 

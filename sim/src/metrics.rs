@@ -3,6 +3,8 @@
 use glam::Vec3;
 
 use crate::cloth::Link;
+use drape_body::garment::register::TriangleGrid;
+
 use crate::collider::{Collider, ColliderFrame};
 
 /// Edge strain |l − l₀| / l₀ over `links`: (mean, max).
@@ -34,17 +36,52 @@ pub fn quality(
     frame: &ColliderFrame,
     depth: f32,
 ) -> ClothQuality {
-    // Only the body near the cloth matters: hash the triangles that reach the cloth's box.
+    quality_on(points, links, collider, frame, depth, None)
+}
+
+/// [`quality`] with the closest-point queries on `pool`'s threads (same result).
+pub fn quality_on(
+    points: &[Vec3],
+    links: &[Link],
+    collider: &Collider,
+    frame: &ColliderFrame,
+    depth: f32,
+    pool: Option<&rayon::ThreadPool>,
+) -> ClothQuality {
+    // Only the body near the cloth matters: a grid over the triangles whose boxes reach the cloth's.
+    // A plain grid (each triangle in the cells it overlaps, queries look at the 27 around) costs a
+    // fraction of a swept, inflated hash at this radius, and answers the same closest point.
     let (lo, hi) = points
         .iter()
         .fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(l, h), p| {
             (l.min(*p), h.max(*p))
         });
-    let sweep = collider.sweep_within(frame, frame, depth, lo, hi);
-    let inside = points
+    let (lo, hi) = (lo - Vec3::splat(depth), hi + Vec3::splat(depth));
+    let near: Vec<[u32; 3]> = collider
+        .triangles
         .iter()
-        .filter(|&&p| sweep.closest(p, 0.0).is_some_and(|c| c.distance < 0.0))
-        .count();
+        .filter(|t| {
+            let [a, b, c] = t.map(|i| frame.points[i as usize]);
+            a.min(b).min(c).cmple(hi).all() && a.max(b).max(c).cmpge(lo).all()
+        })
+        .copied()
+        .collect();
+    let grid = TriangleGrid::new(&frame.points, &near, depth);
+    let is_inside = |p: &Vec3| {
+        grid.closest(*p, depth).is_some_and(|(f, w, _)| {
+            let t = near[f as usize].map(|i| i as usize);
+            let q = frame.points[t[0]] * w[0] + frame.points[t[1]] * w[1] + frame.points[t[2]] * w[2];
+            let n = frame.normals[t[0]] * w[0] + frame.normals[t[1]] * w[1] + frame.normals[t[2]] * w[2];
+            (*p - q).dot(n.normalize_or_zero()) < 0.0
+        })
+    };
+    let inside = match pool {
+        Some(pool) => {
+            use rayon::prelude::*;
+            pool.install(|| points.par_iter().with_min_len(256).filter(|p| is_inside(p)).count())
+        }
+        None => points.iter().filter(|p| is_inside(p)).count(),
+    };
     let (mean_strain, max_strain) = edge_strain(points, links);
     ClothQuality {
         inside_percent: 100.0 * inside as f32 / points.len().max(1) as f32,
@@ -62,4 +99,41 @@ pub fn mechanical_energy(points: &[Vec3], velocities: &[Vec3], masses: &[f32], g
         }
     }
     e
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::collider::icosphere;
+
+    #[test]
+    fn inside_share_matches_the_swept_collider_query() {
+        // Points scattered through a shell around a sphere: the grid answer must equal the collider's
+        // own closest-point query (the one the solver uses) for every point.
+        let (v, t) = icosphere(Vec3::new(0.1, 1.0, -0.2), 0.15, 3);
+        let collider = Collider::new(t, v.len());
+        let frame = collider.frame(v).unwrap();
+        let mut seed = 7u32;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (seed >> 8) as f32 / (1u32 << 24) as f32
+        };
+        let points: Vec<Vec3> = (0..3000)
+            .map(|_| {
+                let d = Vec3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5).normalize_or(Vec3::X);
+                Vec3::new(0.1, 1.0, -0.2) + d * (0.15 + (rnd() - 0.5) * 0.08)
+            })
+            .collect();
+        let depth = 0.03;
+        let sweep = collider.sweep(&frame, &frame, depth);
+        let want = points
+            .iter()
+            .filter(|&&p| sweep.closest(p, 0.0).is_some_and(|c| c.distance < 0.0))
+            .count();
+        let q = quality(&points, &[], &collider, &frame, depth);
+        let got = (q.inside_percent / 100.0 * points.len() as f32).round() as usize;
+        assert_eq!(got, want);
+        // Both see roughly the points within `depth` below the surface (a third of the shell).
+        assert!(want > 600 && want < 1400, "{want}");
+    }
 }

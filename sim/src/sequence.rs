@@ -32,7 +32,7 @@ use serde::{Deserialize, Serialize};
 use crate::cloth::{ClothMesh, Link};
 use crate::collider::{Collider, ColliderFrame};
 use crate::fabric::Fabric;
-use crate::metrics::{ClothQuality, quality};
+use crate::metrics::{ClothQuality, quality_on};
 use crate::solver::{SimConfig, SimError, Simulator, StepStats};
 
 #[derive(Debug, thiserror::Error)]
@@ -260,6 +260,14 @@ impl GarmentSim {
         })
     }
 
+    /// Simulate on `threads` threads (1: the caller's). Frames do not depend on it.
+    pub fn set_threads(&mut self, threads: usize) -> Result<(), SequenceError> {
+        self.sim.set_threads(threads).map_err(|source| SequenceError::Cloth {
+            garment: self.name.clone(),
+            source,
+        })
+    }
+
     /// The stretch links at template length (for strain metrics).
     pub fn links(&self) -> &[Link] {
         self.sim.stretch_links()
@@ -296,12 +304,13 @@ impl GarmentSim {
             self.step_to(pose, "frame", self.frames)?
         };
         let body = self.body.as_ref().expect("stepped");
-        let q = quality(
+        let q = quality_on(
             self.sim.positions(),
             self.sim.stretch_links(),
             &self.collider,
             body,
             self.config.quality_depth,
+            self.sim.pool(),
         );
         let frame = SimFrame {
             index: self.frames,
@@ -466,6 +475,11 @@ impl<'m> MotionFrames<'m> {
 
     pub fn sim(&self) -> &GarmentSim {
         &self.sim
+    }
+
+    /// See [`GarmentSim::set_threads`].
+    pub fn set_threads(&mut self, threads: usize) -> Result<(), SequenceError> {
+        self.sim.set_threads(threads)
     }
 
     /// Frames left to produce.

@@ -1,13 +1,15 @@
 //! The XPBD cloth solver: small steps, one constraint pass per substep, collisions last.
 
+use std::sync::{Arc, OnceLock};
 use std::time::Instant;
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 use crate::cloth::{ClothError, ClothMesh, Hinge, Link, dihedral};
-use crate::collider::{Collider, ColliderFrame, FrameSizeError};
+use crate::collider::{Collider, ColliderFrame, FrameSizeError, Sweep};
 use crate::fabric::Fabric;
+use crate::partition::{PartPositions, Parts, pass, split, vertex_parts};
 
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
@@ -31,6 +33,8 @@ pub enum SimError {
     TimeStep { dt: f32 },
     #[error("vertex {vertex} is not pinned, so it cannot be moved kinematically")]
     NotPinned { vertex: usize },
+    #[error("cannot start the solver's threads: {0}")]
+    Threads(String),
 }
 
 /// Solver settings, independent of the fabric.
@@ -53,6 +57,14 @@ pub struct SimConfig {
     /// constraint (a dihedral angle and four gradients) and the soft one: stretch, the stiff one, is what
     /// needs the extra passes to converge.
     pub bending_iterations: u32,
+    /// Parts the constraints are split into so that threads can project them at once
+    /// (`crate::partition`). Results depend on this number, not on the thread count.
+    #[serde(default = "default_partitions")]
+    pub partitions: u32,
+}
+
+fn default_partitions() -> u32 {
+    2
 }
 
 impl Default for SimConfig {
@@ -65,6 +77,7 @@ impl Default for SimConfig {
             gravity: [0.0, -9.81, 0.0],
             iterations: 4,
             bending_iterations: 2,
+            partitions: default_partitions(),
         }
     }
 }
@@ -93,10 +106,12 @@ pub struct Simulator {
     p: Vec<Vec3>,
     /// [V] inverse masses, 1/kg; 0 pins a vertex.
     w: Vec<f32>,
-    stretch: Vec<Link>,
-    hinges: Vec<Hinge>,
-    /// XPBD Lagrange multipliers, per constraint, reset at each substep and accumulated over its
-    /// iterations (without them, each extra iteration would stiffen a compliant constraint).
+    /// The constraints, split into parts that threads project at once.
+    stretch: Parts<Link>,
+    hinges: Parts<Hinge>,
+    /// XPBD Lagrange multipliers, per constraint (aligned with `stretch.items`, `hinges.items`), reset
+    /// at each substep and accumulated over its iterations (without them, each extra iteration would
+    /// stiffen a compliant constraint).
     lambda_stretch: Vec<f32>,
     lambda_hinge: Vec<f32>,
     /// Pinned vertices to carry during the next step: (vertex, where it starts, where it ends), metres.
@@ -109,6 +124,8 @@ pub struct Simulator {
     slack: Vec<f32>,
     anchor: Vec<Vec3>,
     friction_scale: f32,
+    /// Threads for the constraint and collision passes; `None` runs them on the caller's thread.
+    pool: Option<Arc<rayon::ThreadPool>>,
 }
 
 impl Simulator {
@@ -121,6 +138,10 @@ impl Simulator {
             .map(|&m| if m > 0.0 { 1.0 / m } else { 0.0 })
             .collect();
         let n = mesh.rest.len();
+        let parts = config.partitions.max(1) as usize;
+        let vertex_part = vertex_parts(&mesh.rest, parts);
+        let stretch = split(&mesh.stretch_links(), &vertex_part, parts, |l| [l.a, l.b]);
+        let hinges = split(&mesh.hinges(), &vertex_part, parts, |h| h.v);
         Ok(Self {
             config,
             fabric: fabric.clone(),
@@ -128,15 +149,37 @@ impl Simulator {
             v: vec![Vec3::ZERO; n],
             p: mesh.rest.clone(),
             w,
-            lambda_stretch: vec![0.0; mesh.stretch_links().len()],
-            lambda_hinge: vec![0.0; mesh.hinges().len()],
-            stretch: mesh.stretch_links(),
-            hinges: mesh.hinges(),
+            lambda_stretch: vec![0.0; stretch.items.len()],
+            lambda_hinge: vec![0.0; hinges.items.len()],
+            stretch,
+            hinges,
             pin_paths: Vec::new(),
             slack: vec![0.0; n],
             anchor: mesh.rest.clone(),
             friction_scale: 1.0,
+            pool: None,
         })
+    }
+
+    /// The solver's thread pool, if it has more than one thread (for per-frame work beside the step).
+    pub fn pool(&self) -> Option<&rayon::ThreadPool> {
+        self.pool.as_deref()
+    }
+
+    /// Step on `threads` threads (1: the caller's thread only). Results do not depend on it. A data set
+    /// run that simulates one sequence per core keeps 1.
+    pub fn set_threads(&mut self, threads: usize) -> Result<(), SimError> {
+        self.pool = if threads > 1 {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .thread_name(|i| format!("drape-sim-{i}"))
+                .build()
+                .map_err(|e| SimError::Threads(e.to_string()))?;
+            Some(Arc::new(pool))
+        } else {
+            None
+        };
+        Ok(())
     }
 
     /// [V] current positions, metres.
@@ -151,7 +194,7 @@ impl Simulator {
 
     /// The stretch links (edges at rest length), for strain metrics.
     pub fn stretch_links(&self) -> &[Link] {
-        &self.stretch
+        &self.stretch.items
     }
 
     /// Lumped masses, kg (∞ for pinned vertices).
@@ -262,7 +305,7 @@ impl Simulator {
             }
             None => None,
         };
-        let full_sweep = std::cell::OnceCell::new();
+        let full_sweep = OnceLock::new();
         let mut clock = Instant::now();
         let mut seconds = [0.0f32; 5];
         let mut lap = |k: usize| {
@@ -309,88 +352,58 @@ impl Simulator {
                 // favoured (a one-way sweep sustains a sub-millimetre flutter in light fabric). Pass
                 // counts are even for that reason.
                 let reverse = it % 2 == 1;
+                let pool = self.pool.as_deref();
                 if it < self.config.bending_iterations {
-                    project_hinges(
+                    let (w, hinges) = (&self.w, &self.hinges);
+                    pass(
                         &mut self.p,
-                        &self.w,
-                        &self.hinges,
+                        hinges,
                         &mut self.lambda_hinge,
-                        alpha_b,
+                        pool,
                         reverse,
+                        |p, items, lambda| project_hinges(p, w, items, lambda, alpha_b, reverse),
                     );
                     lap(2);
                 }
                 if it >= self.config.iterations {
                     continue;
                 }
-                project_links(
+                let (w, stretch) = (&self.w, &self.stretch);
+                pass(
                     &mut self.p,
-                    &self.w,
-                    &self.stretch,
+                    stretch,
                     &mut self.lambda_stretch,
-                    alpha_s,
+                    pool,
                     reverse,
+                    |p, items, lambda| project_links(p, w, items, lambda, alpha_s, reverse),
                 );
                 lap(3);
             }
             if let Some(sweep) = &sweep {
-                let (s0, s1) = (sub as f32 / substeps as f32, (sub + 1) as f32 / substeps as f32);
-                // The body's surface moves at most this far in one substep (vertices move linearly,
-                // so every surface point moves at most as far as its fastest corner).
-                let body_sub = body_motion_all / substeps as f32;
-                for i in 0..self.p.len() {
-                    if self.w[i] == 0.0 {
-                        continue;
-                    }
-                    self.slack[i] -= body_sub;
-                    if self.slack[i] > 0.0 && self.p[i].distance_squared(self.anchor[i]) < self.slack[i] * self.slack[i]
-                    {
-                        // Distance to the body is Lipschitz in both the point and the surface: still
-                        // clear of it by more than the thickness.
-                        continue;
-                    }
-                    let p = self.p[i];
-                    let found = if p.cmpge(region.0).all() && p.cmple(region.1).all() {
-                        sweep.closest(p, s1)
-                    } else {
-                        let (c, from, to) = collider.expect("a sweep comes from a collider");
-                        full_sweep
-                            .get_or_init(|| c.sweep(from, to, query_radius))
-                            .closest(p, s1)
-                    };
-                    stats.queries += 1;
-                    self.anchor[i] = self.p[i];
-                    self.slack[i] = match &found {
-                        None => query_radius - self.config.thickness,
-                        Some(c) if c.distance > 0.0 => self.p[i].distance(c.point) - self.config.thickness,
-                        Some(_) => 0.0,
-                    };
-                    let Some(c) = found else {
-                        continue;
-                    };
-                    let depth = self.config.thickness - c.distance;
-                    if depth <= 0.0 {
-                        continue;
-                    }
-                    self.slack[i] = 0.0;
-                    stats.contacts += 1;
-                    self.p[i] += c.normal * depth;
-                    // Coulomb friction in position form: cancel the tangential slip relative to the
-                    // body surface, fully while it is small (static), else by μ·depth (kinetic).
-                    let body_motion = c.point - sweep.surface_point(&c, s0);
-                    let slip = (self.p[i] - self.x[i]) - body_motion;
-                    let tangential = slip - c.normal * slip.dot(c.normal);
-                    let t_len = tangential.length();
-                    let mu = self.fabric.friction * self.friction_scale;
-                    if t_len > 0.0 {
-                        let cancel = if t_len < mu * depth {
-                            1.0
-                        } else {
-                            (mu * depth / t_len).min(1.0)
-                        };
-                        self.p[i] -= tangential * cancel;
-                    }
-                }
+                let contact = Contacts {
+                    sweep,
+                    full: &full_sweep,
+                    collider,
+                    region,
+                    query_radius,
+                    thickness: self.config.thickness,
+                    mu: self.fabric.friction * self.friction_scale,
+                    s0: sub as f32 / substeps as f32,
+                    s1: (sub + 1) as f32 / substeps as f32,
+                    // The body's surface moves at most this far in one substep (vertices move linearly,
+                    // so every surface point moves at most as far as its fastest corner).
+                    body_sub: body_motion_all / substeps as f32,
+                };
+                let (queries, contacts) = contact.resolve(
+                    &mut self.p,
+                    &mut self.slack,
+                    &mut self.anchor,
+                    &self.x,
+                    &self.w,
+                    self.pool.as_deref(),
+                );
+                stats.queries += queries;
+                stats.contacts += contacts;
             }
             lap(4);
             for i in 0..self.x.len() {
@@ -417,52 +430,167 @@ impl Simulator {
 /// fall back to a sweep of the whole collider.
 const REGION_MARGIN: f32 = 0.1;
 
-/// Indices 0..n, forwards or backwards.
-fn sweep(n: usize, reverse: bool) -> Box<dyn Iterator<Item = usize>> {
+/// Collision response for one substep: every cloth vertex against the body's sweep.
+struct Contacts<'a, 's> {
+    sweep: &'s Sweep<'a>,
+    /// A sweep of the whole collider, made the first time a vertex leaves `region`.
+    full: &'s OnceLock<Sweep<'a>>,
+    collider: Option<(&'a Collider, &'a ColliderFrame, &'a ColliderFrame)>,
+    /// The box `sweep` covers, metres.
+    region: (Vec3, Vec3),
+    query_radius: f32,
+    thickness: f32,
+    /// Friction coefficient in effect.
+    mu: f32,
+    /// The substep's start and end as fractions of the step.
+    s0: f32,
+    s1: f32,
+    /// The most the body surface moves in one substep, metres.
+    body_sub: f32,
+}
+
+/// Vertices per task of the parallel collision pass: enough work (~1 µs a query) to hide the hand-off.
+const COLLISION_CHUNK: usize = 512;
+
+impl Contacts<'_, '_> {
+    /// Push every vertex of `p` out of the body and apply friction; returns (queries, contacts). Each
+    /// vertex only reads and writes its own entries, so the chunks run on `pool` in any order with the
+    /// same result.
+    fn resolve(
+        &self,
+        p: &mut [Vec3],
+        slack: &mut [f32],
+        anchor: &mut [Vec3],
+        x: &[Vec3],
+        w: &[f32],
+        pool: Option<&rayon::ThreadPool>,
+    ) -> (u64, u64) {
+        let chunk = |start: usize, p: &mut [Vec3], slack: &mut [f32], anchor: &mut [Vec3]| {
+            let mut counts = (0u64, 0u64);
+            for j in 0..p.len() {
+                let i = start + j;
+                if w[i] == 0.0 {
+                    continue;
+                }
+                let (q, c) = self.vertex(&mut p[j], &mut slack[j], &mut anchor[j], x[i]);
+                counts.0 += q as u64;
+                counts.1 += c as u64;
+            }
+            counts
+        };
+        match pool {
+            Some(pool) if p.len() > COLLISION_CHUNK => {
+                use rayon::prelude::*;
+                pool.install(|| {
+                    p.par_chunks_mut(COLLISION_CHUNK)
+                        .zip(slack.par_chunks_mut(COLLISION_CHUNK))
+                        .zip(anchor.par_chunks_mut(COLLISION_CHUNK))
+                        .enumerate()
+                        .map(|(k, ((p, s), a))| chunk(k * COLLISION_CHUNK, p, s, a))
+                        .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
+                })
+            }
+            _ => chunk(0, p, slack, anchor),
+        }
+    }
+
+    /// One vertex at predicted position `p` (was at `x` before the substep): (queried, in contact).
+    fn vertex(&self, p: &mut Vec3, slack: &mut f32, anchor: &mut Vec3, x: Vec3) -> (bool, bool) {
+        *slack -= self.body_sub;
+        if *slack > 0.0 && p.distance_squared(*anchor) < *slack * *slack {
+            // Distance to the body is Lipschitz in both the point and the surface: still clear of it
+            // by more than the thickness.
+            return (false, false);
+        }
+        let at = *p;
+        let found = if at.cmpge(self.region.0).all() && at.cmple(self.region.1).all() {
+            self.sweep.closest(at, self.s1)
+        } else {
+            let (c, from, to) = self.collider.expect("a sweep comes from a collider");
+            self.full
+                .get_or_init(|| c.sweep(from, to, self.query_radius))
+                .closest(at, self.s1)
+        };
+        *anchor = at;
+        *slack = match &found {
+            None => self.query_radius - self.thickness,
+            Some(c) if c.distance > 0.0 => at.distance(c.point) - self.thickness,
+            Some(_) => 0.0,
+        };
+        let Some(c) = found else {
+            return (true, false);
+        };
+        let depth = self.thickness - c.distance;
+        if depth <= 0.0 {
+            return (true, false);
+        }
+        *slack = 0.0;
+        *p += c.normal * depth;
+        // Coulomb friction in position form: cancel the tangential slip relative to the body surface,
+        // fully while it is small (static), else by μ·depth (kinetic).
+        let body_motion = c.point - self.sweep.surface_point(&c, self.s0);
+        let slip = (*p - x) - body_motion;
+        let tangential = slip - c.normal * slip.dot(c.normal);
+        let t_len = tangential.length();
+        if t_len > 0.0 {
+            let cancel = if t_len < self.mu * depth {
+                1.0
+            } else {
+                (self.mu * depth / t_len).min(1.0)
+            };
+            *p -= tangential * cancel;
+        }
+        (true, true)
+    }
+}
+
+/// Call `f(k)` for k in 0..n, forwards or backwards.
+#[inline]
+fn sweep_order(n: usize, reverse: bool, mut f: impl FnMut(usize)) {
     if reverse {
-        Box::new((0..n).rev())
+        (0..n).rev().for_each(&mut f);
     } else {
-        Box::new(0..n)
+        (0..n).for_each(&mut f);
     }
 }
 
 /// One Gauss–Seidel pass over distance constraints with compliance `alpha` (already divided by h²).
-fn project_links(p: &mut [Vec3], w: &[f32], links: &[Link], lambda: &mut [f32], alpha: f32, reverse: bool) {
-    for k in sweep(links.len(), reverse) {
+fn project_links(p: &mut PartPositions, w: &[f32], links: &[Link], lambda: &mut [f32], alpha: f32, reverse: bool) {
+    sweep_order(links.len(), reverse, |k| {
         let l = &links[k];
         let (a, b) = (l.a as usize, l.b as usize);
         let wsum = w[a] + w[b];
         if wsum == 0.0 {
-            continue;
+            return;
         }
-        let d = p[a] - p[b];
+        let d = p.get(a) - p.get(b);
         let len = d.length();
         if len < 1e-9 {
-            continue;
+            return;
         }
         let c = len - l.rest;
         let dlambda = (-c - alpha * lambda[k]) / (wsum + alpha);
         lambda[k] += dlambda;
         let corr = d * (dlambda / len);
-        p[a] += corr * w[a];
-        p[b] -= corr * w[b];
-    }
+        p.shift(a, corr * w[a]);
+        p.shift(b, -corr * w[b]);
+    });
 }
 
 /// One Gauss–Seidel pass over the bending hinges: C = θ − θ₀ with compliance `alpha_per_weight` / the
 /// hinge's weight (already divided by h²).
 fn project_hinges(
-    p: &mut [Vec3],
+    p: &mut PartPositions,
     w: &[f32],
     hinges: &[Hinge],
     lambda: &mut [f32],
     alpha_per_weight: f32,
     reverse: bool,
 ) {
-    for k in sweep(hinges.len(), reverse) {
+    sweep_order(hinges.len(), reverse, |k| {
         let h = &hinges[k];
         let idx = h.v.map(|i| i as usize);
-        let (angle, grad) = dihedral(idx.map(|i| p[i]));
+        let (angle, grad) = dihedral(idx.map(|i| p.get(i)));
         // Keep the difference in (−π, π]: a hinge that flipped through ±π must not snap the long way.
         let mut c = angle - h.rest;
         if c > std::f32::consts::PI {
@@ -473,12 +601,12 @@ fn project_hinges(
         let alpha = alpha_per_weight / h.weight;
         let denom: f32 = (0..4).map(|j| w[idx[j]] * grad[j].length_squared()).sum::<f32>() + alpha;
         if denom < 1e-12 {
-            continue;
+            return;
         }
         let dlambda = (-c - alpha * lambda[k]) / denom;
         lambda[k] += dlambda;
         for j in 0..4 {
-            p[idx[j]] += grad[j] * (w[idx[j]] * dlambda);
+            p.shift(idx[j], grad[j] * (w[idx[j]] * dlambda));
         }
-    }
+    });
 }

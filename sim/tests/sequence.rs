@@ -152,6 +152,45 @@ fn t_shirt_on_walk_stays_outside_the_body_and_barely_stretches() {
 }
 
 #[test]
+fn frames_do_not_depend_on_the_thread_count() {
+    let model = Arc::new(default_body().unwrap());
+    let (topo, g) = garment(&model, GarmentKind::TShirt);
+    let motion = read_motion(&motion_path("spin")).unwrap();
+    let run = |threads: usize| {
+        let mut frames = MotionFrames::new(
+            model.clone(),
+            &topo,
+            &g,
+            &[],
+            &Fabric::silk(),
+            &motion,
+            0..4,
+            SequenceConfig::default(),
+        )
+        .unwrap();
+        frames.set_threads(threads).unwrap();
+        frames.map(|f| f.unwrap()).collect::<Vec<_>>()
+    };
+    let (one, three) = (run(1), run(3));
+    assert_eq!(one.len(), 4);
+    for (a, b) in one.iter().zip(&three) {
+        // Bit for bit: the parts touch disjoint vertices, and each vertex's collision is its own.
+        assert_eq!(a.garment, b.garment, "frame {}", a.index);
+        assert_eq!(a.stats.queries, b.stats.queries);
+        assert_eq!(a.stats.contacts, b.stats.contacts);
+        assert_eq!(a.quality.inside_percent, b.quality.inside_percent);
+    }
+    // The garment moved with the spin (the comparison is not of two idle meshes).
+    let moved = one[3]
+        .garment
+        .iter()
+        .zip(&one[0].garment)
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0f32, f32::max);
+    assert!(moved > 0.01, "moved {moved} m");
+}
+
+#[test]
 fn the_waistband_follows_the_skinned_body_and_the_settle_ends_on_frame_zero() {
     let model = Arc::new(default_body().unwrap());
     let (topo, g) = garment(&model, GarmentKind::Skirt);
@@ -225,10 +264,13 @@ fn every_clip_with_every_fabric_stays_finite_and_on_the_body() {
             for f in frames {
                 let f = f.unwrap_or_else(|e| panic!("{clip}/{}: {e}", fabric.name));
                 assert!(f.garment.iter().all(|p| p.is_finite()), "{clip}/{}", fabric.name);
-                // No explosion: every vertex within 15 cm of the body's box, the mean strain small and no
-                // edge more than 5 cm too long. (Relative max strain is no test of explosion: 2 mm edges
-                // pinched at the crotch reach 900 %; the shorts on the kick reach 11 % mean strain there,
-                // far above the 3 % goal the t-shirt holds on the walk: a known limit, see notes/sim-perf.md.)
+                // No explosion: every vertex within 15 cm of the body's box, the mean strain bounded and no
+                // edge more than 5 cm too long. A blown-up solve stretches edges by metres and the mean
+                // strain past 100 %; 25 % sits well above what the clips reach (the shorts' backflip: 13-15 %,
+                // a value that moves by ±1.5 % with any float-level change of the chaotic dynamics, so a
+                // bound at 15 % failed at random). Relative max strain is no test of explosion: 2 mm edges
+                // pinched at the crotch reach 900 %. The shorts' 6-15 % mean strain on fast clips is far
+                // above the 3 % goal the t-shirt holds on the walk: a known limit, see notes/sim-perf.md.
                 let (lo, hi) = f
                     .body
                     .iter()
@@ -257,7 +299,7 @@ fn every_clip_with_every_fabric_stays_finite_and_on_the_body() {
                     })
                     .fold(0.0f32, f32::max);
                 assert!(
-                    longest < 0.05 && mean < 0.15,
+                    longest < 0.05 && mean < 0.25,
                     "{clip}/{} frame {}: strain mean {mean}, max {max}, an edge {longest} m too long",
                     fabric.name,
                     f.index

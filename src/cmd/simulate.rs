@@ -55,6 +55,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         config: SequenceConfig::default(),
         out: a.out.clone(),
         with_body: a.with_body,
+        threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
     })?;
     let report = crate::progress::run_graph(graph, ctx, "simulate")?;
     let s = summary();

@@ -92,6 +92,9 @@ pub struct SimulateJob {
     pub out: PathBuf,
     /// Also write the posed body: in the same cache (USD, GLB) or beside a .pc2 as `STEM.body.pc2`.
     pub with_body: bool,
+    /// Solver threads (the frames do not depend on it): all cores for one sequence, 1 where a data set
+    /// already runs one sequence per core.
+    pub threads: usize,
 }
 
 /// What a finished run measured and wrote.
@@ -200,6 +203,7 @@ pub fn simulate_graph(job: SimulateJob) -> Result<(Graph, impl FnOnce() -> Simul
         config,
         out,
         with_body,
+        threads,
     } = job;
     let g = &garment.garment;
     let ext = out
@@ -213,7 +217,8 @@ pub fn simulate_graph(job: SimulateJob) -> Result<(Graph, impl FnOnce() -> Simul
             message: "expected a .usdc, .usda, .usd, .pc2 or .glb cache".into(),
         });
     }
-    let sim = GarmentSim::new(model.clone(), &garment.topology, g, &[], &fabric, motion.fps, config)?;
+    let mut sim = GarmentSim::new(model.clone(), &garment.topology, g, &[], &fabric, motion.fps, config)?;
+    sim.set_threads(threads)?;
     let retarget = Retargeter::new(&model, &[], &motion)?;
     let meta = |meshes| CacheMeta {
         root_name: "Drape".into(),
@@ -400,6 +405,10 @@ pub fn run_dataset(
     let motions: Vec<Mutex<Option<Arc<Motion>>>> = job.motions.iter().map(|_| Mutex::new(None)).collect();
     let next = std::sync::atomic::AtomicUsize::new(0);
     let outcomes: Mutex<Vec<(usize, ItemOutcome)>> = Mutex::new(Vec::new());
+    // Cores left over when there are fewer items than workers go to each item's solver.
+    let workers = job.jobs.max(1).min(plan.len().max(1));
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let item_threads = (cores / workers).max(1);
     let run_item = |item: &DatasetItem| -> Result<ItemOutcome, String> {
         let id = item.key.id();
         // Motions are read once, by the first item that needs one.
@@ -434,6 +443,7 @@ pub fn run_dataset(
             config: job.config.clone(),
             out: out.clone(),
             with_body: false,
+            threads: item_threads,
         })
         .map_err(|e| e.to_string())?;
         graph.run_with(cancel, |_| {}).map_err(|e| e.to_string())?;
