@@ -39,6 +39,10 @@ fn main() {
         SequenceConfig::default(),
     )
     .unwrap();
+    let mut frames = frames;
+    frames
+        .set_threads(std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .unwrap();
     let tile = 320;
     let mut sheet = ContactSheet::new(tile, tile, picks.len());
     let mut rows: [Vec<Image>; 2] = [vec![], vec![]];
