@@ -28,7 +28,7 @@ fn main() {
         .map_or(motion.frames(), |s| s.parse().unwrap())
         .min(motion.frames());
     let picks: Vec<usize> = (0..count).map(|i| i * (n - 1) / (count - 1).max(1)).collect();
-    let frames = MotionFrames::new(
+    let mut frames = MotionFrames::new(
         model.clone(),
         &topo,
         &g,
@@ -39,7 +39,6 @@ fn main() {
         SequenceConfig::default(),
     )
     .unwrap();
-    let mut frames = frames;
     frames
         .set_threads(std::thread::available_parallelism().map_or(1, |n| n.get()))
         .unwrap();

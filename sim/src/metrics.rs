@@ -1,10 +1,9 @@
 //! Quality figures of a simulated frame: strain against the template, penetration of the body.
 
+use drape_body::garment::register::TriangleGrid;
 use glam::Vec3;
 
 use crate::cloth::Link;
-use drape_body::garment::register::TriangleGrid;
-
 use crate::collider::{Collider, ColliderFrame};
 
 /// Edge strain |l − l₀| / l₀ over `links`: (mean, max).

@@ -97,8 +97,8 @@ pub fn split<T: Copy, const N: usize>(
 /// Shared between threads, so it holds a raw pointer. Safety rests on [`split`]: every constraint of
 /// an independent part touches only the vertices of that part, and the parts' vertex sets are
 /// disjoint, so no two threads ever read or write the same vertex while the parts run; the shared
-/// constraints run alone. Values are only made inside [`pass`], which borrows the positions mutably
-/// for its whole duration and returns after every part is done.
+/// constraints run alone. Values are only made inside [`pass`], which holds the positions' `&mut` for
+/// its whole call and returns after every part is done.
 pub struct PartPositions {
     ptr: *mut Vec3,
     len: usize,
@@ -176,8 +176,6 @@ pub fn pass<T: Sync>(
     if !reverse {
         run_shared(shared_lambda);
     }
-    // `p` stays mutably borrowed until here, so no view outlives the pass.
-    let _ = p;
 }
 
 #[cfg(test)]

@@ -463,7 +463,7 @@ pub fn run_dataset(
         Ok(ItemOutcome::Done(record))
     };
     std::thread::scope(|scope| {
-        for _ in 0..job.jobs.max(1).min(plan.len().max(1)) {
+        for _ in 0..workers {
             scope.spawn(|| {
                 loop {
                     if cancel.is_cancelled() {
