@@ -12,6 +12,7 @@ pub mod checkpoint;
 pub mod conditions;
 pub mod config;
 pub mod decoder;
+pub mod dense_conv;
 pub mod encoder;
 pub mod error;
 pub mod info;

@@ -10,6 +10,7 @@ use burn::tensor::module::interpolate;
 use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
 
 use crate::config::UpscalerConfig;
+use crate::dense_conv;
 
 #[derive(Module, Debug)]
 pub struct Upscaler {
@@ -53,9 +54,9 @@ impl Upscaler {
     pub fn fill(&self, img: Tensor<4>, mask: Tensor<4>) -> Tensor<4> {
         let mut x = img.clone();
         for (conv, norm) in self.convs.iter().zip(&self.norms) {
-            x = norm.forward(relu(conv.forward(x))); // [B, Ci, h, w]
+            x = norm.forward(relu(dense_conv::forward(conv, x))); // [B, Ci, h, w]
         }
-        let x = self.out.forward(x).tanh(); // [B, 3, h, w]
+        let x = dense_conv::forward(&self.out, x).tanh(); // [B, 3, h, w]
         let background = mask.ones_like() - mask; // [B, 1, h, w]
         img + x * background // [B, 3, h, w]
     }

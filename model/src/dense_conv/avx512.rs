@@ -1,0 +1,189 @@
+//! Direct convolution with an AVX-512 microkernel, for CPUs that have it (runtime-detected).
+//!
+//! No im2col: a tile of 32 consecutive output pixels of one row reads, for each weight tap
+//! `r = (ci, ky, kx)`, the 32 consecutive input pixels of the zero-padded image at a fixed offset, so
+//! the "B" operand is the padded image itself. The weights are packed once per call into panels of
+//! [`MR`] output channels (`[panel][r][MR]`), broadcast one by one. The microkernel keeps an
+//! `MR × 32` block of the output in 16 zmm accumulators over a block of taps ([`CI_BLOCK`] input
+//! channels), FMA-bound at 16 FMAs per 2 loads + 8 broadcasts.
+//!
+//! Blocking (this machine: 32 KiB L1d, 1 MiB L2 per core): threads take groups of [`ROWS`] output
+//! rows; within a group the output block (Cout × ROWS × Wo) stays in L2 while the channel blocks
+//! stream through it, and one weight panel (MR × 25·CI_BLOCK floats, 12.8 KiB at k5) stays in L1
+//! across the group's tiles.
+
+use std::arch::x86_64::*;
+
+use rayon::prelude::*;
+
+use super::ConvShape;
+
+/// Output channels per microkernel (broadcast weights).
+pub const MR: usize = 8;
+/// Output pixels per microkernel (two zmm of 16 floats).
+pub const NR: usize = 32;
+/// Input channels per block of taps.
+const CI_BLOCK: usize = 32;
+/// Output rows per thread task.
+const ROWS: usize = 4;
+
+pub fn available() -> bool {
+    is_x86_feature_detected!("avx512f")
+}
+
+/// A raw output pointer that threads write disjoint tiles through.
+#[derive(Clone, Copy)]
+struct Out(*mut f32);
+// SAFETY: every task writes only the output rows of its own row group.
+unsafe impl Send for Out {}
+unsafe impl Sync for Out {}
+
+impl Out {
+    /// The pointer `offset` floats on. (A method, so that closures capture the whole `Out`, which is
+    /// `Send`, rather than its raw-pointer field, which is not.)
+    ///
+    /// # Safety
+    /// As `pointer::add`.
+    unsafe fn at(self, offset: usize) -> *mut f32 {
+        unsafe { self.0.add(offset) }
+    }
+}
+
+/// The convolution (same contract as `super::conv2d_f32`). Panics unless [`available`].
+pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, s: &ConvShape) -> Vec<f32> {
+    assert!(available(), "the AVX-512 path needs avx512f");
+    let [ho, wo] = s.out_hw();
+    let [top, bottom, left, right] = s.pad;
+    let (hp, wp) = (s.h + top + bottom, s.w + left + right);
+    let taps = s.kh * s.kw;
+    let k = s.cin * taps;
+    let mut out = vec![0.0f32; s.batch * s.cout * ho * wo];
+    if out.is_empty() {
+        return out;
+    }
+    // Weights packed as [panel][r][MR], rows past Cout zero.
+    let panels = s.cout.div_ceil(MR);
+    let mut packed = vec![0.0f32; panels * k * MR];
+    for co in 0..s.cout {
+        let (panel, lane) = (co / MR, co % MR);
+        for r in 0..k {
+            packed[(panel * k + r) * MR + lane] = weight[co * k + r];
+        }
+    }
+    // Offset of tap r in the padded image, relative to the output pixel's top-left input pixel.
+    let offsets: Vec<u32> = (0..k)
+        .map(|r| {
+            let (ci, ky, kx) = (r / taps, r / s.kw % s.kh, r % s.kw);
+            ((ci * hp + ky) * wp + kx) as u32
+        })
+        .collect();
+    // The padded image, with NR floats of slack so the last tile of a row may read past its end.
+    let mut xp = vec![0.0f32; s.cin * hp * wp + NR];
+    let zero_bias = vec![0.0f32; s.cout];
+    let bias = bias.unwrap_or(&zero_bias);
+    for b in 0..s.batch {
+        let image = &x[b * s.cin * s.h * s.w..][..s.cin * s.h * s.w];
+        xp.par_chunks_mut(hp * wp)
+            .take(s.cin)
+            .enumerate()
+            .for_each(|(ci, plane)| {
+                for y in 0..s.h {
+                    let src = &image[(ci * s.h + y) * s.w..][..s.w];
+                    plane[(y + top) * wp + left..][..s.w].copy_from_slice(src);
+                }
+            });
+        let base = Out(out[b * s.cout * ho * wo..].as_mut_ptr());
+        let (xp, packed, offsets) = (&xp, &packed, &offsets);
+        (0..ho.div_ceil(ROWS)).into_par_iter().for_each(|group| {
+            let rows = group * ROWS..((group + 1) * ROWS).min(ho);
+            for c0 in (0..s.cin).step_by(CI_BLOCK) {
+                let c1 = (c0 + CI_BLOCK).min(s.cin);
+                let (r0, r1) = (c0 * taps, c1 * taps);
+                for panel in 0..panels {
+                    let lanes = MR.min(s.cout - panel * MR);
+                    let a = &packed[(panel * k + r0) * MR..(panel * k + r1) * MR];
+                    for y in rows.clone() {
+                        for x0 in (0..wo).step_by(NR) {
+                            let cols = NR.min(wo - x0);
+                            // SAFETY: the tile's reads stay inside `xp` (offsets < Cin·Hp·Wp minus
+                            // the tile's origin; NR floats of slack at the end) and its writes are
+                            // `lanes` rows of `cols` floats inside this batch item's output rows
+                            // `rows`, which no other task writes.
+                            unsafe {
+                                let c = base.at((panel * MR * ho + y) * wo + x0);
+                                kernel(
+                                    a,
+                                    &offsets[r0..r1],
+                                    xp.as_ptr().add(y * wp + x0),
+                                    c,
+                                    ho * wo,
+                                    lanes,
+                                    cols,
+                                    (c0 == 0).then(|| &bias[panel * MR..panel * MR + lanes]),
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        });
+    }
+    out
+}
+
+/// `c[i][j] (+)= Σ_r a[r][i] · b[offsets[r] + j]` for `i < lanes`, `j < cols`; starts from `init`
+/// (the bias) when given, else accumulates onto `c`. `c` rows are `c_rs` floats apart.
+#[target_feature(enable = "avx512f")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn kernel(
+    a: &[f32],
+    offsets: &[u32],
+    b: *const f32,
+    c: *mut f32,
+    c_rs: usize,
+    lanes: usize,
+    cols: usize,
+    init: Option<&[f32]>,
+) {
+    let mask_lo: __mmask16 = if cols >= 16 { 0xffff } else { (1u32 << cols) as u16 - 1 };
+    let mask_hi: __mmask16 = if cols >= 32 {
+        0xffff
+    } else if cols > 16 {
+        (1u32 << (cols - 16)) as u16 - 1
+    } else {
+        0
+    };
+    let mut acc = [[_mm512_setzero_ps(); 2]; MR];
+    for (i, row) in acc.iter_mut().enumerate().take(lanes) {
+        match init {
+            Some(bias) => {
+                row[0] = _mm512_set1_ps(bias[i]);
+                row[1] = row[0];
+            }
+            None => unsafe {
+                let ci = c.add(i * c_rs);
+                row[0] = _mm512_maskz_loadu_ps(mask_lo, ci);
+                row[1] = _mm512_maskz_loadu_ps(mask_hi, ci.add(16));
+            },
+        }
+    }
+    for (ar, &off) in a.chunks_exact(MR).zip(offsets) {
+        unsafe {
+            let bp = b.add(off as usize);
+            let b0 = _mm512_loadu_ps(bp);
+            let b1 = _mm512_loadu_ps(bp.add(16));
+            for (row, &ai) in acc.iter_mut().zip(ar) {
+                let ai = _mm512_set1_ps(ai);
+                row[0] = _mm512_fmadd_ps(ai, b0, row[0]);
+                row[1] = _mm512_fmadd_ps(ai, b1, row[1]);
+            }
+        }
+    }
+    for (i, row) in acc.iter().enumerate().take(lanes) {
+        unsafe {
+            let ci = c.add(i * c_rs);
+            _mm512_mask_storeu_ps(ci, mask_lo, row[0]);
+            _mm512_mask_storeu_ps(ci.add(16), mask_hi, row[1]);
+        }
+    }
+}

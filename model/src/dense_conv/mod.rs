@@ -1,0 +1,159 @@
+//! Dense stride-1 convolution for inference on the CPU backend.
+//!
+//! Why (notes/model-perf.md, "Where the upscaler's time goes"): the upscalers' dense k5/k3 convs are
+//! 87 % of a frame's FLOPs, and burn-flex's conv2d (im2col per 512-pixel tile, one single-threaded
+//! `gemm` call each) runs them at about half of PyTorch's speed. On CPUs with AVX-512 a direct
+//! convolution with our own microkernel ([`avx512`]) runs them at PyTorch's speed.
+//!
+//! Only the plain case takes this path: the flex device without autodiff, f32, groups, stride and
+//! dilation 1, a CPU with AVX-512. Everything else (training, ndarray, wgpu, other CPUs) goes to
+//! burn's `conv2d`, so gradients and the GPU path are burn's own. (An im2col over bands of rows with
+//! one multi-threaded `gemm` call per band was tried for the other CPUs and lost to burn: 2.1 vs
+//! 1.9 s on the 256-level upscaler, notes/model-perf.md.)
+
+use burn::nn::PaddingConfig2d;
+use burn::nn::conv::Conv2d;
+use burn::prelude::*;
+use burn::tensor::DType;
+
+#[cfg(target_arch = "x86_64")]
+pub mod avx512;
+
+/// The geometry of one convolution (NCHW input, OIHW weights).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ConvShape {
+    pub batch: usize,
+    pub cin: usize,
+    pub h: usize,
+    pub w: usize,
+    pub cout: usize,
+    pub kh: usize,
+    pub kw: usize,
+    /// Zero padding: top, bottom, left, right.
+    pub pad: [usize; 4],
+}
+
+impl ConvShape {
+    /// Output height and width.
+    pub fn out_hw(&self) -> [usize; 2] {
+        let [t, b, l, r] = self.pad;
+        [self.h + t + b + 1 - self.kh, self.w + l + r + 1 - self.kw]
+    }
+}
+
+/// Whether this CPU runs the direct kernel.
+pub fn available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    return avx512::available();
+    #[cfg(not(target_arch = "x86_64"))]
+    false
+}
+
+/// `conv.forward(x)`, on the direct kernel where it applies (see the module docs).
+pub fn forward(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+    let device = x.device();
+    let plain = conv.groups == 1 && conv.stride == [1, 1] && conv.dilation == [1, 1];
+    let cpu = device == Device::flex() && !device.is_autodiff() && x.dtype() == DType::F32;
+    if !(plain && cpu && available()) {
+        return conv.forward(x);
+    }
+    let [batch, cin, h, w] = x.dims();
+    let [cout, _, kh, kw] = conv.weight.dims();
+    let shape = ConvShape {
+        batch,
+        cin,
+        h,
+        w,
+        cout,
+        kh,
+        kw,
+        pad: padding(&conv.padding, [kh, kw]),
+    };
+    let x = floats(x); // [B, Cin, H, W]
+    let weight = floats(conv.weight.val()); // [Cout, Cin, kh, kw]
+    let bias = conv.bias.as_ref().map(|b| floats(b.val())); // [Cout]
+    let y = conv2d_f32(&x, &weight, bias.as_deref(), &shape);
+    let [ho, wo] = shape.out_hw();
+    Tensor::from_data(TensorData::new(y, [batch, cout, ho, wo]), &device)
+}
+
+/// Top, bottom, left, right padding of a stride-1 conv, as burn's `PaddingConfig2d` gives it (`Same`
+/// puts the odd pixel of an even kernel at the end).
+pub fn padding(config: &PaddingConfig2d, [kh, kw]: [usize; 2]) -> [usize; 4] {
+    match *config {
+        PaddingConfig2d::Same => [(kh - 1) / 2, kh / 2, (kw - 1) / 2, kw / 2],
+        PaddingConfig2d::Valid => [0; 4],
+        PaddingConfig2d::Explicit(top, left, bottom, right) => [top, bottom, left, right],
+    }
+}
+
+fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data().try_into_vec::<f32>().expect("checked f32 above")
+}
+
+/// The convolution on plain slices: `x` `[B, Cin, H, W]`, `weight` `[Cout, Cin, kh, kw]`, `bias`
+/// `[Cout]`; returns `[B, Cout, Ho, Wo]`. Panics unless [`available`].
+pub fn conv2d_f32(x: &[f32], weight: &[f32], bias: Option<&[f32]>, s: &ConvShape) -> Vec<f32> {
+    #[cfg(target_arch = "x86_64")]
+    return avx512::conv2d(x, weight, bias, s);
+    #[cfg(not(target_arch = "x86_64"))]
+    panic!("no direct conv kernel for this CPU ({x:?}, {weight:?}, {bias:?}, {s:?})");
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::test_util::{device, rand_tensor, to_vec};
+    use burn::nn::conv::Conv2dConfig;
+
+    /// The kernel against burn's own conv2d, an independent implementation.
+    fn check(cin: usize, cout: usize, k: [usize; 2], pad: PaddingConfig2d, x: [usize; 4]) {
+        let dev = device();
+        let conv = Conv2dConfig::new([cin, cout], k).with_padding(pad).init(&dev);
+        let input = rand_tensor(x, 7, &dev);
+        let want = to_vec(conv.forward(input.clone()));
+        let got = to_vec(forward(&conv, input));
+        assert_eq!(got.len(), want.len());
+        if !available() {
+            eprintln!("no avx512f on this CPU: the direct kernel is not tested here");
+            assert_eq!(got, want, "without the kernel, forward() is burn's conv");
+            return;
+        }
+        let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+        assert!(worst < 1e-5, "{cin}->{cout} k{k:?} {x:?}: max diff {worst}");
+    }
+
+    #[test]
+    fn matches_burn_conv2d_with_same_padding() {
+        check(3, 16, [5, 5], PaddingConfig2d::Same, [1, 3, 12, 9]);
+        check(16, 8, [3, 3], PaddingConfig2d::Same, [2, 16, 10, 7]);
+        check(32, 3, [5, 5], PaddingConfig2d::Same, [1, 32, 16, 8]); // the upscalers' last conv
+    }
+
+    #[test]
+    fn covers_partial_blocks_tiles_and_row_groups() {
+        // Two channel blocks (40 = 32 + 8), a partial last weight panel (19 = 2·8 + 3), rows wider
+        // than a tile with a partial last tile (45 = 32 + 13), a partial last row group (9 = 2·4 + 1).
+        check(40, 19, [5, 5], PaddingConfig2d::Same, [2, 40, 9, 45]);
+        check(4, 5, [3, 3], PaddingConfig2d::Same, [1, 4, 1, 70]); // one row, three tiles
+    }
+
+    #[test]
+    fn handles_valid_asymmetric_and_wide_padding() {
+        check(3, 4, [3, 5], PaddingConfig2d::Valid, [1, 3, 9, 11]);
+        check(3, 4, [4, 2], PaddingConfig2d::Same, [1, 3, 8, 6]); // even kernel: uneven padding
+        check(2, 3, [3, 3], PaddingConfig2d::Explicit(4, 1, 4, 1), [1, 2, 5, 4]); // padding > k/2
+    }
+
+    #[test]
+    fn autodiff_keeps_burns_path() {
+        let dev = device().autodiff();
+        let conv = Conv2dConfig::new([2, 3], [3, 3])
+            .with_padding(PaddingConfig2d::Same)
+            .init(&dev);
+        let x = rand_tensor([1, 2, 6, 5], 3, &dev).require_grad();
+        let y = forward(&conv, x.clone()).sum();
+        let grads = y.backward();
+        assert!(x.grad(&grads).is_some(), "the input must keep its gradient");
+    }
+}
