@@ -95,3 +95,35 @@ fn samples_channels_into_world_positions() {
         .to_string();
     assert!(e.contains("s.gltf"), "{e}");
 }
+
+/// Strings glTF does not define for an enum field, and indices past the arrays, are errors that name
+/// the file, not panics inside the gltf crate (proptest found the `path` one).
+#[test]
+fn undefined_enum_strings_and_dangling_indices_are_errors() {
+    let edits = [
+        ("\"path\": \"rotation\"", "\"path\": \"wobble\""),
+        ("\"interpolation\": \"LINEAR\"", "\"interpolation\": \"SMOOTH\""),
+        ("\"type\": \"VEC4\"", "\"type\": \"VEC5\""),
+        (
+            "\"componentType\": 5126, \"count\": 2, \"type\": \"VEC3\"",
+            "\"componentType\": 7, \"count\": 2, \"type\": \"VEC3\"",
+        ),
+        (
+            "\"bufferView\": 0, \"byteOffset\": 40",
+            "\"bufferView\": 3, \"byteOffset\": 40",
+        ),
+        ("\"bufferViews\": [{\"buffer\": 0", "\"bufferViews\": [{\"buffer\": 2"),
+    ];
+    for (from, to) in edits {
+        let text = small_gltf();
+        assert!(text.contains(from), "the fixture has `{from}`");
+        let e = parse(
+            Path::new("s.gltf"),
+            text.replace(from, to).as_bytes(),
+            &GltfOptions::default(),
+        )
+        .expect_err(to)
+        .to_string();
+        assert!(e.contains("s.gltf"), "{to}: {e}");
+    }
+}

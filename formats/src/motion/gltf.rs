@@ -12,6 +12,7 @@ use std::path::Path;
 
 use glam::{Quat, Vec3};
 use gltf::animation::{Interpolation, Property, util::ReadOutputs};
+use gltf::json::validation::Checked;
 
 use super::{At, Motion, MotionError, Skeleton, SkeletonKind};
 
@@ -325,11 +326,12 @@ pub fn parse(path: &Path, bytes: &[u8], opts: &GltfOptions) -> Result<Motion, Mo
     Ok(m)
 }
 
-/// Index checks the gltf crate's validation leaves to its accessors, which unwrap (a fuzzed file with a
-/// channel aimed at node 99999 panicked inside `Target::node`).
+/// Index and enum checks the gltf crate's validation leaves to its accessors, which unwrap (fuzzed
+/// files with a channel aimed at node 99999, or with an unknown `path` string, panicked inside
+/// `Target::node` and `Target::property`).
 fn check_indices(doc: &gltf::Document) -> Result<(), String> {
     let j = doc.as_json();
-    let (nodes, accessors) = (j.nodes.len(), j.accessors.len());
+    let (nodes, accessors, views) = (j.nodes.len(), j.accessors.len(), j.buffer_views.len());
     for (ai, a) in j.animations.iter().enumerate() {
         for ch in &a.channels {
             if ch.target.node.value() >= nodes || ch.sampler.value() >= a.samplers.len() {
@@ -337,6 +339,16 @@ fn check_indices(doc: &gltf::Document) -> Result<(), String> {
                     "animation {ai}: a channel names a node or sampler that does not exist"
                 ));
             }
+            if !matches!(ch.target.path, Checked::Valid(_)) {
+                return Err(format!(
+                    "animation {ai}: a channel's target path is not one glTF defines"
+                ));
+            }
+        }
+        if a.samplers.iter().any(|s| !matches!(s.interpolation, Checked::Valid(_))) {
+            return Err(format!(
+                "animation {ai}: a sampler's interpolation is not one glTF defines"
+            ));
         }
         if a.samplers
             .iter()
@@ -346,6 +358,20 @@ fn check_indices(doc: &gltf::Document) -> Result<(), String> {
                 "animation {ai}: a sampler names an accessor that does not exist"
             ));
         }
+    }
+    for (i, a) in j.accessors.iter().enumerate() {
+        let typed = matches!(a.component_type, Checked::Valid(_)) && matches!(a.type_, Checked::Valid(_));
+        let sparse_ok = a.sparse.as_ref().is_none_or(|s| {
+            matches!(s.indices.component_type, Checked::Valid(_))
+                && s.indices.buffer_view.value() < views
+                && s.values.buffer_view.value() < views
+        });
+        if !typed || a.buffer_view.is_some_and(|v| v.value() >= views) || !sparse_ok {
+            return Err(format!("accessor {i}: its type or buffer view is not valid"));
+        }
+    }
+    if j.buffer_views.iter().any(|v| v.buffer.value() >= j.buffers.len()) {
+        return Err("a buffer view names a buffer that does not exist".into());
     }
     for (si, s) in j.skins.iter().enumerate() {
         if s.joints.iter().any(|n| n.value() >= nodes) {
