@@ -51,6 +51,7 @@ enum Command {
 
 fn main() -> ExitCode {
     drape_stages::memory::single_malloc_arena();
+    drape_stages::model::backend::keep_large_buffers();
     let cli = Cli::parse();
     let cancel = CancelToken::new();
     {

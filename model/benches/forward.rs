@@ -232,6 +232,8 @@ fn train_step_time(config: &PyramidConfig, batch: usize, steps: usize) -> f64 {
 }
 
 fn main() {
+    // As the `drape` binary runs the model (src/main.rs).
+    drape_model::backend::keep_large_buffers();
     let o = parse();
     println!(
         "pyramid sampling path, forward ms per frame (rayon threads {}, torch threads {}, {} timed runs after a warm-up)",

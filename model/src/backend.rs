@@ -82,3 +82,30 @@ impl FromStr for BackendKind {
         }
     }
 }
+
+/// Keep large freed buffers in the process for reuse (glibc only; elsewhere a no-op). Call it first
+/// thing in `main`, before threads start; it is process-wide, so a library never calls it itself.
+///
+/// Why: the CPU backend allocates a fresh output buffer for every op, and glibc serves each buffer
+/// over its mmap threshold (≤ 32 MiB) with a fresh mapping that it unmaps on free, so every op
+/// page-faults its whole output in again: at 512×256 one 128-channel activation is 64 MiB. On this
+/// project's VMs that first touch runs at ~0.4 GB/s. Served from the heap instead, and with the heap
+/// not trimmed below 1 GiB of free space, the buffers are reused: a ConvNeXt block at 32 channels and
+/// 512×256 went from 654 to 524 ms, its first pointwise layer from 257 to 62 ms (notes/model-perf.md).
+/// The resident set then stays at its peak rather than falling between frames.
+pub fn keep_large_buffers() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        // mallopt parameters from <malloc.h>.
+        unsafe extern "C" {
+            fn mallopt(param: i32, value: i32) -> i32;
+        }
+        const M_TRIM_THRESHOLD: i32 = -1;
+        const M_MMAP_MAX: i32 = -4;
+        // SAFETY: mallopt only sets allocator parameters; it is called before other threads exist.
+        unsafe {
+            mallopt(M_MMAP_MAX, 0);
+            mallopt(M_TRIM_THRESHOLD, 1 << 30);
+        }
+    }
+}

@@ -1,11 +1,11 @@
 //! The ConvNeXt block (depthwise k×k conv, LayerNorm, Linear 4×, GELU, Linear, layer scale, residual)
 //! and the channel LayerNorm on NCHW images both encoders and decoders use.
 
+use crate::gelu::gelu;
 use burn::module::Param;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig, PaddingConfig2d};
 use burn::prelude::*;
-use burn::tensor::activation::gelu;
 
 /// LayerNorm epsilon of every norm in the networks (as ConvNeXt).
 pub const LN_EPS: f64 = 1e-6;
