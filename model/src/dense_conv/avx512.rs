@@ -52,11 +52,19 @@ impl Out {
 /// The convolution (same contract as `super::conv2d_f32`). Panics unless [`available`].
 pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, s: &ConvShape) -> Vec<f32> {
     assert!(available(), "the AVX-512 path needs avx512f");
-    let [ho, wo] = s.out_hw();
     let [top, bottom, left, right] = s.pad;
     let (hp, wp) = (s.h + top + bottom, s.w + left + right);
+    assert!(s.kh <= hp && s.kw <= wp, "kernel larger than the padded image: {s:?}");
+    let [ho, wo] = s.out_hw();
     let taps = s.kh * s.kw;
     let k = s.cin * taps;
+    assert_eq!(x.len(), s.batch * s.cin * s.h * s.w, "input size for {s:?}");
+    assert_eq!(weight.len(), s.cout * k, "weight size for {s:?}");
+    assert!(bias.is_none_or(|b| b.len() == s.cout), "bias size for {s:?}");
+    assert!(
+        s.cin * hp * wp + NR < u32::MAX as usize,
+        "image too large for u32 tap offsets: {s:?}"
+    );
     let mut out = vec![0.0f32; s.batch * s.cout * ho * wo];
     if out.is_empty() {
         return out;
