@@ -83,6 +83,13 @@ impl FromStr for BackendKind {
     }
 }
 
+/// Whether `x` is on the flex device without autodiff, in f32: the inference path where the model's own
+/// CPU kernels (`dense_conv`, `gelu`) replace burn's ops.
+pub(crate) fn flex_inference<const D: usize>(x: &burn::tensor::Tensor<D>) -> bool {
+    let device = x.device();
+    device == Device::flex() && !device.is_autodiff() && x.dtype() == burn::tensor::DType::F32
+}
+
 /// Keep large freed buffers in the process for reuse (glibc only; elsewhere a no-op). Call it first
 /// thing in `main`, before threads start; it is process-wide, so a library never calls it itself.
 ///

@@ -8,16 +8,17 @@
 //! everything else (training, ndarray, wgpu) keeps burn's `gelu`.
 
 use burn::prelude::*;
-use burn::tensor::DType;
 use burn::tensor::activation;
 use rayon::prelude::*;
 
+use crate::backend::flex_inference;
+
 /// `gelu(x) = x/2 · (1 + erf(x/√2))`, elementwise, any shape.
 pub fn gelu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
-    let device = x.device();
-    if device != Device::flex() || device.is_autodiff() || x.dtype() != DType::F32 {
+    if !flex_inference(&x) {
         return activation::gelu(x);
     }
+    let device = x.device();
     let shape = x.shape();
     // Zero-copy when the tensor owns its buffer (a layer's fresh output does).
     let mut v = x.into_data().try_into_vec::<f32>().expect("checked f32 above");

@@ -14,7 +14,8 @@
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;
 use burn::prelude::*;
-use burn::tensor::DType;
+
+use crate::backend::flex_inference;
 
 #[cfg(target_arch = "x86_64")]
 pub mod avx512;
@@ -51,12 +52,11 @@ pub fn available() -> bool {
 
 /// `conv.forward(x)`, on the direct kernel where it applies (see the module docs).
 pub fn forward(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
-    let device = x.device();
     let plain = conv.groups == 1 && conv.stride == [1, 1] && conv.dilation == [1, 1];
-    let cpu = device == Device::flex() && !device.is_autodiff() && x.dtype() == DType::F32;
-    if !(plain && cpu && available()) {
+    if !(plain && flex_inference(&x) && available()) {
         return conv.forward(x);
     }
+    let device = x.device();
     let [batch, cin, h, w] = x.dims();
     let [cout, _, kh, kw] = conv.weight.dims();
     let shape = ConvShape {
