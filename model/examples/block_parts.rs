@@ -1,5 +1,5 @@
 //! Where a ConvNeXt block's time goes on burn-flex (notes/model-perf.md): each op of
-//! `ConvNextBlock::forward` timed alone at the VAE_norm decoder's high-resolution widths, best of 3.
+//! `ConvNextBlock::forward_ops` timed alone (and the fused `forward`, notes/model-perf.md) at the VAE_norm decoder's high-resolution widths, best of 3.
 //! `RAYON_NUM_THREADS=2 cargo run --release -p drape-model --example block_parts -- [C H W]...`
 use std::time::Instant;
 
@@ -25,7 +25,13 @@ fn done<const D: usize>(t: Tensor<D>) -> f32 {
 }
 
 fn main() {
-    let a: Vec<usize> = std::env::args().skip(1).map(|s| s.parse().unwrap()).collect();
+    // `--fused`: time only the fused block (for a profiler).
+    let fused_only = std::env::args().any(|a| a == "--fused");
+    let a: Vec<usize> = std::env::args()
+        .skip(1)
+        .filter(|a| a != "--fused")
+        .map(|s| s.parse().unwrap())
+        .collect();
     let shapes: Vec<[usize; 3]> = if a.is_empty() {
         vec![[32, 512, 256], [64, 256, 128], [128, 128, 64]]
     } else {
@@ -33,11 +39,16 @@ fn main() {
     };
     drape_model::backend::keep_large_buffers(); // as the `drape` binary runs the model
     let dev = Device::flex();
-    println!("C x H x W        block  dwconv  permute  norm  linear1  gelu  linear2  permute+scale+add  (ms)");
+    println!("C x H x W        fused  block  dwconv  permute  norm  linear1  gelu  linear2  permute+scale+add  (ms)");
     for [c, h, w] in shapes {
         let block = ConvNextBlockConfig::new(c, 7).init(&dev);
         let x = Tensor::<4>::random([1, c, h, w], Distribution::Normal(0.0, 1.0), &dev);
-        let whole = time(|| done(block.forward(x.clone())));
+        let fused = time(|| done(block.forward(x.clone())));
+        if fused_only {
+            println!("{c:>3} x {h:>3} x {w:>3}  {fused:6.1}");
+            continue;
+        }
+        let whole = time(|| done(block.forward_ops(x.clone())));
         let dw = block.dwconv.forward(x.clone());
         let t_dw = time(|| done(block.dwconv.forward(x.clone())));
         let cl = dw.clone().permute([0, 2, 3, 1]);
@@ -53,7 +64,7 @@ fn main() {
         let scale = block.layer_scale.val().unsqueeze::<4>();
         let t_tail = time(|| done(x.clone() + l2.clone().permute([0, 3, 1, 2]) * scale.clone()));
         println!(
-            "{c:>3} x {h:>3} x {w:>3}  {whole:7.1} {t_dw:7.1} {t_perm:8.1} {t_norm:5.1} {t_l1:8.1} {t_gelu:5.1} {t_l2:8.1} {t_tail:12.1}"
+            "{c:>3} x {h:>3} x {w:>3}  {fused:6.1} {whole:7.1} {t_dw:7.1} {t_perm:8.1} {t_norm:5.1} {t_l1:8.1} {t_gelu:5.1} {t_l2:8.1} {t_tail:12.1}"
         );
     }
 }

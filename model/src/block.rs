@@ -92,7 +92,17 @@ pub struct ConvNextBlock {
 }
 
 impl ConvNextBlock {
+    /// `[B, C, H, W]` → `[B, C, H, W]`; in one fused pass on the CPU inference path
+    /// ([`crate::fused_block`]), else as burn's ops ([`Self::forward_ops`]).
     pub fn forward(&self, input: Tensor<4>) -> Tensor<4> {
+        if crate::fused_block::applies(self, &input) {
+            return crate::fused_block::forward(self, input);
+        }
+        self.forward_ops(input)
+    }
+
+    /// The block op by op on burn (training, the GPU, and the fused kernel's reference).
+    pub fn forward_ops(&self, input: Tensor<4>) -> Tensor<4> {
         let x = self.dwconv.forward(input.clone()); // [B, C, H, W]
         let x = x.permute([0, 2, 3, 1]); // [B, H, W, C]
         let x = self.norm.forward(x); // [B, H, W, C]

@@ -26,22 +26,86 @@ pub fn gelu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
     Tensor::from_data(TensorData::new(v, shape), &device)
 }
 
-/// [`gelu_f32`] over a slice, 16 lanes at a time where the CPU has AVX-512 (the build targets plain
-/// x86-64, whose SSE2 would give 4).
-fn gelu_slice(v: &mut [f32]) {
+/// [`gelu_f32`] over a slice, 16 lanes at a time where the CPU has AVX-512.
+pub fn gelu_slice(v: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
     if is_x86_feature_detected!("avx512f") {
         // SAFETY: the CPU has avx512f (checked above).
-        unsafe { gelu_slice_avx512(v) };
+        unsafe { avx512::gelu_slice(v) };
         return;
     }
     v.iter_mut().for_each(|x| *x = gelu_f32(*x));
 }
 
+/// The same polynomial in AVX-512 intrinsics. (Left to the compiler, [`gelu_f32`]'s NaN-aware
+/// min/max, saturating float-to-int cast and copysign came out partly scalar: 12 ns a value on this
+/// machine, 43 % of the fused block.)
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-fn gelu_slice_avx512(v: &mut [f32]) {
-    v.iter_mut().for_each(|x| *x = gelu_f32(*x));
+pub mod avx512 {
+    use std::arch::x86_64::*;
+
+    /// GELU of 16 values; as [`super::gelu_f32`] (NaN stays NaN, +∞ gives +∞, below −10 gives 0).
+    ///
+    /// # Safety
+    /// The CPU must have avx512f.
+    #[target_feature(enable = "avx512f")]
+    pub fn gelu16(x: __m512) -> __m512 {
+        let z = _mm512_mul_ps(x, _mm512_set1_ps(std::f32::consts::FRAC_1_SQRT_2));
+        // min_ps returns its second operand for a NaN first, so `a` is finite and NaN rides on `x`.
+        let a = _mm512_min_ps(_mm512_abs_ps(z), _mm512_set1_ps(10.0));
+        let one = _mm512_set1_ps(1.0);
+        let t = _mm512_div_ps(one, _mm512_fmadd_ps(_mm512_set1_ps(super::P), a, one));
+        let mut poly = _mm512_set1_ps(super::A[4]);
+        for &c in super::A[..4].iter().rev() {
+            poly = _mm512_fmadd_ps(poly, t, _mm512_set1_ps(c));
+        }
+        poly = _mm512_mul_ps(poly, t);
+        // e^(−a²) by range reduction: v = k·ln2 + r, e^r by Taylor, 2^k by scalef.
+        let v = _mm512_max_ps(
+            _mm512_mul_ps(_mm512_sub_ps(_mm512_setzero_ps(), a), a),
+            _mm512_set1_ps(-87.0),
+        );
+        let k = _mm512_roundscale_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(_mm512_mul_ps(
+            v,
+            _mm512_set1_ps(std::f32::consts::LOG2_E),
+        ));
+        let r = _mm512_fnmadd_ps(k, _mm512_set1_ps(super::LN2_HI), v);
+        let r = _mm512_fnmadd_ps(k, _mm512_set1_ps(super::LN2_LO), r);
+        let mut e = _mm512_set1_ps(1.0 / 720.0);
+        for c in [1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0] {
+            e = _mm512_fmadd_ps(e, r, _mm512_set1_ps(c));
+        }
+        let pe = _mm512_mul_ps(poly, _mm512_scalef_ps(e, k)); // 1 − erf(|z|)
+        // 1 + erf(z): 2 − pe for z ≥ 0, pe below (NaN: either, x carries it).
+        let nonneg = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(x, _mm512_setzero_ps());
+        let q = _mm512_mask_blend_ps(nonneg, pe, _mm512_sub_ps(_mm512_set1_ps(2.0), pe));
+        let y = _mm512_mul_ps(_mm512_mul_ps(_mm512_set1_ps(0.5), x), q);
+        // Below −10 the value is 0 (and −∞ · 0 would be NaN); NaN compares "not less" and stays.
+        let keep = _mm512_cmp_ps_mask::<_CMP_NLT_UQ>(x, _mm512_set1_ps(-10.0));
+        _mm512_maskz_mov_ps(keep, y)
+    }
+
+    /// [`gelu16`] over a slice in place.
+    ///
+    /// # Safety
+    /// The CPU must have avx512f.
+    #[target_feature(enable = "avx512f")]
+    pub fn gelu_slice(v: &mut [f32]) {
+        let mut chunks = v.chunks_exact_mut(16);
+        for c in &mut chunks {
+            // SAFETY: `c` is 16 floats.
+            unsafe { _mm512_storeu_ps(c.as_mut_ptr(), gelu16(_mm512_loadu_ps(c.as_ptr()))) };
+        }
+        let rest = chunks.into_remainder();
+        if !rest.is_empty() {
+            let m: __mmask16 = (1u32 << rest.len()) as u16 - 1;
+            // SAFETY: the mask covers the `rest.len()` floats of `rest`.
+            unsafe {
+                let x = _mm512_maskz_loadu_ps(m, rest.as_ptr());
+                _mm512_mask_storeu_ps(rest.as_mut_ptr(), m, gelu16(x));
+            }
+        }
+    }
 }
 
 /// One value; NaN stays NaN, ±∞ give +∞ and 0.
@@ -52,11 +116,16 @@ pub fn gelu_f32(x: f32) -> f32 {
     if x < -10.0 { 0.0 } else { 0.5 * x * (1.0 + e) }
 }
 
+/// A&S 7.1.26's constants: `t = 1/(1 + P·|z|)`, `erfc |z| ≈ t·(A₀ + A₁t + … + A₄t⁴)·e^(−z²)`.
+const P: f32 = 0.327_591_1;
+const A: [f32; 5] = [0.254_829_6, -0.284_496_74, 1.421_413_7, -1.453_152_1, 1.061_405_4];
+/// ln 2 in two parts, the first with trailing zero bits so that k·LN2_HI is exact.
+const LN2_HI: f32 = 0.693_145_75;
+const LN2_LO: f32 = 1.428_606_8e-6;
+
 /// erf by A&S 7.1.26: `1 − t·P(t)·exp(−z²)`, `t = 1/(1 + p·|z|)`, odd in z.
 #[inline]
 fn erf(z: f32) -> f32 {
-    const P: f32 = 0.327_591_1;
-    const A: [f32; 5] = [0.254_829_6, -0.284_496_74, 1.421_413_7, -1.453_152_1, 1.061_405_4];
     let a = z.abs().min(10.0); // erf(10) = 1 in f32; keeps exp's argument in range
     let t = 1.0 / (1.0 + P * a);
     let poly = t * (A[0] + t * (A[1] + t * (A[2] + t * (A[3] + t * A[4]))));
@@ -68,8 +137,6 @@ fn erf(z: f32) -> f32 {
 /// e^r by its degree-6 Taylor polynomial (relative error < 2e-7), 2^k by the exponent bits.
 #[inline]
 fn exp_neg(v: f32) -> f32 {
-    const LN2_HI: f32 = 0.693_145_75;
-    const LN2_LO: f32 = 1.428_606_8e-6;
     const ROUND: f32 = 12_582_912.0; // 1.5·2^23: adding it rounds to an integer
     let v = v.max(-87.0); // e^−87 ≈ 1.6e−38, the smallest normal scale reachable below
     let k = (v * std::f32::consts::LOG2_E + ROUND) - ROUND;
@@ -122,6 +189,29 @@ mod tests {
         assert_eq!(gelu_f32(f32::NEG_INFINITY), 0.0);
         assert!(gelu_f32(f32::NAN).is_nan());
         assert_eq!(gelu_f32(0.0), 0.0);
+    }
+
+    #[test]
+    fn the_vector_path_matches_the_scalar_one() {
+        // −20 … 20 plus the special values, 16 lanes and a partial tail.
+        let mut v: Vec<f32> = (-200_000..=200_000).map(|i| i as f32 * 1e-4).collect();
+        v.extend([
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+            0.0,
+            -0.0,
+            -10.0,
+            -10.5,
+            1e-30,
+        ]);
+        let want: Vec<f32> = v.iter().map(|&x| gelu_f32(x)).collect();
+        let mut got = v.clone();
+        gelu_slice(&mut got);
+        for ((g, w), x) in got.iter().zip(&want).zip(&v) {
+            let ok = g == w || (g.is_nan() && w.is_nan()) || (g - w).abs() <= 2e-7 * (1.0 + w.abs());
+            assert!(ok, "gelu({x}): vector {g}, scalar {w}");
+        }
     }
 
     #[test]

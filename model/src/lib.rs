@@ -15,6 +15,7 @@ pub mod decoder;
 pub mod dense_conv;
 pub mod encoder;
 pub mod error;
+pub mod fused_block;
 pub mod gelu;
 pub mod info;
 pub mod level;

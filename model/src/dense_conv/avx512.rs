@@ -33,7 +33,7 @@ pub fn available() -> bool {
 
 /// A raw output pointer that threads write disjoint tiles through.
 #[derive(Clone, Copy)]
-struct Out(*mut f32);
+pub(crate) struct Out(pub(crate) *mut f32);
 // SAFETY: every task writes only the output rows of its own row group.
 unsafe impl Send for Out {}
 unsafe impl Sync for Out {}
@@ -44,7 +44,7 @@ impl Out {
     ///
     /// # Safety
     /// As `pointer::add`.
-    unsafe fn at(self, offset: usize) -> *mut f32 {
+    pub(crate) unsafe fn at(self, offset: usize) -> *mut f32 {
         unsafe { self.0.add(offset) }
     }
 }
@@ -143,7 +143,7 @@ pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, s: &ConvShape) ->
 /// (the bias) when given, else accumulates onto `c`. `c` rows are `c_rs` floats apart.
 #[target_feature(enable = "avx512f")]
 #[allow(clippy::too_many_arguments)]
-unsafe fn kernel(
+pub(crate) unsafe fn kernel(
     a: &[f32],
     offsets: &[u32],
     b: *const f32,

@@ -1,0 +1,457 @@
+//! The ConvNeXt block in one pass over the image, for inference on the CPU backend.
+//!
+//! Why (notes/model-perf.md, "The ConvNeXt block op by op"): op by op, a block at 512×256 makes seven
+//! passes over image-sized buffers (depthwise conv, permute, LayerNorm, Linear to 4C, GELU, Linear
+//! back, permute + scale + residual), the 4C ones 67 MiB each at 32 channels; on these machines that
+//! memory traffic, not the arithmetic, is the block's time. Here each thread takes a run of `P`
+//! pixels of one image and does the whole block on it in cache: the depthwise conv into a
+//! `[C][P]` buffer, the LayerNorm over its columns, the first pointwise layer into `[4C][P]` with the
+//! GELU in place, and the second straight onto the output, which starts as `input + scale·bias`. The
+//! image is read once (plus the conv's halo) and the output written once; no permutes at all, since a
+//! 1×1 conv on `[C][P]` columns is the same GEMM as a Linear on channels-last rows.
+//!
+//! The pointwise layers run on [`dense_conv::avx512`]'s microkernel (an `MR × 32` output block over
+//! K taps at given offsets: here the rows of the `[C][P]` buffer). Only the flex device without
+//! autodiff, f32, a CPU with AVX-512, a depthwise conv with stride and dilation 1 that keeps the image
+//! size takes this path; everything else (training, ndarray, wgpu, other CPUs) keeps burn's ops, so
+//! gradients and the GPU path are burn's own.
+
+use burn::prelude::*;
+
+use crate::backend::flex_inference;
+use crate::block::ConvNextBlock;
+use crate::dense_conv;
+
+/// The block's weights as plain slices, packed for the microkernel.
+pub struct BlockWeights {
+    /// Channels `C`.
+    pub c: usize,
+    /// Depthwise kernel size `k` (square).
+    pub k: usize,
+    /// Depthwise padding: top, left (the output keeps the input's size).
+    pub pad: [usize; 2],
+    /// Depthwise weights `[C][k·k]` and bias `[C]`.
+    pub dw: Vec<f32>,
+    pub dw_bias: Vec<f32>,
+    /// LayerNorm scale and shift `[C]`, epsilon.
+    pub gamma: Vec<f32>,
+    pub beta: Vec<f32>,
+    pub eps: f32,
+    /// First pointwise layer C → 4C: weights packed `[panel][C][MR]`, bias `[4C]`.
+    pub w1: Vec<f32>,
+    pub b1: Vec<f32>,
+    /// Second pointwise layer 4C → C with the layer scale folded in: packed `[panel][4C][MR]`, and
+    /// `scale · bias` `[C]`.
+    pub w2: Vec<f32>,
+    pub b2: Vec<f32>,
+}
+
+/// Whether `block.forward(x)` takes the fused path.
+pub fn applies(block: &ConvNextBlock, x: &Tensor<4>) -> bool {
+    let conv = &block.dwconv;
+    let [c, _, kh, kw] = conv.weight.dims();
+    let [_, _, h, w] = x.dims();
+    let [t, b, l, r] = dense_conv::padding(&conv.padding, [kh, kw]);
+    dense_conv::available()
+        && flex_inference(x)
+        && conv.groups == c
+        && conv.stride == [1, 1]
+        && conv.dilation == [1, 1]
+        && kh == kw
+        && t + b + 1 == kh
+        && l + r + 1 == kw
+        && h > 0
+        && w > 0
+}
+
+/// `block.forward(x)` on the fused kernel. Call only where [`applies`].
+pub fn forward(block: &ConvNextBlock, x: Tensor<4>) -> Tensor<4> {
+    let device = x.device();
+    let dims = x.dims();
+    let weights = BlockWeights::of(block);
+    let x = floats(x); // [B, C, H, W]
+    let y = forward_f32(&weights, &x, dims);
+    Tensor::from_data(TensorData::new(y, dims), &device)
+}
+
+fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data()
+        .try_into_vec::<f32>()
+        .expect("the fused block runs on f32")
+}
+
+impl BlockWeights {
+    pub fn of(block: &ConvNextBlock) -> Self {
+        use dense_conv::avx512::MR;
+        let [c, _, k, _] = block.dwconv.weight.dims();
+        let [t, _, l, _] = dense_conv::padding(&block.dwconv.padding, [k, k]);
+        let scale = floats(block.layer_scale.val()); // [C, 1, 1]
+        let w1 = floats(block.pwconv1.weight.val()); // [C, 4C] (burn's Linear: [d_in, d_out])
+        let w2 = floats(block.pwconv2.weight.val()); // [4C, C]
+        let b1 = block
+            .pwconv1
+            .bias
+            .as_ref()
+            .map_or(vec![0.0; 4 * c], |b| floats(b.val()));
+        let b2 = block.pwconv2.bias.as_ref().map_or(vec![0.0; c], |b| floats(b.val()));
+        Self {
+            c,
+            k,
+            pad: [t, l],
+            dw: floats(block.dwconv.weight.val()), // [C, 1, k, k]
+            dw_bias: block.dwconv.bias.as_ref().map_or(vec![0.0; c], |b| floats(b.val())),
+            gamma: floats(block.norm.gamma.val()),
+            beta: block.norm.beta.as_ref().map_or(vec![0.0; c], |b| floats(b.val())),
+            eps: crate::block::LN_EPS as f32,
+            w1: pack(&w1, c, 4 * c, MR, |_| 1.0),
+            b1,
+            w2: pack(&w2, 4 * c, c, MR, |co| scale[co]),
+            b2: b2.iter().zip(&scale).map(|(b, s)| b * s).collect(),
+        }
+    }
+}
+
+/// `[d_in, d_out]` row-major weights into panels of `mr` outputs, `[panel][d_in][mr]`, each output's
+/// column times `scale(output)`; lanes past `d_out` zero.
+fn pack(w: &[f32], d_in: usize, d_out: usize, mr: usize, scale: impl Fn(usize) -> f32) -> Vec<f32> {
+    assert_eq!(w.len(), d_in * d_out);
+    let panels = d_out.div_ceil(mr);
+    let mut packed = vec![0.0f32; panels * d_in * mr];
+    for co in 0..d_out {
+        let (panel, lane) = (co / mr, co % mr);
+        let s = scale(co);
+        for r in 0..d_in {
+            packed[(panel * d_in + r) * mr + lane] = w[r * d_out + co] * s;
+        }
+    }
+    packed
+}
+
+/// Pixels per task for `c` channels: the `[4C][P]` buffer at about 256 KiB (in L2 with the rest),
+/// a multiple of the microkernel's 32 columns.
+pub fn tile_pixels(c: usize) -> usize {
+    ((65_536 / (4 * c)) / 32).max(1) * 32
+}
+
+/// The block on plain slices: `x` `[B, C, H, W]`, returns the same shape. Panics unless
+/// [`dense_conv::available`].
+pub fn forward_f32(wt: &BlockWeights, x: &[f32], dims: [usize; 4]) -> Vec<f32> {
+    #[cfg(target_arch = "x86_64")]
+    return avx512::forward(wt, x, dims, tile_pixels(wt.c));
+    #[cfg(not(target_arch = "x86_64"))]
+    panic!("no fused block kernel for this CPU ({dims:?}, {x:?}, {})", wt.c);
+}
+
+#[cfg(target_arch = "x86_64")]
+pub mod avx512 {
+    use std::arch::x86_64::*;
+
+    use rayon::prelude::*;
+
+    use super::BlockWeights;
+    use crate::dense_conv::avx512::{MR, NR, Out, available, kernel};
+    use crate::gelu::avx512::gelu_slice;
+
+    /// The fused block with tasks of `p` pixels (a multiple of 32).
+    pub fn forward(wt: &BlockWeights, x: &[f32], [batch, c, h, w]: [usize; 4], p: usize) -> Vec<f32> {
+        assert!(available(), "the fused block needs avx512f");
+        assert!(p > 0 && p.is_multiple_of(NR), "tile of {p} pixels");
+        assert_eq!(c, wt.c, "channels");
+        assert_eq!(x.len(), batch * c * h * w, "input size");
+        assert!(4 * c * p + NR < u32::MAX as usize, "tile too large for u32 offsets");
+        let hw = h * w;
+        let mut out = vec![0.0f32; x.len()];
+        if out.is_empty() {
+            return out;
+        }
+        let tiles = hw.div_ceil(p);
+        // Row r of a `[K][P]` scratch buffer starts r·P floats in.
+        let offsets: Vec<u32> = (0..4 * c).map(|r| (r * p) as u32).collect();
+        let base = Out(out.as_mut_ptr());
+        (0..batch * tiles).into_par_iter().for_each_init(
+            || Scratch::new(c, p),
+            |s, task| {
+                let (b, tile) = (task / tiles, task % tiles);
+                let p0 = tile * p;
+                let n = p.min(hw - p0);
+                let image = &x[b * c * hw..][..c * hw];
+                // SAFETY: avx512f checked above; the task writes only pixels p0..p0+n of image b in
+                // every channel of `out`, which no other task writes.
+                unsafe { tile_forward(wt, image, [h, w], p0, n, p, &offsets, s, Out(base.at(b * c * hw))) };
+            },
+        );
+        out
+    }
+
+    /// Per-thread buffers: the normalised conv output `[C][P]`, the hidden layer `[4C][P]` (each with
+    /// 32 floats of slack: the microkernel loads whole 32-column tiles), column statistics `[P]`.
+    struct Scratch {
+        d: Vec<f32>,
+        hid: Vec<f32>,
+        mean: Vec<f32>,
+        m2: Vec<f32>,
+        /// Zero-padded input rows of one channel for the depthwise conv.
+        pad: Vec<f32>,
+    }
+
+    impl Scratch {
+        fn new(c: usize, p: usize) -> Self {
+            Self {
+                d: vec![0.0; c * p + NR],
+                hid: vec![0.0; 4 * c * p + NR],
+                mean: vec![0.0; p],
+                m2: vec![0.0; p],
+                pad: Vec::new(),
+            }
+        }
+    }
+
+    /// One task: pixels `p0..p0+n` of one image `x` `[C][H·W]`, written into `out` (that image's
+    /// `[C][H·W]` output).
+    #[target_feature(enable = "avx512f,fma")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn tile_forward(
+        wt: &BlockWeights,
+        x: &[f32],
+        [h, w]: [usize; 2],
+        p0: usize,
+        n: usize,
+        p: usize,
+        offsets: &[u32],
+        s: &mut Scratch,
+        out: Out,
+    ) {
+        let c = wt.c;
+        let hw = h * w;
+        depthwise(wt, x, [h, w], p0, n, p, &mut s.d, &mut s.pad);
+        layer_norm(wt, n, p, s);
+        // Hidden layer: hid[4C][P] = W1 · d + b1, then GELU.
+        let panels1 = (4 * c).div_ceil(MR);
+        for panel in 0..panels1 {
+            let a = &wt.w1[panel * c * MR..][..c * MR];
+            let lanes = MR.min(4 * c - panel * MR);
+            for x0 in (0..n).step_by(NR) {
+                // SAFETY: reads rows 0..C of `d` at columns x0..x0+32 (slack at the end), writes
+                // `lanes` rows of hid at columns x0..x0+cols.
+                unsafe {
+                    kernel(
+                        a,
+                        &offsets[..c],
+                        s.d.as_ptr().add(x0),
+                        s.hid.as_mut_ptr().add(panel * MR * p + x0),
+                        p,
+                        lanes,
+                        NR.min(n - x0),
+                        Some(&wt.b1[panel * MR..panel * MR + lanes]),
+                    )
+                };
+            }
+        }
+        for row in s.hid[..4 * c * p].chunks_exact_mut(p) {
+            gelu_slice(&mut row[..n]);
+        }
+        // Output: x + scale·b2, then += (scale·W2) · hid.
+        for ch in 0..c {
+            let src = &x[ch * hw + p0..][..n];
+            let b2 = wt.b2[ch];
+            // SAFETY: pixels p0..p0+n of channel ch belong to this task.
+            let dst = unsafe { std::slice::from_raw_parts_mut(out.at(ch * hw + p0), n) };
+            dst.iter_mut().zip(src).for_each(|(d, v)| *d = v + b2);
+        }
+        let panels2 = c.div_ceil(MR);
+        for panel in 0..panels2 {
+            let a = &wt.w2[panel * 4 * c * MR..][..4 * c * MR];
+            let lanes = MR.min(c - panel * MR);
+            for x0 in (0..n).step_by(NR) {
+                // SAFETY: reads rows 0..4C of hid at columns x0..x0+32 (slack at the end), writes
+                // `lanes` channels of this task's pixels.
+                unsafe {
+                    kernel(
+                        a,
+                        offsets,
+                        s.hid.as_ptr().add(x0),
+                        out.at(panel * MR * hw + p0 + x0),
+                        hw,
+                        lanes,
+                        NR.min(n - x0),
+                        None,
+                    )
+                };
+            }
+        }
+    }
+
+    /// The depthwise conv (zero padding, output the input's size) at pixels `p0..p0+n` of the
+    /// flattened image, into `d[ch][j]` for pixel `p0 + j`. Per channel, the rows the run needs are
+    /// copied into a zero-padded buffer `pad` (`[rows][W + k − 1 + 64]`), so that every tap is a plain
+    /// unaligned load; 64 output pixels at a time stay in four zmm accumulators over the k² taps.
+    #[target_feature(enable = "avx512f,fma")]
+    #[allow(clippy::too_many_arguments)]
+    fn depthwise(
+        wt: &BlockWeights,
+        x: &[f32],
+        [h, w]: [usize; 2],
+        p0: usize,
+        n: usize,
+        p: usize,
+        d: &mut [f32],
+        pad: &mut Vec<f32>,
+    ) {
+        let (k, [pt, pl]) = (wt.k, wt.pad);
+        let (y_first, y_last) = (p0 / w, (p0 + n - 1) / w);
+        let rows = y_last - y_first + k;
+        let pw = w + k - 1 + 64; // 64: the last group of four vectors may read past the row
+        pad.clear();
+        pad.resize(rows * pw, 0.0); // margins and rows outside the image stay zero for every channel
+        for ch in 0..wt.c {
+            let plane = &x[ch * h * w..][..h * w];
+            for r in 0..rows {
+                if let Some(iy) = (y_first + r).checked_sub(pt).filter(|&iy| iy < h) {
+                    pad[r * pw + pl..][..w].copy_from_slice(&plane[iy * w..][..w]);
+                }
+            }
+            let kern = &wt.dw[ch * k * k..][..k * k];
+            let bias = wt.dw_bias[ch];
+            // The run of pixels split into row segments.
+            let mut j = 0;
+            while j < n {
+                let (y, x0) = ((p0 + j) / w, (p0 + j) % w);
+                let len = (w - x0).min(n - j);
+                let taps = &pad[(y - y_first) * pw + x0..];
+                let out = &mut d[ch * p + j..][..len];
+                for xo in (0..len).step_by(64) {
+                    let count = (len - xo).min(64);
+                    let taps = &taps[xo..];
+                    let out = &mut out[xo..xo + count];
+                    match count.div_ceil(16) {
+                        4 => taps_run::<4>(kern, k, taps, pw, bias, out),
+                        3 => taps_run::<3>(kern, k, taps, pw, bias, out),
+                        2 => taps_run::<2>(kern, k, taps, pw, bias, out),
+                        _ => taps_run::<1>(kern, k, taps, pw, bias, out),
+                    }
+                }
+                j += len;
+            }
+        }
+    }
+
+    /// `out[i] = bias + Σ_{ky,kx} kern[ky·k + kx] · taps[ky·pw + kx + i]` for the ≤ 16·V pixels of
+    /// `out`, in V accumulators.
+    #[target_feature(enable = "avx512f,fma")]
+    fn taps_run<const V: usize>(kern: &[f32], k: usize, taps: &[f32], pw: usize, bias: f32, out: &mut [f32]) {
+        // Every load below stays inside `taps`: rows ky < k, columns < k − 1 + 16·V.
+        assert!(taps.len() >= (k - 1) * pw + k - 1 + 16 * V && out.len() <= 16 * V);
+        let mut acc = [_mm512_set1_ps(bias); V];
+        for ky in 0..k {
+            let row = taps[ky * pw..].as_ptr();
+            for kx in 0..k {
+                let wv = _mm512_set1_ps(kern[ky * k + kx]);
+                for (i, a) in acc.iter_mut().enumerate() {
+                    // SAFETY: in bounds by the assert above.
+                    *a = _mm512_fmadd_ps(wv, unsafe { _mm512_loadu_ps(row.add(kx + 16 * i)) }, *a);
+                }
+            }
+        }
+        for (i, a) in acc.iter().enumerate() {
+            let lanes = out.len().saturating_sub(16 * i).min(16);
+            let m: __mmask16 = ((1u32 << lanes) - 1) as u16;
+            // SAFETY: the mask covers only the `lanes` floats of `out` from 16·i on.
+            unsafe { _mm512_mask_storeu_ps(out.as_mut_ptr().add(16 * i), m, *a) };
+        }
+    }
+
+    /// LayerNorm over the channels of each of the `n` columns of `s.d` (biased variance, as burn's).
+    #[target_feature(enable = "avx512f")]
+    fn layer_norm(wt: &BlockWeights, n: usize, p: usize, s: &mut Scratch) {
+        let c = wt.c;
+        let (mean, m2) = (&mut s.mean[..n], &mut s.m2[..n]);
+        mean.fill(0.0);
+        for row in s.d.chunks_exact(p).take(c) {
+            mean.iter_mut().zip(&row[..n]).for_each(|(m, v)| *m += v);
+        }
+        let inv_c = 1.0 / c as f32;
+        mean.iter_mut().for_each(|m| *m *= inv_c);
+        // Two-pass variance (the buffer is in cache): no cancellation for large means.
+        m2.fill(0.0);
+        for row in s.d.chunks_exact(p).take(c) {
+            m2.iter_mut()
+                .zip(&row[..n])
+                .zip(&*mean)
+                .for_each(|((q, v), m)| *q += (v - m) * (v - m));
+        }
+        m2.iter_mut().for_each(|q| *q = 1.0 / (*q * inv_c + wt.eps).sqrt());
+        for (ch, row) in s.d.chunks_exact_mut(p).take(c).enumerate() {
+            let (g, bt) = (wt.gamma[ch], wt.beta[ch]);
+            row[..n]
+                .iter_mut()
+                .zip(&*mean)
+                .zip(&*m2)
+                .for_each(|((v, m), r)| *v = (*v - m) * r * g + bt);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::block::ConvNextBlockConfig;
+    use crate::test_util::{device, rand_tensor, to_vec};
+
+    /// The fused kernel against the block's burn ops, an independent implementation.
+    fn check(c: usize, k: usize, dims: [usize; 4], tile: Option<usize>) {
+        let dev = device();
+        let mut block = ConvNextBlockConfig::new(c, k).with_layer_scale(0.7).init(&dev);
+        // Non-trivial LayerNorm parameters, so that gamma and beta are exercised.
+        block.norm.gamma = burn::module::Param::from_tensor(rand_tensor([c], 11, &dev) + 1.0);
+        block.norm.beta = Some(burn::module::Param::from_tensor(rand_tensor([c], 12, &dev)));
+        let x = rand_tensor(dims, 5, &dev) * 2.0 + 0.3;
+        let want = to_vec(block.forward_ops(x.clone()));
+        if !applies(&block, &x) {
+            eprintln!("no avx512f on this CPU: the fused block is not tested here");
+            assert_eq!(
+                to_vec(block.forward(x)),
+                want,
+                "without the kernel, forward() is burn's ops"
+            );
+            return;
+        }
+        let got = match tile {
+            #[cfg(target_arch = "x86_64")]
+            Some(p) => avx512::forward(&BlockWeights::of(&block), &to_vec(x), dims, p),
+            _ => to_vec(block.forward(x)),
+        };
+        assert_eq!(got.len(), want.len());
+        let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+        assert!(
+            worst <= 1e-5 * scale.max(1.0),
+            "C{c} k{k} {dims:?} tile {tile:?}: max diff {worst}"
+        );
+    }
+
+    #[test]
+    fn matches_burns_ops() {
+        check(8, 7, [1, 8, 16, 8], None);
+        check(32, 7, [2, 32, 12, 20], None); // batch 2, a tile shorter than the default
+        check(16, 3, [1, 16, 5, 9], None); // k3
+    }
+
+    #[test]
+    fn covers_partial_panels_tiles_and_rows() {
+        // 12 channels: a partial last panel of the second layer (12 = 8 + 4); tiles of 32 and 64
+        // pixels that start mid-row and end in a partial 32-column block (7·13 = 91 pixels).
+        check(12, 7, [1, 12, 7, 13], Some(32));
+        check(12, 7, [2, 12, 7, 13], Some(64));
+        check(4, 7, [1, 4, 3, 2], Some(32)); // image smaller than the kernel: every tap clipped
+    }
+
+    #[test]
+    fn autodiff_keeps_burns_path() {
+        let dev = device().autodiff();
+        let block = ConvNextBlockConfig::new(4, 3).with_layer_scale(0.5).init(&dev);
+        let x = rand_tensor([1, 4, 6, 5], 3, &dev).require_grad();
+        assert!(!applies(&block, &x));
+        let grads = block.forward(x.clone()).sum().backward();
+        assert!(x.grad(&grads).is_some(), "the input must keep its gradient");
+    }
+}
