@@ -5,8 +5,8 @@ use std::time::Instant;
 
 use burn::prelude::*;
 use burn::tensor::Distribution;
+use drape_model::activation::gelu;
 use drape_model::block::ConvNextBlockConfig;
-use drape_model::gelu::gelu;
 
 fn time(mut f: impl FnMut() -> f32) -> f64 {
     f();

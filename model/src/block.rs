@@ -1,7 +1,7 @@
 //! The ConvNeXt block (depthwise k×k conv, LayerNorm, Linear 4×, GELU, Linear, layer scale, residual)
 //! and the channel LayerNorm on NCHW images both encoders and decoders use.
 
-use crate::gelu::gelu;
+use crate::activation::gelu;
 use burn::module::Param;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig, PaddingConfig2d};
@@ -33,7 +33,17 @@ impl LayerNorm2dConfig {
 }
 
 impl LayerNorm2d {
+    /// `[B, C, H, W]` → `[B, C, H, W]`; without permutes on the CPU inference path
+    /// ([`crate::fused_block::channel_norm`]).
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        if crate::fused_block::channel_norm_applies(&x) {
+            return crate::fused_block::channel_norm(&self.norm, x);
+        }
+        self.forward_ops(x)
+    }
+
+    /// The norm as burn's ops (training, the GPU, and the fast path's reference).
+    pub fn forward_ops(&self, x: Tensor<4>) -> Tensor<4> {
         let x = x.permute([0, 2, 3, 1]); // [B, H, W, C]
         let x = self.norm.forward(x); // [B, H, W, C]
         x.permute([0, 3, 1, 2]) // [B, C, H, W]

@@ -76,7 +76,7 @@ impl Decoder {
         }
         let x = x.permute([0, 2, 3, 1]); // [B, H, W, C]
         let x = self.head.forward(x); // [B, H, W, 3]
-        x.permute([0, 3, 1, 2]).tanh() // [B, 3, H, W]
+        crate::activation::tanh(x.permute([0, 3, 1, 2])) // [B, 3, H, W]
     }
 }
 

@@ -76,7 +76,7 @@ impl ConvNextEncoder {
                 x = down.conv.forward(x); // [B, Ci+1, h/2, w/2]
             }
         }
-        x.tanh() // [B, C, 8, 4]
+        crate::activation::tanh(x) // [B, C, 8, 4]
     }
 }
 
@@ -103,7 +103,11 @@ impl ConditionEncoder {
     /// `[B, 3, H, W]` → `[B, Cc, 8, 4]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let z = self.trunk.forward(x); // [B, Cc, 8, 4]
-        if self.double_tanh { z.tanh() } else { z }
+        if self.double_tanh {
+            crate::activation::tanh(z)
+        } else {
+            z
+        }
     }
 }
 

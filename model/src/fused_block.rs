@@ -74,6 +74,34 @@ pub fn forward(block: &ConvNextBlock, x: Tensor<4>) -> Tensor<4> {
     Tensor::from_data(TensorData::new(y, dims), &device)
 }
 
+/// Whether [`channel_norm`] runs for `x` (the CPU inference path with AVX-512).
+pub fn channel_norm_applies(x: &Tensor<4>) -> bool {
+    dense_conv::available() && flex_inference(x)
+}
+
+/// `LayerNorm` over the channels of a `[B, C, H, W]` image (LayerNorm2d) without permutes. Call only
+/// where [`channel_norm_applies`].
+pub fn channel_norm(norm: &burn::nn::LayerNorm, x: Tensor<4>) -> Tensor<4> {
+    let device = x.device();
+    let dims @ [batch, c, h, w] = x.dims();
+    let gamma = floats(norm.gamma.val());
+    let beta = norm.beta.as_ref().map_or(vec![0.0; c], |b| floats(b.val()));
+    let mut v = floats(x);
+    #[cfg(target_arch = "x86_64")]
+    {
+        let cn = avx512::ColumnNorm {
+            gamma: &gamma,
+            beta: &beta,
+            eps: crate::block::LN_EPS as f32,
+        };
+        avx512::channel_norm(&cn, &mut v, batch, h * w);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    panic!("no channel norm kernel for this CPU ({batch}, {gamma:?}, {beta:?})");
+    #[allow(unreachable_code)]
+    Tensor::from_data(TensorData::new(v, dims), &device)
+}
+
 fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data()
         .try_into_vec::<f32>()
@@ -149,8 +177,8 @@ pub mod avx512 {
     use rayon::prelude::*;
 
     use super::BlockWeights;
+    use crate::activation::avx512::gelu_slice;
     use crate::dense_conv::avx512::{MR, NR, Out, available, kernel};
-    use crate::gelu::avx512::gelu_slice;
 
     /// The fused block with tasks of `p` pixels (a multiple of 32).
     pub fn forward(wt: &BlockWeights, x: &[f32], [batch, c, h, w]: [usize; 4], p: usize) -> Vec<f32> {
@@ -363,31 +391,78 @@ pub mod avx512 {
     /// LayerNorm over the channels of each of the `n` columns of `s.d` (biased variance, as burn's).
     #[target_feature(enable = "avx512f")]
     fn layer_norm(wt: &BlockWeights, n: usize, p: usize, s: &mut Scratch) {
-        let c = wt.c;
-        let (mean, m2) = (&mut s.mean[..n], &mut s.m2[..n]);
-        mean.fill(0.0);
-        for row in s.d.chunks_exact(p).take(c) {
-            mean.iter_mut().zip(&row[..n]).for_each(|(m, v)| *m += v);
+        let norm = ColumnNorm {
+            gamma: &wt.gamma,
+            beta: &wt.beta,
+            eps: wt.eps,
+        };
+        // SAFETY: `s.d` holds C rows of `p ≥ n` floats.
+        unsafe { norm.apply(s.d.as_mut_ptr(), p, n, &mut s.mean, &mut s.m2) };
+    }
+
+    /// LayerNorm over the channels (rows) of a `[C][stride]` buffer, column by column.
+    pub struct ColumnNorm<'a> {
+        pub gamma: &'a [f32],
+        pub beta: &'a [f32],
+        pub eps: f32,
+    }
+
+    impl ColumnNorm<'_> {
+        /// Normalises columns `0..n` of the C = `gamma.len()` rows at `base`, `stride` floats apart;
+        /// `mean` and `m2` are scratch of at least `n` floats. Two-pass variance (the columns are in
+        /// cache): no cancellation for large means.
+        ///
+        /// # Safety
+        /// `base` must be valid for reads and writes of C rows of `n` floats at that stride, which no
+        /// one else touches meanwhile; the CPU must have avx512f.
+        #[target_feature(enable = "avx512f")]
+        pub unsafe fn apply(&self, base: *mut f32, stride: usize, n: usize, mean: &mut [f32], m2: &mut [f32]) {
+            let c = self.gamma.len();
+            // SAFETY: as the caller promised.
+            let row = |ch: usize| unsafe { std::slice::from_raw_parts_mut(base.add(ch * stride), n) };
+            let (mean, m2) = (&mut mean[..n], &mut m2[..n]);
+            mean.fill(0.0);
+            for ch in 0..c {
+                mean.iter_mut().zip(&*row(ch)).for_each(|(m, v)| *m += v);
+            }
+            let inv_c = 1.0 / c as f32;
+            mean.iter_mut().for_each(|m| *m *= inv_c);
+            m2.fill(0.0);
+            for ch in 0..c {
+                m2.iter_mut()
+                    .zip(&*row(ch))
+                    .zip(&*mean)
+                    .for_each(|((q, v), m)| *q += (v - m) * (v - m));
+            }
+            m2.iter_mut().for_each(|q| *q = 1.0 / (*q * inv_c + self.eps).sqrt());
+            for ch in 0..c {
+                let (g, bt) = (self.gamma[ch], self.beta[ch]);
+                row(ch)
+                    .iter_mut()
+                    .zip(&*mean)
+                    .zip(&*m2)
+                    .for_each(|((v, m), r)| *v = (*v - m) * r * g + bt);
+            }
         }
-        let inv_c = 1.0 / c as f32;
-        mean.iter_mut().for_each(|m| *m *= inv_c);
-        // Two-pass variance (the buffer is in cache): no cancellation for large means.
-        m2.fill(0.0);
-        for row in s.d.chunks_exact(p).take(c) {
-            m2.iter_mut()
-                .zip(&row[..n])
-                .zip(&*mean)
-                .for_each(|((q, v), m)| *q += (v - m) * (v - m));
-        }
-        m2.iter_mut().for_each(|q| *q = 1.0 / (*q * inv_c + wt.eps).sqrt());
-        for (ch, row) in s.d.chunks_exact_mut(p).take(c).enumerate() {
-            let (g, bt) = (wt.gamma[ch], wt.beta[ch]);
-            row[..n]
-                .iter_mut()
-                .zip(&*mean)
-                .zip(&*m2)
-                .for_each(|((v, m), r)| *v = (*v - m) * r * g + bt);
-        }
+    }
+
+    /// LayerNorm over the channels of `[B, C, H·W]` images in place, columns in chunks of 256 pixels
+    /// on rayon's threads.
+    pub fn channel_norm(norm: &ColumnNorm, x: &mut [f32], batch: usize, hw: usize) {
+        assert!(available(), "needs avx512f");
+        let c = norm.gamma.len();
+        assert_eq!(x.len(), batch * c * hw, "image size");
+        const CHUNK: usize = 256;
+        let chunks = hw.div_ceil(CHUNK);
+        let base = Out(x.as_mut_ptr());
+        (0..batch * chunks).into_par_iter().for_each_init(
+            || (vec![0.0f32; CHUNK], vec![0.0f32; CHUNK]),
+            |(mean, m2), task| {
+                let (b, j0) = (task / chunks, task % chunks * CHUNK);
+                // SAFETY: this task alone touches columns j0..j0+n of image b; avx512f checked above.
+                unsafe { norm.apply(base.at(b * c * hw + j0), hw, CHUNK.min(hw - j0), mean, m2) };
+            },
+        );
     }
 }
 
@@ -443,6 +518,26 @@ mod tests {
         check(12, 7, [1, 12, 7, 13], Some(32));
         check(12, 7, [2, 12, 7, 13], Some(64));
         check(4, 7, [1, 4, 3, 2], Some(32)); // image smaller than the kernel: every tap clipped
+    }
+
+    #[test]
+    fn channel_norm_matches_burns_layer_norm_2d() {
+        let dev = device();
+        for dims in [[2, 12, 5, 9], [1, 3, 40, 17]] {
+            let c = dims[1];
+            let mut ln = crate::block::LayerNorm2dConfig::new(c).init(&dev);
+            ln.norm.gamma = burn::module::Param::from_tensor(rand_tensor([c], 3, &dev) + 1.0);
+            ln.norm.beta = Some(burn::module::Param::from_tensor(rand_tensor([c], 4, &dev)));
+            let x = rand_tensor(dims, 8, &dev) * 3.0 + 1.0;
+            let want = to_vec(ln.forward_ops(x.clone()));
+            if !channel_norm_applies(&x) {
+                eprintln!("no avx512f on this CPU: the channel norm is not tested here");
+                return;
+            }
+            let got = to_vec(channel_norm(&ln.norm, x));
+            let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            assert!(worst < 1e-5, "{dims:?}: max diff {worst}");
+        }
     }
 
     #[test]

@@ -6,6 +6,7 @@
 //! ([`conditions`]), VAE_norm ([`vae_norm`]), upscalers ([`upscaler`]), levels ([`level`]) and the
 //! pyramid ([`pyramid`]), all built from the serde [`config`]s in `samples/models/`.
 
+pub mod activation;
 pub mod backend;
 pub mod block;
 pub mod checkpoint;
@@ -16,7 +17,6 @@ pub mod dense_conv;
 pub mod encoder;
 pub mod error;
 pub mod fused_block;
-pub mod gelu;
 pub mod info;
 pub mod level;
 pub mod loss;

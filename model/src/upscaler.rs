@@ -56,7 +56,7 @@ impl Upscaler {
         for (conv, norm) in self.convs.iter().zip(&self.norms) {
             x = norm.forward(relu(dense_conv::forward(conv, x))); // [B, Ci, h, w]
         }
-        let x = dense_conv::forward(&self.out, x).tanh(); // [B, 3, h, w]
+        let x = crate::activation::tanh(dense_conv::forward(&self.out, x)); // [B, 3, h, w]
         let background = mask.ones_like() - mask; // [B, 1, h, w]
         img + x * background // [B, 3, h, w]
     }

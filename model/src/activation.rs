@@ -1,11 +1,14 @@
-//! The exact (erf) GELU of the ConvNeXt blocks, fast on the flex inference path.
+//! The activations of the networks, fast on the flex inference path: the exact (erf) GELU of the
+//! ConvNeXt blocks and the tanh of the decoder heads, upscalers and condition codes.
 //!
-//! Why: burn-flex computes GELU with libm's scalar `erff` on one thread; on the VAE_norm decoder's
-//! 32-channel blocks at 512×256 (16.8 M values after the first pointwise layer) that is 480 ms of a
-//! 1,000 ms block (`--example block_parts`, notes/model-perf.md). Here the erf is a branch-free
-//! polynomial (Abramowitz & Stegun 7.1.26, |error| ≤ 1.5e-7, with an exp by range reduction) that
-//! the compiler vectorises, on rayon's threads. The flex device without autodiff, f32, takes it;
-//! everything else (training, ndarray, wgpu) keeps burn's `gelu`.
+//! Why: burn-flex evaluates both with libm's scalar `erff` / `expm1f` / `tanhf` on one thread. GELU
+//! was 480 ms of a 1,000 ms 32-channel block at 512×256 (16.8 M values after the first pointwise
+//! layer; `--example block_parts`), tanh 15 % of the `small` config's frame (notes/model-perf.md).
+//! Here both are branch-free polynomials in AVX-512 intrinsics where the CPU has it (the compiler's
+//! own vectorisation of the scalar forms came out partly scalar), on rayon's threads: the erf by
+//! Abramowitz & Stegun 7.1.26 (|error| ≤ 1.5e-7) with an exp by range reduction, the tanh a rational
+//! minimax form in x². The flex device without autodiff, f32, takes them; everything else (training,
+//! ndarray, wgpu) keeps burn's.
 
 use burn::prelude::*;
 use burn::tensor::activation;
@@ -18,20 +21,79 @@ pub fn gelu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
     if !flex_inference(&x) {
         return activation::gelu(x);
     }
+    map_in_place(x, gelu_slice)
+}
+
+/// `tanh(x)`, elementwise, any shape.
+pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    if !flex_inference(&x) {
+        return x.tanh();
+    }
+    map_in_place(x, tanh_slice)
+}
+
+/// `f` over the tensor's values on rayon's threads; zero-copy when the tensor owns its buffer (a
+/// layer's fresh output does).
+fn map_in_place<const D: usize>(x: Tensor<D>, f: fn(&mut [f32])) -> Tensor<D> {
     let device = x.device();
     let shape = x.shape();
-    // Zero-copy when the tensor owns its buffer (a layer's fresh output does).
-    let mut v = x.into_data().try_into_vec::<f32>().expect("checked f32 above");
-    v.par_chunks_mut(1 << 14).for_each(gelu_slice);
+    let mut v = x.into_data().try_into_vec::<f32>().expect("checked f32 by the caller");
+    v.par_chunks_mut(1 << 14).for_each(f);
     Tensor::from_data(TensorData::new(v, shape), &device)
 }
+
+/// [`tanh_f32`] over a slice, 16 lanes at a time where the CPU has AVX-512.
+pub fn tanh_slice(v: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU has avx512f (checked above).
+        unsafe { avx512::map_slice(v, avx512::Kind::Tanh) };
+        return;
+    }
+    v.iter_mut().for_each(|x| *x = tanh_f32(*x));
+}
+
+/// tanh as `x·P(x²)/Q(x²)` (minimax, as in Eigen's float tanh) on |x| ≤ 7.9053 (beyond it tanh is ±1
+/// in f32), and `x` itself below 4e-4 (where the rational form loses relative precision). NaN stays.
+#[inline]
+pub fn tanh_f32(x: f32) -> f32 {
+    if x.abs() < TANH_TINY {
+        return x;
+    }
+    let c = x.clamp(-TANH_CLAMP, TANH_CLAMP);
+    let x2 = c * c;
+    let mut p = TANH_P[0];
+    for &k in &TANH_P[1..] {
+        p = p * x2 + k;
+    }
+    let mut q = TANH_Q[0];
+    for &k in &TANH_Q[1..] {
+        q = q * x2 + k;
+    }
+    c * p / q
+}
+
+const TANH_TINY: f32 = 0.0004;
+const TANH_CLAMP: f32 = 7.905_311;
+/// Numerator coefficients of x¹³, x¹¹, …, x¹ (as polynomials in x², highest first).
+const TANH_P: [f32; 7] = [
+    -2.760_768_5e-16,
+    2.000_188e-13,
+    -8.604_672e-11,
+    5.122_297e-8,
+    1.485_722_4e-5,
+    6.372_619_4e-4,
+    4.893_524_6e-3,
+];
+/// Denominator coefficients of x⁶, x⁴, x², 1.
+const TANH_Q: [f32; 4] = [1.198_258_4e-6, 1.185_347e-4, 2.268_434_7e-3, 4.893_525e-3];
 
 /// [`gelu_f32`] over a slice, 16 lanes at a time where the CPU has AVX-512.
 pub fn gelu_slice(v: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
     if is_x86_feature_detected!("avx512f") {
         // SAFETY: the CPU has avx512f (checked above).
-        unsafe { avx512::gelu_slice(v) };
+        unsafe { avx512::map_slice(v, avx512::Kind::Gelu) };
         return;
     }
     v.iter_mut().for_each(|x| *x = gelu_f32(*x));
@@ -85,16 +147,25 @@ pub mod avx512 {
         _mm512_maskz_mov_ps(keep, y)
     }
 
-    /// [`gelu16`] over a slice in place.
+    /// Which function [`map_slice`] applies.
+    #[derive(Clone, Copy, PartialEq, Eq)]
+    pub enum Kind {
+        Gelu,
+        Tanh,
+    }
+
+    /// `kind` over a slice in place, 16 values at a time (the tail masked). (An enum rather than a
+    /// function pointer, so that the polynomial inlines into the loop.)
     ///
     /// # Safety
     /// The CPU must have avx512f.
     #[target_feature(enable = "avx512f")]
-    pub fn gelu_slice(v: &mut [f32]) {
+    pub fn map_slice(v: &mut [f32], kind: Kind) {
+        let f = |x| if kind == Kind::Tanh { tanh16(x) } else { gelu16(x) };
         let mut chunks = v.chunks_exact_mut(16);
         for c in &mut chunks {
             // SAFETY: `c` is 16 floats.
-            unsafe { _mm512_storeu_ps(c.as_mut_ptr(), gelu16(_mm512_loadu_ps(c.as_ptr()))) };
+            unsafe { _mm512_storeu_ps(c.as_mut_ptr(), f(_mm512_loadu_ps(c.as_ptr()))) };
         }
         let rest = chunks.into_remainder();
         if !rest.is_empty() {
@@ -102,9 +173,42 @@ pub mod avx512 {
             // SAFETY: the mask covers the `rest.len()` floats of `rest`.
             unsafe {
                 let x = _mm512_maskz_loadu_ps(m, rest.as_ptr());
-                _mm512_mask_storeu_ps(rest.as_mut_ptr(), m, gelu16(x));
+                _mm512_mask_storeu_ps(rest.as_mut_ptr(), m, f(x));
             }
         }
+    }
+
+    /// [`gelu16`] over a slice in place.
+    ///
+    /// # Safety
+    /// The CPU must have avx512f.
+    #[target_feature(enable = "avx512f")]
+    pub fn gelu_slice(v: &mut [f32]) {
+        map_slice(v, Kind::Gelu)
+    }
+
+    /// tanh of 16 values; as [`super::tanh_f32`].
+    ///
+    /// # Safety
+    /// The CPU must have avx512f.
+    #[target_feature(enable = "avx512f")]
+    pub fn tanh16(x: __m512) -> __m512 {
+        let lim = _mm512_set1_ps(super::TANH_CLAMP);
+        // min/max return their second operand for a NaN first: c is finite, NaN rides on `x` below.
+        let c = _mm512_max_ps(_mm512_min_ps(x, lim), _mm512_sub_ps(_mm512_setzero_ps(), lim));
+        let x2 = _mm512_mul_ps(c, c);
+        let mut p = _mm512_set1_ps(super::TANH_P[0]);
+        for &k in &super::TANH_P[1..] {
+            p = _mm512_fmadd_ps(p, x2, _mm512_set1_ps(k));
+        }
+        let mut q = _mm512_set1_ps(super::TANH_Q[0]);
+        for &k in &super::TANH_Q[1..] {
+            q = _mm512_fmadd_ps(q, x2, _mm512_set1_ps(k));
+        }
+        let y = _mm512_div_ps(_mm512_mul_ps(c, p), q);
+        // Tiny and NaN inputs pass through as themselves ("not greater or equal" is true for NaN).
+        let pass = _mm512_cmp_ps_mask::<_CMP_NGE_UQ>(_mm512_abs_ps(x), _mm512_set1_ps(super::TANH_TINY));
+        _mm512_mask_blend_ps(pass, y, x)
     }
 }
 
@@ -212,6 +316,45 @@ mod tests {
             let ok = g == w || (g.is_nan() && w.is_nan()) || (g - w).abs() <= 2e-7 * (1.0 + w.abs());
             assert!(ok, "gelu({x}): vector {g}, scalar {w}");
         }
+    }
+
+    #[test]
+    fn tanh_matches_the_library_over_the_whole_range() {
+        let mut v: Vec<f32> = (-120_000..=120_000).map(|i| i as f32 * 1e-4).collect();
+        v.extend([
+            1e-30,
+            -3e-4,
+            5e-4,
+            20.0,
+            -1e6,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+        ]);
+        let mut fast = v.clone();
+        tanh_slice(&mut fast);
+        for (&x, &g) in v.iter().zip(&fast) {
+            let want = (x as f64).tanh();
+            let scalar = tanh_f32(x);
+            if x.is_nan() {
+                assert!(g.is_nan() && scalar.is_nan(), "tanh(NaN)");
+                continue;
+            }
+            for (name, got) in [("vector", g), ("scalar", scalar)] {
+                let err = (got as f64 - want).abs() / want.abs().max(1e-30);
+                assert!(err < 1e-6, "{name} tanh({x}) = {got}, want {want}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_flex_path_agrees_with_burns_tanh() {
+        let dev = device();
+        let x = rand_tensor([2, 3, 9, 13], 6, &dev) * 4.0;
+        let got = to_vec(tanh(x.clone()));
+        let want = to_vec(x.tanh());
+        let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+        assert!(worst < 1e-6, "max |fast − burn| = {worst}");
     }
 
     #[test]
