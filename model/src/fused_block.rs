@@ -1,6 +1,6 @@
 //! The ConvNeXt block in one pass over the image, for inference on the CPU backend.
 //!
-//! Why (notes/model-perf.md, "The ConvNeXt block op by op"): op by op, a block at 512×256 makes seven
+//! Why (notes/model-perf.md, the ConvNeXt block sections): op by op, a block at 512×256 makes seven
 //! passes over image-sized buffers (depthwise conv, permute, LayerNorm, Linear to 4C, GELU, Linear
 //! back, permute + scale + residual), the 4C ones 67 MiB each at 32 channels; on these machines that
 //! memory traffic, not the arithmetic, is the block's time. Here each thread takes a run of `P`
