@@ -348,22 +348,19 @@ mod tests {
     }
 
     #[test]
-    fn the_flex_path_agrees_with_burns_tanh() {
+    fn the_flex_path_agrees_with_burn() {
+        type Activation = fn(Tensor<4>) -> Tensor<4>;
+        let cases: [(&str, Activation, Activation, f32); 2] = [
+            ("tanh", tanh, |x| x.tanh(), 1e-6),
+            ("gelu", gelu, activation::gelu, 2e-6),
+        ];
         let dev = device();
-        let x = rand_tensor([2, 3, 9, 13], 6, &dev) * 4.0;
-        let got = to_vec(tanh(x.clone()));
-        let want = to_vec(x.tanh());
-        let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
-        assert!(worst < 1e-6, "max |fast − burn| = {worst}");
-    }
-
-    #[test]
-    fn the_flex_path_agrees_with_burns_gelu() {
-        let dev = device();
-        let x = rand_tensor([3, 5, 7, 11], 4, &dev) * 6.0;
-        let got = to_vec(gelu(x.clone()));
-        let want = to_vec(activation::gelu(x));
-        let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
-        assert!(worst < 2e-6, "max |fast − burn| = {worst}");
+        for (name, fast, burns, tol) in cases {
+            let x = rand_tensor([3, 5, 7, 11], 4, &dev) * 6.0;
+            let got = to_vec(fast(x.clone()));
+            let want = to_vec(burns(x));
+            let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            assert!(worst < tol, "{name}: max |fast − burn| = {worst}");
+        }
     }
 }

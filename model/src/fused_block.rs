@@ -203,9 +203,17 @@ pub mod avx512 {
                 let p0 = tile * p;
                 let n = p.min(hw - p0);
                 let image = &x[b * c * hw..][..c * hw];
+                let run = Run {
+                    x: image,
+                    h,
+                    w,
+                    p0,
+                    n,
+                    p,
+                };
                 // SAFETY: avx512f checked above; the task writes only pixels p0..p0+n of image b in
                 // every channel of `out`, which no other task writes.
-                unsafe { tile_forward(wt, image, [h, w], p0, n, p, &offsets, s, Out(base.at(b * c * hw))) };
+                unsafe { tile_forward(wt, &run, &offsets, s, Out(base.at(b * c * hw))) };
             },
         );
         out
@@ -234,24 +242,23 @@ pub mod avx512 {
         }
     }
 
-    /// One task: pixels `p0..p0+n` of one image `x` `[C][H·W]`, written into `out` (that image's
-    /// `[C][H·W]` output).
-    #[target_feature(enable = "avx512f,fma")]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn tile_forward(
-        wt: &BlockWeights,
-        x: &[f32],
-        [h, w]: [usize; 2],
+    /// One task's pixels: `p0..p0+n` of one image `x` `[C][H·W]`, in scratch buffers of `p` columns.
+    struct Run<'a> {
+        x: &'a [f32],
+        h: usize,
+        w: usize,
         p0: usize,
         n: usize,
         p: usize,
-        offsets: &[u32],
-        s: &mut Scratch,
-        out: Out,
-    ) {
+    }
+
+    /// One task: the block at `run`'s pixels, written into `out` (that image's `[C][H·W]` output).
+    #[target_feature(enable = "avx512f,fma")]
+    unsafe fn tile_forward(wt: &BlockWeights, run: &Run, offsets: &[u32], s: &mut Scratch, out: Out) {
+        let &Run { x, h, w, p0, n, p } = run;
         let c = wt.c;
         let hw = h * w;
-        depthwise(wt, x, [h, w], p0, n, p, &mut s.d, &mut s.pad);
+        depthwise(wt, run, &mut s.d, &mut s.pad);
         layer_norm(wt, n, p, s);
         // Hidden layer: hid[4C][P] = W1 · d + b1, then GELU.
         let panels1 = (4 * c).div_ceil(MR);
@@ -314,17 +321,8 @@ pub mod avx512 {
     /// copied into a zero-padded buffer `pad` (`[rows][W + k − 1 + 64]`), so that every tap is a plain
     /// unaligned load; 64 output pixels at a time stay in four zmm accumulators over the k² taps.
     #[target_feature(enable = "avx512f,fma")]
-    #[allow(clippy::too_many_arguments)]
-    fn depthwise(
-        wt: &BlockWeights,
-        x: &[f32],
-        [h, w]: [usize; 2],
-        p0: usize,
-        n: usize,
-        p: usize,
-        d: &mut [f32],
-        pad: &mut Vec<f32>,
-    ) {
+    fn depthwise(wt: &BlockWeights, run: &Run, d: &mut [f32], pad: &mut Vec<f32>) {
+        let &Run { x, h, w, p0, n, p } = run;
         let (k, [pt, pl]) = (wt.k, wt.pad);
         let (y_first, y_last) = (p0 / w, (p0 + n - 1) / w);
         let rows = y_last - y_first + k;
