@@ -42,15 +42,32 @@ fn map_in_place<const D: usize>(x: Tensor<D>, f: fn(&mut [f32])) -> Tensor<D> {
     Tensor::from_data(TensorData::new(v, shape), &device)
 }
 
+/// Which function a slice map applies.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    Gelu,
+    Tanh,
+}
+
 /// [`tanh_f32`] over a slice, 16 lanes at a time where the CPU has AVX-512.
 pub fn tanh_slice(v: &mut [f32]) {
+    map_slice(v, Kind::Tanh)
+}
+
+/// [`gelu_f32`] over a slice, 16 lanes at a time where the CPU has AVX-512.
+pub fn gelu_slice(v: &mut [f32]) {
+    map_slice(v, Kind::Gelu)
+}
+
+fn map_slice(v: &mut [f32], kind: Kind) {
     #[cfg(target_arch = "x86_64")]
     if is_x86_feature_detected!("avx512f") {
         // SAFETY: the CPU has avx512f (checked above).
-        unsafe { avx512::map_slice(v, avx512::Kind::Tanh) };
+        unsafe { avx512::map_slice(v, kind) };
         return;
     }
-    v.iter_mut().for_each(|x| *x = tanh_f32(*x));
+    let f = if kind == Kind::Tanh { tanh_f32 } else { gelu_f32 };
+    v.iter_mut().for_each(|x| *x = f(*x));
 }
 
 /// tanh as `x·P(x²)/Q(x²)` (minimax, as in Eigen's float tanh) on |x| ≤ 7.9053 (beyond it tanh is ±1
@@ -88,23 +105,14 @@ const TANH_P: [f32; 7] = [
 /// Denominator coefficients of x⁶, x⁴, x², 1.
 const TANH_Q: [f32; 4] = [1.198_258_4e-6, 1.185_347e-4, 2.268_434_7e-3, 4.893_525e-3];
 
-/// [`gelu_f32`] over a slice, 16 lanes at a time where the CPU has AVX-512.
-pub fn gelu_slice(v: &mut [f32]) {
-    #[cfg(target_arch = "x86_64")]
-    if is_x86_feature_detected!("avx512f") {
-        // SAFETY: the CPU has avx512f (checked above).
-        unsafe { avx512::map_slice(v, avx512::Kind::Gelu) };
-        return;
-    }
-    v.iter_mut().for_each(|x| *x = gelu_f32(*x));
-}
-
 /// The same polynomial in AVX-512 intrinsics. (Left to the compiler, [`gelu_f32`]'s NaN-aware
 /// min/max, saturating float-to-int cast and copysign came out partly scalar: 12 ns a value on this
 /// machine, 43 % of the fused block.)
 #[cfg(target_arch = "x86_64")]
 pub mod avx512 {
     use std::arch::x86_64::*;
+
+    use super::Kind;
 
     /// GELU of 16 values; as [`super::gelu_f32`] (NaN stays NaN, +∞ gives +∞, below −10 gives 0).
     ///
@@ -145,13 +153,6 @@ pub mod avx512 {
         // Below −10 the value is 0 (and −∞ · 0 would be NaN); NaN compares "not less" and stays.
         let keep = _mm512_cmp_ps_mask::<_CMP_NLT_UQ>(x, _mm512_set1_ps(-10.0));
         _mm512_maskz_mov_ps(keep, y)
-    }
-
-    /// Which function [`map_slice`] applies.
-    #[derive(Clone, Copy, PartialEq, Eq)]
-    pub enum Kind {
-        Gelu,
-        Tanh,
     }
 
     /// `kind` over a slice in place, 16 values at a time (the tail masked). (An enum rather than a
