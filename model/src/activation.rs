@@ -179,15 +179,6 @@ pub mod avx512 {
         }
     }
 
-    /// [`gelu16`] over a slice in place.
-    ///
-    /// # Safety
-    /// The CPU must have avx512f.
-    #[target_feature(enable = "avx512f")]
-    pub fn gelu_slice(v: &mut [f32]) {
-        map_slice(v, Kind::Gelu)
-    }
-
     /// tanh of 16 values; as [`super::tanh_f32`].
     ///
     /// # Safety

@@ -85,7 +85,7 @@ pub fn channel_norm(norm: &burn::nn::LayerNorm, x: Tensor<4>) -> Tensor<4> {
     let device = x.device();
     let dims @ [batch, c, h, w] = x.dims();
     let gamma = floats(norm.gamma.val());
-    let beta = norm.beta.as_ref().map_or(vec![0.0; c], |b| floats(b.val()));
+    let beta = floats_or_zeros(norm.beta.as_ref(), c);
     let mut v = floats(x);
     #[cfg(target_arch = "x86_64")]
     {
@@ -108,6 +108,11 @@ fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
         .expect("the fused block runs on f32")
 }
 
+/// An optional bias or shift `[n]`, zeros where the layer has none.
+fn floats_or_zeros(p: Option<&burn::module::Param<Tensor<1>>>, n: usize) -> Vec<f32> {
+    p.map_or(vec![0.0; n], |b| floats(b.val()))
+}
+
 impl BlockWeights {
     pub fn of(block: &ConvNextBlock) -> Self {
         use dense_conv::avx512::MR;
@@ -116,23 +121,18 @@ impl BlockWeights {
         let scale = floats(block.layer_scale.val()); // [C, 1, 1]
         let w1 = floats(block.pwconv1.weight.val()); // [C, 4C] (burn's Linear: [d_in, d_out])
         let w2 = floats(block.pwconv2.weight.val()); // [4C, C]
-        let b1 = block
-            .pwconv1
-            .bias
-            .as_ref()
-            .map_or(vec![0.0; 4 * c], |b| floats(b.val()));
-        let b2 = block.pwconv2.bias.as_ref().map_or(vec![0.0; c], |b| floats(b.val()));
+        let b2 = floats_or_zeros(block.pwconv2.bias.as_ref(), c);
         Self {
             c,
             k,
             pad: [t, l],
             dw: floats(block.dwconv.weight.val()), // [C, 1, k, k]
-            dw_bias: block.dwconv.bias.as_ref().map_or(vec![0.0; c], |b| floats(b.val())),
+            dw_bias: floats_or_zeros(block.dwconv.bias.as_ref(), c),
             gamma: floats(block.norm.gamma.val()),
-            beta: block.norm.beta.as_ref().map_or(vec![0.0; c], |b| floats(b.val())),
+            beta: floats_or_zeros(block.norm.beta.as_ref(), c),
             eps: crate::block::LN_EPS as f32,
             w1: pack(&w1, c, 4 * c, MR, |_| 1.0),
-            b1,
+            b1: floats_or_zeros(block.pwconv1.bias.as_ref(), 4 * c),
             w2: pack(&w2, 4 * c, c, MR, |co| scale[co]),
             b2: b2.iter().zip(&scale).map(|(b, s)| b * s).collect(),
         }
@@ -177,7 +177,7 @@ pub mod avx512 {
     use rayon::prelude::*;
 
     use super::BlockWeights;
-    use crate::activation::avx512::gelu_slice;
+    use crate::activation::gelu_slice;
     use crate::dense_conv::avx512::{MR, NR, Out, available, kernel};
 
     /// The fused block with tasks of `p` pixels (a multiple of 32).
@@ -219,8 +219,9 @@ pub mod avx512 {
         out
     }
 
-    /// Per-thread buffers: the normalised conv output `[C][P]`, the hidden layer `[4C][P]` (each with
-    /// 32 floats of slack: the microkernel loads whole 32-column tiles), column statistics `[P]`.
+    /// Per-thread buffers: the normalised conv output `[C][P]`, the hidden layer `[4C][P]`, column
+    /// statistics `[P]`. (The microkernel loads whole 32-column tiles; P is a multiple of 32, so a
+    /// tile never passes the end of its row.)
     struct Scratch {
         d: Vec<f32>,
         hid: Vec<f32>,
@@ -233,8 +234,8 @@ pub mod avx512 {
     impl Scratch {
         fn new(c: usize, p: usize) -> Self {
             Self {
-                d: vec![0.0; c * p + NR],
-                hid: vec![0.0; 4 * c * p + NR],
+                d: vec![0.0; c * p],
+                hid: vec![0.0; 4 * c * p],
                 mean: vec![0.0; p],
                 m2: vec![0.0; p],
                 pad: Vec::new(),
@@ -261,27 +262,9 @@ pub mod avx512 {
         depthwise(wt, run, &mut s.d, &mut s.pad);
         layer_norm(wt, n, p, s);
         // Hidden layer: hid[4C][P] = W1 · d + b1, then GELU.
-        let panels1 = (4 * c).div_ceil(MR);
-        for panel in 0..panels1 {
-            let a = &wt.w1[panel * c * MR..][..c * MR];
-            let lanes = MR.min(4 * c - panel * MR);
-            for x0 in (0..n).step_by(NR) {
-                // SAFETY: reads rows 0..C of `d` at columns x0..x0+32 (slack at the end), writes
-                // `lanes` rows of hid at columns x0..x0+cols.
-                unsafe {
-                    kernel(
-                        a,
-                        &offsets[..c],
-                        s.d.as_ptr().add(x0),
-                        s.hid.as_mut_ptr().add(panel * MR * p + x0),
-                        p,
-                        lanes,
-                        NR.min(n - x0),
-                        Some(&wt.b1[panel * MR..panel * MR + lanes]),
-                    )
-                };
-            }
-        }
+        let b1 = Some(&wt.b1[..]);
+        // SAFETY: `d` is C rows and `hid` 4C rows of `p` floats.
+        unsafe { pointwise(&wt.w1, &offsets[..c], s.d.as_ptr(), s.hid.as_mut_ptr(), p, 4 * c, n, b1) };
         for row in s.hid[..4 * c * p].chunks_exact_mut(p) {
             gelu_slice(&mut row[..n]);
         }
@@ -293,23 +276,47 @@ pub mod avx512 {
             let dst = unsafe { std::slice::from_raw_parts_mut(out.at(ch * hw + p0), n) };
             dst.iter_mut().zip(src).for_each(|(d, v)| *d = v + b2);
         }
-        let panels2 = c.div_ceil(MR);
-        for panel in 0..panels2 {
-            let a = &wt.w2[panel * 4 * c * MR..][..4 * c * MR];
-            let lanes = MR.min(c - panel * MR);
+        // SAFETY: `hid` is 4C rows of `p` floats; this task owns pixels p0..p0+n of every channel.
+        unsafe { pointwise(&wt.w2, offsets, s.hid.as_ptr(), out.at(p0), hw, c, n, None) };
+    }
+
+    /// `dst[co][j] (+)= Σ_r a[co][r] · src[offsets[r] + j]` for `co < m`, `j < n`, on the
+    /// microkernel: `a` packed in panels of [`MR`] outputs (`[panel][K][MR]`, K = `offsets.len()`),
+    /// `dst` rows `dst_rs` floats apart. Starts from `bias` where given, else accumulates onto `dst`.
+    ///
+    /// # Safety
+    /// `src` must be readable at every `offsets[r] + j` for `j < n` rounded up to 32, and `dst`
+    /// writable at `co·dst_rs + j` for `co < m`, `j < n`, by this caller alone; the CPU must have
+    /// avx512f.
+    #[target_feature(enable = "avx512f,fma")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn pointwise(
+        a: &[f32],
+        offsets: &[u32],
+        src: *const f32,
+        dst: *mut f32,
+        dst_rs: usize,
+        m: usize,
+        n: usize,
+        bias: Option<&[f32]>,
+    ) {
+        let k = offsets.len();
+        for panel in 0..m.div_ceil(MR) {
+            let a = &a[panel * k * MR..][..k * MR];
+            let lanes = MR.min(m - panel * MR);
+            let bias = bias.map(|b| &b[panel * MR..panel * MR + lanes]);
             for x0 in (0..n).step_by(NR) {
-                // SAFETY: reads rows 0..4C of hid at columns x0..x0+32 (slack at the end), writes
-                // `lanes` channels of this task's pixels.
+                // SAFETY: as the caller promised, for this panel's rows and this tile's columns.
                 unsafe {
                     kernel(
                         a,
                         offsets,
-                        s.hid.as_ptr().add(x0),
-                        out.at(panel * MR * hw + p0 + x0),
-                        hw,
+                        src.add(x0),
+                        dst.add(panel * MR * dst_rs + x0),
+                        dst_rs,
                         lanes,
                         NR.min(n - x0),
-                        None,
+                        bias,
                     )
                 };
             }
