@@ -2,7 +2,12 @@
 //! `cargo bench -p drape-sim --bench frames` (set `DRAPE_BENCH_FRAMES` to change the frame count).
 //! The settle before the first frame is timed separately: the rate is that of the motion frames.
 //! `DRAPE_BENCH_GARMENTS=t-shirt,long-sleeve,trousers,dress` and `DRAPE_BENCH_CLIPS=walk,spin` pick rows;
-//! `DRAPE_BENCH_THREADS` sets the solver threads (default: all cores).
+//! `DRAPE_BENCH_THREADS` sets the solver threads (default: all cores); `DRAPE_BENCH_SIM` (JSON) overrides
+//! solver settings.
+//! The two `skin` columns are a reference, not the simulator: the template glued to the skinned body
+//! (every vertex skinned as the waistband is), its strain and share inside the body. They are what the
+//! body's own deformation (linear blend skinning stretches the skin at hips and shoulders, and lets
+//! limbs intersect in tucks) forces on a garment that cannot slide.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -11,8 +16,9 @@ use std::time::Instant;
 use drape_body::default_body::default_body;
 use drape_body::garment::{GarmentKind, GarmentParams, Topology, TopologyKind, skirt::skirt_topology, template};
 use drape_body::retarget::Retargeter;
+use drape_body::unpose::GarmentFrame;
 use drape_formats::motion::read_motion;
-use drape_sim::{Fabric, GarmentSim, SequenceConfig, SequenceQuality};
+use drape_sim::{Fabric, GarmentSim, SequenceConfig, SequenceQuality, metrics};
 
 fn main() {
     let frames: usize = std::env::var("DRAPE_BENCH_FRAMES")
@@ -27,9 +33,9 @@ fn main() {
     eprintln!("solver threads: {threads}");
     let model = Arc::new(default_body().unwrap());
     println!(
-        "| garment | vertices | clip | frames | settle s | frames/s | substeps/frame | inside % | strain mean % | strain max % |"
+        "| garment | vertices | clip | frames | settle s | frames/s | substeps/frame | inside % | strain mean % | strain max % | skin strain % | skin inside % |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     let list = |var: &str, default: &str| -> Vec<String> {
         std::env::var(var)
             .unwrap_or_else(|_| default.into())
@@ -43,6 +49,19 @@ fn main() {
         .map(|s| GarmentKind::parse(s).unwrap_or_else(|| panic!("unknown garment `{s}`")))
         .collect();
     let clips = list("DRAPE_BENCH_CLIPS", "walk,spin");
+    let mut config = SequenceConfig::default();
+    // Solver settings to compare (defaults otherwise): `DRAPE_BENCH_SIM='{"max_body_motion": 0.008}'`
+    // overrides the named `SimConfig` fields.
+    if let Ok(json) = std::env::var("DRAPE_BENCH_SIM") {
+        let mut value = serde_json::to_value(&config.sim).unwrap();
+        let over: serde_json::Value = serde_json::from_str(&json).expect("DRAPE_BENCH_SIM: a JSON object");
+        for (k, v) in over.as_object().expect("DRAPE_BENCH_SIM: a JSON object") {
+            assert!(value.get(k).is_some(), "DRAPE_BENCH_SIM: SimConfig has no field `{k}`");
+            value[k] = v.clone();
+        }
+        config.sim = serde_json::from_value(value).expect("DRAPE_BENCH_SIM: field types");
+        eprintln!("solver settings: {}", serde_json::to_string(&config.sim).unwrap());
+    }
     for kind in kinds {
         let topo = match kind.topology() {
             TopologyKind::Body => Topology::body(&model),
@@ -60,7 +79,7 @@ fn main() {
                 &[],
                 &Fabric::cotton(),
                 motion.fps,
-                SequenceConfig::default(),
+                config.clone(),
             )
             .unwrap();
             sim.set_threads(threads).unwrap();
@@ -68,18 +87,30 @@ fn main() {
             sim.advance(&r.pose(&motion, 0)).unwrap();
             let settle = t0.elapsed().as_secs_f64();
             let mut q = SequenceQuality::default();
+            // Reference: the strain of the template glued to the skin (skinned with the body, as the
+            // waistband is). What the body's own deformation forces on a garment that cannot slide.
+            let binding = topo.binding.subset(&g.vertices);
+            let (mut skin_strain, mut skin_inside) = (0.0f64, 0.0f64);
             let (mut phases, mut queries) = ([0.0f32; 5], 0u64);
-            let t1 = Instant::now();
+            // Only posing and stepping are timed (not the reference above).
+            let mut total = 0.0f64;
             let frames = frames.min(motion.frames() - 1);
             for f in 1..=frames {
-                let out = sim.advance(&r.pose(&motion, f)).unwrap();
+                let t1 = Instant::now();
+                let pose = r.pose(&motion, f);
+                let out = sim.advance(&pose).unwrap();
+                total += t1.elapsed().as_secs_f64();
+                let glued = GarmentFrame::new(&model, &binding, &[], &pose).skin(&g.rest);
+                let body = sim.collider().frame(out.body.clone()).unwrap();
+                let skin = metrics::quality(&glued, sim.links(), sim.collider(), &body, config.quality_depth);
+                skin_strain += skin.mean_strain as f64 / frames as f64;
+                skin_inside += skin.inside_percent as f64 / frames as f64;
                 q.add(&out.quality, out.stats.substeps);
                 queries += out.stats.queries;
                 for (a, b) in phases.iter_mut().zip(out.stats.seconds) {
                     *a += b;
                 }
             }
-            let total = t1.elapsed().as_secs_f64();
             let fps = frames as f64 / total;
             let share = phases.map(|s| 100.0 * s as f64 / total);
             eprintln!(
@@ -95,13 +126,15 @@ fn main() {
                 100.0 - share.iter().sum::<f64>()
             );
             println!(
-                "| {} | {} | {clip} | {frames} | {settle:.2} | {fps:.1} | {:.1} | {:.3} | {:.2} | {:.1} |",
+                "| {} | {} | {clip} | {frames} | {settle:.2} | {fps:.1} | {:.1} | {:.3} | {:.2} | {:.1} | {:.2} | {:.3} |",
                 kind.name(),
                 g.num_vertices(),
                 q.mean_substeps,
                 q.mean_inside_percent,
                 q.mean_strain * 100.0,
-                q.max_strain * 100.0
+                q.max_strain * 100.0,
+                skin_strain * 100.0,
+                skin_inside
             );
         }
     }

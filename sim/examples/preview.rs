@@ -1,5 +1,5 @@
 //! Contact sheet of a simulated sequence: body (grey) and garment (colour), front and side rows.
-//! `cargo run --release -p drape-sim --example preview -- MOTION GARMENT FABRIC OUT.png [COUNT] [FRAMES]`
+//! `cargo run --release -p drape-sim --example preview -- MOTION GARMENT FABRIC OUT.png [COUNT] [N | A..B]`
 use std::path::Path;
 use std::sync::Arc;
 
@@ -23,10 +23,13 @@ fn main() {
     let g = file::read(Path::new(&gpath), &topo).unwrap();
     let fabric = Fabric::by_name(&a[3]).unwrap();
     let count: usize = a.get(5).map_or(6, |s| s.parse().unwrap());
-    let n: usize = a
-        .get(6)
-        .map_or(motion.frames(), |s| s.parse().unwrap())
-        .min(motion.frames());
+    // FRAMES: `N` (the first N) or `A..B`.
+    let range = match a.get(6).map(|s| s.split_once("..")) {
+        None => 0..motion.frames(),
+        Some(None) => 0..a[6].parse::<usize>().unwrap().min(motion.frames()),
+        Some(Some((lo, hi))) => lo.parse().unwrap()..hi.parse::<usize>().unwrap().min(motion.frames()),
+    };
+    let n = range.len();
     let picks: Vec<usize> = (0..count).map(|i| i * (n - 1) / (count - 1).max(1)).collect();
     let mut frames = MotionFrames::new(
         model.clone(),
@@ -35,7 +38,7 @@ fn main() {
         &[],
         &fabric,
         &motion,
-        0..n,
+        range,
         SequenceConfig::default(),
     )
     .unwrap();

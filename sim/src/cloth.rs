@@ -50,16 +50,57 @@ pub fn dihedral(x: [Vec3; 4]) -> (f32, [Vec3; 4]) {
     let [x1, x2, x3, x4] = x;
     let e = x4 - x3;
     let el = e.length().max(1e-12);
-    let n1 = (x1 - x3).cross(x1 - x4);
-    let n2 = (x2 - x4).cross(x2 - x3);
-    let (l1, l2) = (n1.length_squared().max(1e-24), n2.length_squared().max(1e-24));
-    let (u1, u2) = (n1 * (el / l1), n2 * (el / l2));
-    let u3 = n1 * ((x1 - x4).dot(e) / el / l1) + n2 * ((x2 - x4).dot(e) / el / l2);
-    let u4 = -n1 * ((x1 - x3).dot(e) / el / l1) - n2 * ((x2 - x3).dot(e) / el / l2);
-    let (m1, m2) = (n1 / l1.sqrt(), n2 / l2.sqrt());
-    // Signed so that the gradients above are its derivatives (checked by finite differences).
-    let angle = (m2.cross(m1).dot(e / el)).atan2(m1.dot(m2));
+    let inv_el = 1.0 / el;
+    let (a1, b1) = (x1 - x3, x1 - x4);
+    let (a2, b2) = (x2 - x3, x2 - x4);
+    let n1 = a1.cross(b1);
+    let n2 = b2.cross(a2);
+    let (i1, i2) = (
+        1.0 / n1.length_squared().max(1e-24),
+        1.0 / n2.length_squared().max(1e-24),
+    );
+    let (u1, u2) = (n1 * (el * i1), n2 * (el * i2));
+    let u3 = n1 * (b1.dot(e) * inv_el * i1) + n2 * (b2.dot(e) * inv_el * i2);
+    let u4 = -n1 * (a1.dot(e) * inv_el * i1) - n2 * (a2.dot(e) * inv_el * i2);
+    // atan2(sin, cos) of the unit normals m1, m2: sin = (m2 × m1)·ê, cos = m1·m2. Both share the
+    // positive factor 1/(|n1||n2|), which atan2 ignores, so no square roots are needed. Signed so that
+    // the gradients above are its derivatives (checked by finite differences).
+    let angle = atan2(n2.cross(n1).dot(e), el * n1.dot(n2));
     (angle, [u1, u2, u3, u4])
+}
+
+/// atan2(y, x) in (−π, π] to within 1e-6 rad: one division and a polynomial in (min/max)² (the
+/// minimax odd polynomial of Abramowitz & Stegun 4.4.49's form, |error| ≤ 2e-8 on [0, 1] before
+/// rounding). The solver calls it once per hinge projection; libm's atan2f cost 10 % of a dress frame.
+#[inline]
+pub fn atan2(y: f32, x: f32) -> f32 {
+    let (ax, ay) = (x.abs(), y.abs());
+    let (lo, hi) = (ax.min(ay), ax.max(ay));
+    if hi == 0.0 {
+        return 0.0;
+    }
+    let t = lo / hi;
+    let t2 = t * t;
+    let poly = [
+        0.002_866_225_7f32,
+        -0.016_165_737,
+        0.042_909_614,
+        -0.075_289_64,
+        0.106_562_64,
+        -0.142_089,
+        0.199_935_51,
+        -0.333_331_45,
+    ]
+    .iter()
+    .fold(0.0f32, |acc, &c| acc * t2 + c);
+    let mut a = t + t * t2 * poly;
+    if ay > ax {
+        a = std::f32::consts::FRAC_PI_2 - a;
+    }
+    if x < 0.0 {
+        a = std::f32::consts::PI - a;
+    }
+    if y < 0.0 { -a } else { a }
 }
 
 /// A distance constraint between two vertices: rest length in metres.
@@ -273,6 +314,45 @@ mod tests {
         // Rigid motions leave the angle unchanged: its gradient sums to zero.
         let sum: Vec3 = grad.iter().copied().sum();
         assert!(sum.length() < 1e-4);
+    }
+
+    #[test]
+    fn fast_atan2_matches_the_library() {
+        let mut worst = 0.0f64;
+        for i in 0..2000 {
+            let phi = -std::f64::consts::PI + std::f64::consts::TAU * i as f64 / 1999.0;
+            for r in [1e-6f64, 0.3, 1.0, 250.0] {
+                let (y, x) = ((r * phi.sin()) as f32, (r * phi.cos()) as f32);
+                let want = (y as f64).atan2(x as f64);
+                worst = worst.max((atan2(y, x) as f64 - want).abs());
+            }
+        }
+        assert!(worst < 1e-6, "worst error {worst} rad");
+        assert_eq!(atan2(0.0, 0.0), 0.0);
+        assert_eq!(atan2(0.0, -1.0), std::f32::consts::PI);
+        assert_eq!(atan2(1.0, 0.0), std::f32::consts::FRAC_PI_2);
+    }
+
+    #[test]
+    fn dihedral_angle_matches_the_unit_normal_formula() {
+        // Independent reference: the angle between the unit face normals, in f64, signed by the edge.
+        let mut rng = 12345u64;
+        let mut next = || {
+            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((rng >> 33) as f64 / (1u64 << 31) as f64) * 2.0 - 1.0
+        };
+        for _ in 0..500 {
+            let x: [Vec3; 4] = std::array::from_fn(|_| Vec3::new(next() as f32, next() as f32, next() as f32));
+            let d = x.map(|p| glam::DVec3::new(p.x as f64, p.y as f64, p.z as f64));
+            let e = d[3] - d[2];
+            let m1 = (d[0] - d[2]).cross(d[0] - d[3]).normalize();
+            let m2 = (d[1] - d[3]).cross(d[1] - d[2]).normalize();
+            let want = m2.cross(m1).dot(e.normalize()).atan2(m1.dot(m2));
+            let got = dihedral(x).0 as f64;
+            // Near ±π the two may land on opposite branches of the same angle.
+            let diff = (got - want + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+            assert!(diff.abs() < 2e-4, "{x:?}: {got} vs {want}");
+        }
     }
 
     #[test]

@@ -21,6 +21,7 @@ pub mod metrics;
 pub mod partition;
 pub mod sequence;
 pub mod solver;
+pub mod tether;
 
 pub use cloth::{ClothError, ClothMesh};
 pub use collider::{Collider, ColliderFrame, FrameSizeError};

@@ -10,6 +10,7 @@ use crate::cloth::{ClothError, ClothMesh, Hinge, Link, dihedral};
 use crate::collider::{Collider, ColliderFrame, FrameSizeError, Sweep};
 use crate::fabric::Fabric;
 use crate::partition::{PartPositions, Parts, pass, split, vertex_parts};
+use crate::tether::{self, Tether};
 
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
@@ -61,10 +62,19 @@ pub struct SimConfig {
     /// (`crate::partition`). Results depend on this number, not on the thread count.
     #[serde(default = "default_partitions")]
     pub partitions: u32,
+    /// Long-range attachments for cloth that hangs from pinned vertices (`crate::tether`): each free
+    /// vertex stays within its geodesic rest distance × (1 + this) of the nearest pinned vertex. `None`
+    /// turns them off; cloth without pins has none either way.
+    #[serde(default = "default_tether_allowance")]
+    pub tether_allowance: Option<f32>,
 }
 
 fn default_partitions() -> u32 {
     2
+}
+
+fn default_tether_allowance() -> Option<f32> {
+    Some(0.01)
 }
 
 impl Default for SimConfig {
@@ -78,6 +88,7 @@ impl Default for SimConfig {
             iterations: 4,
             bending_iterations: 2,
             partitions: default_partitions(),
+            tether_allowance: default_tether_allowance(),
         }
     }
 }
@@ -114,15 +125,14 @@ pub struct Simulator {
     /// stiffen a compliant constraint).
     lambda_stretch: Vec<f32>,
     lambda_hinge: Vec<f32>,
+    /// Long-range attachments to the pinned vertices; `None` until the first step after a pin changes.
+    tethers: Option<Vec<Tether>>,
     /// Pinned vertices to carry during the next step: (vertex, where it starts, where it ends), metres.
     /// A pinned vertex moves linearly between the two over the step's substeps (a kinematic waistband
     /// following the body), so the cloth around it sees a smooth motion, not a jump per frame.
     pin_paths: Vec<(u32, Vec3, Vec3)>,
-    /// [V] collision culling: a vertex within `slack[i]` metres of `anchor[i]` is known to be farther
-    /// than the thickness from the body, so its closest-point query can be skipped. Set at each query
-    /// from the distance found; reduced every substep by the most any body vertex can have moved.
-    slack: Vec<f32>,
-    anchor: Vec<Vec3>,
+    /// [V] what the collision pass remembers of each vertex between substeps.
+    memory: Vec<ContactMemory>,
     friction_scale: f32,
     /// Threads for the constraint and collision passes; `None` runs them on the caller's thread.
     pool: Option<Arc<rayon::ThreadPool>>,
@@ -153,9 +163,9 @@ impl Simulator {
             lambda_hinge: vec![0.0; hinges.items.len()],
             stretch,
             hinges,
+            tethers: None,
             pin_paths: Vec::new(),
-            slack: vec![0.0; n],
-            anchor: mesh.rest.clone(),
+            memory: mesh.rest.iter().map(|&p| ContactMemory::unknown(p)).collect(),
             friction_scale: 1.0,
             pool: None,
         })
@@ -217,7 +227,9 @@ impl Simulator {
             });
         }
         self.x.copy_from_slice(x);
-        self.slack.iter_mut().for_each(|s| *s = 0.0);
+        for (m, &p) in self.memory.iter_mut().zip(x) {
+            *m = ContactMemory::unknown(p);
+        }
         match v {
             Some(v) if v.len() != want => {
                 return Err(SimError::Size {
@@ -241,6 +253,19 @@ impl Simulator {
     /// Pin vertex `i` where it is (infinite mass).
     pub fn pin(&mut self, i: usize) {
         self.w[i] = 0.0;
+        self.tethers = None;
+    }
+
+    /// The long-range attachments in effect (built from the pins at the next step if they changed).
+    fn tethers(&mut self) -> &[Tether] {
+        let (w, links, allowance) = (&self.w, &self.stretch.items, self.config.tether_allowance);
+        self.tethers.get_or_insert_with(|| {
+            let pinned: Vec<u32> = (0..w.len() as u32).filter(|&i| w[i as usize] == 0.0).collect();
+            match allowance {
+                Some(allowance) if !pinned.is_empty() => tether::tethers(w.len(), links, &pinned, allowance),
+                _ => Vec::new(),
+            }
+        })
     }
 
     /// Where pinned vertices go during the next [`Simulator::step`]: each `(vertex, target)` moves
@@ -323,11 +348,16 @@ impl Simulator {
         );
         let h = dt / substeps as f32;
         let gravity = Vec3::from_array(self.config.gravity);
+        let up = (-gravity).normalize_or_zero();
         let keep = (-self.fabric.damping * h).exp();
         let mut stats = StepStats {
             substeps,
             ..StepStats::default()
         };
+        // Taken out for the step (the passes borrow `self.p`), put back at its end; a step that fails
+        // leaves `None`, so the next one rebuilds them.
+        self.tethers();
+        let tethers = self.tethers.take().unwrap_or_default();
         lap(0);
         for sub in 0..substeps {
             for i in 0..self.x.len() {
@@ -379,6 +409,10 @@ impl Simulator {
                 );
                 lap(3);
             }
+            // After the local passes, before contact: a tether may pull a vertex towards the body, and
+            // contact (last) keeps the final word on where a vertex may be.
+            let memory = &self.memory;
+            tether::project(&mut self.p, &tethers, |v| memory[v].touching, up, self.config.thickness);
             if let Some(sweep) = &sweep {
                 let contact = Contacts {
                     sweep,
@@ -394,14 +428,8 @@ impl Simulator {
                     // so every surface point moves at most as far as its fastest corner).
                     body_sub: body_motion_all / substeps as f32,
                 };
-                let (queries, contacts) = contact.resolve(
-                    &mut self.p,
-                    &mut self.slack,
-                    &mut self.anchor,
-                    &self.x,
-                    &self.w,
-                    self.pool.as_deref(),
-                );
+                let (queries, contacts) =
+                    contact.resolve(&mut self.p, &mut self.memory, &self.x, &self.w, self.pool.as_deref());
                 stats.queries += queries;
                 stats.contacts += contacts;
             }
@@ -420,6 +448,7 @@ impl Simulator {
             }
         }
         lap(1);
+        self.tethers = Some(tethers);
         stats.seconds = seconds;
         self.pin_paths.clear();
         Ok(stats)
@@ -429,6 +458,30 @@ impl Simulator {
 /// How far beyond its predicted box (metres) the cloth may go within one step before collision queries
 /// fall back to a sweep of the whole collider.
 const REGION_MARGIN: f32 = 0.1;
+
+/// One cloth vertex as the collision pass left it.
+#[derive(Clone, Copy, Debug)]
+struct ContactMemory {
+    /// Culling: while the vertex stays within `slack` metres of `anchor` it is known to be farther than
+    /// the thickness from the body, so its closest-point query can be skipped. Set at each query from
+    /// the distance found; reduced every substep by the most any body vertex can have moved.
+    slack: f32,
+    anchor: Vec3,
+    /// In contact with the collider at the end of the last substep. Such a vertex is held by the body,
+    /// and the straight line to its tether's anchor may run through the body, so its tether rests.
+    touching: bool,
+}
+
+impl ContactMemory {
+    /// Nothing known yet: query at the next substep.
+    fn unknown(at: Vec3) -> Self {
+        Self {
+            slack: 0.0,
+            anchor: at,
+            touching: false,
+        }
+    }
+}
 
 /// Collision response for one substep: every cloth vertex against the body's sweep.
 struct Contacts<'a, 's> {
@@ -459,20 +512,20 @@ impl Contacts<'_, '_> {
     fn resolve(
         &self,
         p: &mut [Vec3],
-        slack: &mut [f32],
-        anchor: &mut [Vec3],
+        memory: &mut [ContactMemory],
         x: &[Vec3],
         w: &[f32],
         pool: Option<&rayon::ThreadPool>,
     ) -> (u64, u64) {
-        let chunk = |start: usize, p: &mut [Vec3], slack: &mut [f32], anchor: &mut [Vec3]| {
+        let chunk = |start: usize, p: &mut [Vec3], memory: &mut [ContactMemory]| {
             let mut counts = (0u64, 0u64);
             for j in 0..p.len() {
                 let i = start + j;
                 if w[i] == 0.0 {
                     continue;
                 }
-                let (q, c) = self.vertex(&mut p[j], &mut slack[j], &mut anchor[j], x[i]);
+                let (q, c) = self.vertex(&mut p[j], &mut memory[j], x[i]);
+                memory[j].touching = c;
                 counts.0 += q as u64;
                 counts.1 += c as u64;
             }
@@ -483,19 +536,19 @@ impl Contacts<'_, '_> {
                 use rayon::prelude::*;
                 pool.install(|| {
                     p.par_chunks_mut(COLLISION_CHUNK)
-                        .zip(slack.par_chunks_mut(COLLISION_CHUNK))
-                        .zip(anchor.par_chunks_mut(COLLISION_CHUNK))
+                        .zip(memory.par_chunks_mut(COLLISION_CHUNK))
                         .enumerate()
-                        .map(|(k, ((p, s), a))| chunk(k * COLLISION_CHUNK, p, s, a))
+                        .map(|(k, (p, m))| chunk(k * COLLISION_CHUNK, p, m))
                         .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
                 })
             }
-            _ => chunk(0, p, slack, anchor),
+            _ => chunk(0, p, memory),
         }
     }
 
     /// One vertex at predicted position `p` (was at `x` before the substep): (queried, in contact).
-    fn vertex(&self, p: &mut Vec3, slack: &mut f32, anchor: &mut Vec3, x: Vec3) -> (bool, bool) {
+    fn vertex(&self, p: &mut Vec3, memory: &mut ContactMemory, x: Vec3) -> (bool, bool) {
+        let ContactMemory { slack, anchor, .. } = memory;
         *slack -= self.body_sub;
         if *slack > 0.0 && p.distance_squared(*anchor) < *slack * *slack {
             // Distance to the body is Lipschitz in both the point and the surface: still clear of it
