@@ -214,23 +214,41 @@ impl<'a> Sweep<'a> {
 
     /// The closest surface point to `p` within the query radius, at sweep time `s` in [0, 1].
     pub fn closest(&self, p: Vec3, s: f32) -> Option<Contact> {
+        self.closest_from(p, s, None)
+    }
+
+    /// [`Sweep::closest`], trying triangle `hint` first (a cloth vertex's last contact: usually still
+    /// the closest, so the reject radius shrinks to its distance before the bucket is searched). The
+    /// answer is the same point; between triangles at exactly the same distance (a shared edge or
+    /// vertex, where the point and its normal agree) the hint wins.
+    pub fn closest_from(&self, p: Vec3, s: f32, hint: Option<u32>) -> Option<Contact> {
         let mut best: Option<(f32, u32, Vec3, Vec3)> = None;
         let mut reach = self.radius;
-        for &t in self.bucket(p) {
-            let (m0, m1, r) = self.bounds[t as usize];
-            if p.distance_squared(m0.lerp(m1, s)) > (reach + r) * (reach + r) {
-                continue;
-            }
+        let hint = hint.filter(|&t| (t as usize) < self.bounds.len());
+        let try_triangle = |t: u32, best: &mut Option<(f32, u32, Vec3, Vec3)>, reach: &mut f32| {
             let tri = self.collider.triangles[t as usize];
             let [a, b, c] = tri.map(|i| self.point_at(i, s));
             let bary = closest_on_triangle(p, a, b, c);
             let q = bary.x * a + bary.y * b + bary.z * c;
             let d2 = p.distance_squared(q);
-            if d2 <= reach * reach && best.is_none_or(|(bd, ..)| d2 < bd) {
-                best = Some((d2, t, bary, q));
+            if d2 <= *reach * *reach && best.is_none_or(|(bd, ..)| d2 < bd) {
+                *best = Some((d2, t, bary, q));
                 // Only a closer triangle can win now: shrink the reject radius.
-                reach = d2.sqrt();
+                *reach = d2.sqrt();
             }
+        };
+        if let Some(t) = hint {
+            try_triangle(t, &mut best, &mut reach);
+        }
+        for &t in self.bucket(p) {
+            if Some(t) == hint {
+                continue;
+            }
+            let (m0, m1, r) = self.bounds[t as usize];
+            if p.distance_squared(m0.lerp(m1, s)) > (reach + r) * (reach + r) {
+                continue;
+            }
+            try_triangle(t, &mut best, &mut reach);
         }
         let (_, triangle, bary, point) = best?;
         let tri = self.collider.triangles[triangle as usize];
@@ -367,6 +385,43 @@ mod tests {
             sweep.closest(Vec3::new(0.1, 0.2 + 0.75, 0.3), 0.0).is_none(),
             "found a surface beyond the radius"
         );
+    }
+
+    #[test]
+    fn a_hint_never_changes_the_closest_point() {
+        let (pts, tris) = icosphere(Vec3::ZERO, 0.3, 3);
+        let collider = Collider::new(tris, pts.len());
+        let a = collider.frame(pts.clone()).unwrap();
+        let b = collider.frame(pts.iter().map(|p| *p * 1.05).collect()).unwrap();
+        let sweep = collider.sweep(&a, &b, 0.03);
+        let mut rng = 7u64;
+        let mut next = || {
+            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (rng >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let mut found = 0;
+        for k in 0..400 {
+            let dir = Vec3::new(next() - 0.5, next() - 0.5, next() - 0.5).normalize();
+            let p = dir * (0.29 + 0.06 * next());
+            let s = next();
+            let plain = sweep.closest(p, s);
+            // Hints: the answer itself, a triangle far away, a neighbour's answer, an invalid index.
+            let hints = [plain.map(|c| c.triangle), Some(k % 1280), Some(u32::MAX)];
+            for hint in hints {
+                let hinted = sweep.closest_from(p, s, hint);
+                match (plain, hinted) {
+                    (None, None) => {}
+                    (Some(x), Some(y)) => {
+                        assert!((x.point - y.point).length() < 1e-6, "{p:?} hint {hint:?}");
+                        assert!((x.distance - y.distance).abs() < 1e-6);
+                        assert!(x.normal.dot(y.normal) > 0.9999);
+                        found += 1;
+                    }
+                    _ => panic!("{p:?} hint {hint:?}: {plain:?} vs {hinted:?}"),
+                }
+            }
+        }
+        assert!(found > 300, "too few points near the surface: {found}");
     }
 
     #[test]

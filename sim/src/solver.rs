@@ -470,6 +470,8 @@ struct ContactMemory {
     /// In contact with the collider at the end of the last substep. Such a vertex is held by the body,
     /// and the straight line to its tether's anchor may run through the body, so its tether rests.
     touching: bool,
+    /// The body triangle closest at the last query (`u32::MAX`: none), tried first at the next.
+    last: u32,
 }
 
 impl ContactMemory {
@@ -479,6 +481,7 @@ impl ContactMemory {
             slack: 0.0,
             anchor: at,
             touching: false,
+            last: u32::MAX,
         }
     }
 }
@@ -548,7 +551,9 @@ impl Contacts<'_, '_> {
 
     /// One vertex at predicted position `p` (was at `x` before the substep): (queried, in contact).
     fn vertex(&self, p: &mut Vec3, memory: &mut ContactMemory, x: Vec3) -> (bool, bool) {
-        let ContactMemory { slack, anchor, .. } = memory;
+        let ContactMemory {
+            slack, anchor, last, ..
+        } = memory;
         *slack -= self.body_sub;
         if *slack > 0.0 && p.distance_squared(*anchor) < *slack * *slack {
             // Distance to the body is Lipschitz in both the point and the surface: still clear of it
@@ -557,14 +562,15 @@ impl Contacts<'_, '_> {
         }
         let at = *p;
         let found = if at.cmpge(self.region.0).all() && at.cmple(self.region.1).all() {
-            self.sweep.closest(at, self.s1)
+            self.sweep.closest_from(at, self.s1, Some(*last))
         } else {
             let (c, from, to) = self.collider.expect("a sweep comes from a collider");
             self.full
                 .get_or_init(|| c.sweep(from, to, self.query_radius))
-                .closest(at, self.s1)
+                .closest_from(at, self.s1, Some(*last))
         };
         *anchor = at;
+        *last = found.as_ref().map_or(u32::MAX, |c| c.triangle);
         *slack = match &found {
             None => self.query_radius - self.thickness,
             Some(c) if c.distance > 0.0 => at.distance(c.point) - self.thickness,
