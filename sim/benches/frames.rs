@@ -4,10 +4,10 @@
 //! `DRAPE_BENCH_GARMENTS=t-shirt,long-sleeve,trousers,dress` and `DRAPE_BENCH_CLIPS=walk,spin` pick rows;
 //! `DRAPE_BENCH_THREADS` sets the solver threads (default: all cores); `DRAPE_BENCH_SIM` (JSON) overrides
 //! solver settings.
-//! The two `skin` columns are a reference, not the simulator: the template glued to the skinned body
-//! (every vertex skinned as the waistband is), its strain and share inside the body. They are what the
-//! body's own deformation (linear blend skinning stretches the skin at hips and shoulders, and lets
-//! limbs intersect in tucks) forces on a garment that cannot slide.
+//! The two `glued` columns are a reference, not the simulator: the template glued to the skinned body
+//! (`GarmentSim::glued`), its strain and share inside the body. They are what the body's own deformation
+//! (linear blend skinning stretches the skin at hips and shoulders, and lets limbs intersect in tucks)
+//! forces on a garment that cannot slide.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -16,7 +16,6 @@ use std::time::Instant;
 use drape_body::default_body::default_body;
 use drape_body::garment::{GarmentKind, GarmentParams, Topology, TopologyKind, skirt::skirt_topology, template};
 use drape_body::retarget::Retargeter;
-use drape_body::unpose::GarmentFrame;
 use drape_formats::motion::read_motion;
 use drape_sim::{Fabric, GarmentSim, SequenceConfig, SequenceQuality, metrics};
 
@@ -33,7 +32,7 @@ fn main() {
     eprintln!("solver threads: {threads}");
     let model = Arc::new(default_body().unwrap());
     println!(
-        "| garment | vertices | clip | frames | settle s | frames/s | substeps/frame | inside % | strain mean % | strain max % | skin strain % | skin inside % |"
+        "| garment | vertices | clip | frames | settle s | frames/s | substeps/frame | inside % | strain mean % | strain max % | glued strain % | glued inside % |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     let list = |var: &str, default: &str| -> Vec<String> {
@@ -87,12 +86,10 @@ fn main() {
             sim.advance(&r.pose(&motion, 0)).unwrap();
             let settle = t0.elapsed().as_secs_f64();
             let mut q = SequenceQuality::default();
-            // Reference: the strain of the template glued to the skin (skinned with the body, as the
-            // waistband is). What the body's own deformation forces on a garment that cannot slide.
-            let binding = topo.binding.subset(&g.vertices);
-            let (mut skin_strain, mut skin_inside) = (0.0f64, 0.0f64);
+            // Reference: the share of the template glued to the skin (`GarmentSim::glued`) inside the body.
+            let mut glued_inside = 0.0f64;
             let (mut phases, mut queries) = ([0.0f32; 5], 0u64);
-            // Only posing and stepping are timed (not the reference above).
+            // Only posing and stepping are timed (not the glued template's inside share).
             let mut total = 0.0f64;
             let frames = frames.min(motion.frames() - 1);
             for f in 1..=frames {
@@ -100,11 +97,9 @@ fn main() {
                 let pose = r.pose(&motion, f);
                 let out = sim.advance(&pose).unwrap();
                 total += t1.elapsed().as_secs_f64();
-                let glued = GarmentFrame::new(&model, &binding, &[], &pose).skin(&g.rest);
                 let body = sim.collider().frame(out.body.clone()).unwrap();
-                let skin = metrics::quality(&glued, sim.links(), sim.collider(), &body, config.quality_depth);
-                skin_strain += skin.mean_strain as f64 / frames as f64;
-                skin_inside += skin.inside_percent as f64 / frames as f64;
+                let glued = metrics::quality(&sim.glued(&pose), &[], sim.collider(), &body, config.quality_depth);
+                glued_inside += glued.inside_percent as f64 / frames as f64;
                 q.add(&out.quality, out.stats.substeps);
                 queries += out.stats.queries;
                 for (a, b) in phases.iter_mut().zip(out.stats.seconds) {
@@ -133,8 +128,8 @@ fn main() {
                 q.mean_inside_percent,
                 q.mean_strain * 100.0,
                 q.max_strain * 100.0,
-                skin_strain * 100.0,
-                skin_inside
+                q.mean_glued_strain * 100.0,
+                glued_inside
             );
         }
     }

@@ -24,6 +24,9 @@ pub struct ClothQuality {
     pub inside_percent: f32,
     pub mean_strain: f32,
     pub max_strain: f32,
+    /// Mean edge strain of the template glued to the skinned body in this pose (set by
+    /// [`crate::GarmentSim`]; 0 where there is no body model).
+    pub glued_strain: f32,
 }
 
 /// Quality of `points` against `links` and the collider at `frame`. Penetrations deeper than
@@ -86,6 +89,7 @@ pub fn quality_on(
         inside_percent: 100.0 * inside as f32 / points.len().max(1) as f32,
         mean_strain,
         max_strain,
+        glued_strain: 0.0,
     }
 }
 

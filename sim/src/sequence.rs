@@ -32,7 +32,7 @@ use serde::{Deserialize, Serialize};
 use crate::cloth::{ClothMesh, Link};
 use crate::collider::{Collider, ColliderFrame};
 use crate::fabric::Fabric;
-use crate::metrics::{ClothQuality, quality_on};
+use crate::metrics::{ClothQuality, edge_strain, quality_on};
 use crate::solver::{SimConfig, SimError, Simulator, StepStats};
 
 #[derive(Debug, thiserror::Error)]
@@ -147,12 +147,18 @@ pub struct SequenceQuality {
     pub max_strain: f32,
     /// Mean substeps per frame.
     pub mean_substeps: f32,
+    /// Mean over frames of the mean edge strain of the template glued to the skinned body (see
+    /// [`GarmentSim::glued`]): the strain the body's own deformation forces on a garment that cannot
+    /// slide, to read `mean_strain` against.
+    #[serde(default)]
+    pub mean_glued_strain: f32,
 }
 
 impl SequenceQuality {
     pub fn add(&mut self, q: &ClothQuality, substeps: u32) {
         let n = self.frames as f32;
         let avg = |old: f32, new: f32| (old * n + new) / (n + 1.0);
+        self.mean_glued_strain = avg(self.mean_glued_strain, q.glued_strain);
         self.mean_inside_percent = avg(self.mean_inside_percent, q.inside_percent);
         self.mean_strain = avg(self.mean_strain, q.mean_strain);
         self.mean_substeps = avg(self.mean_substeps, substeps as f32);
@@ -177,6 +183,9 @@ pub struct GarmentSim {
     band: Vec<u32>,
     band_binding: SkinBinding,
     band_rest: Vec<Vec3>,
+    /// Every garment vertex's binding rows and canonical rest position, for [`GarmentSim::glued`].
+    binding: SkinBinding,
+    rest: Vec<Vec3>,
     /// Output frames so far.
     frames: usize,
     rest_joints0: Vec3,
@@ -241,6 +250,7 @@ impl GarmentSim {
         let band_topo: Vec<u32> = band.iter().map(|&i| garment.vertices[i as usize]).collect();
         let band_binding = topology.binding.subset(&band_topo);
         let band_rest = band.iter().map(|&i| garment.rest[i as usize]).collect();
+        let binding = topology.binding.subset(&garment.vertices);
         let collider = Collider::new(model.faces.clone(), model.num_vertices());
         let rest_joints0 = model.joints(betas)[0];
         Ok(Self {
@@ -255,6 +265,8 @@ impl GarmentSim {
             band,
             band_binding,
             band_rest,
+            binding,
+            rest: garment.rest.clone(),
             frames: 0,
             rest_joints0,
         })
@@ -288,6 +300,13 @@ impl GarmentSim {
         &self.collider
     }
 
+    /// [N] the template glued to the body at `pose`: every vertex skinned with the body as the
+    /// waistband is, metres. Not a simulation: the reference for what the body's own deformation (linear
+    /// blend skinning stretches the skin at hips and shoulders) forces on a garment that cannot slide.
+    pub fn glued(&self, pose: &BodyPose) -> Vec<Vec3> {
+        GarmentFrame::new(&self.model, &self.binding, &self.betas, pose).skin(&self.rest)
+    }
+
     /// Simulate up to the body pose of the next output frame and return that frame. The first call
     /// settles from the rest pose first.
     pub fn advance(&mut self, pose: &BodyPose) -> Result<SimFrame, SequenceError> {
@@ -304,7 +323,7 @@ impl GarmentSim {
             self.step_to(pose, "frame", self.frames)?
         };
         let body = self.body.as_ref().expect("stepped");
-        let q = quality_on(
+        let mut q = quality_on(
             self.sim.positions(),
             self.sim.stretch_links(),
             &self.collider,
@@ -312,6 +331,7 @@ impl GarmentSim {
             self.config.quality_depth,
             self.sim.pool(),
         );
+        q.glued_strain = edge_strain(&self.glued(pose), self.sim.stretch_links()).0;
         let frame = SimFrame {
             index: self.frames,
             garment: self.sim.positions().to_vec(),

@@ -114,13 +114,15 @@ fn simulate_cmd(a: SimulateArgs, ctx: &Ctx) -> anyhow::Result<()> {
             }
             match o {
                 ItemOutcome::Done(r) => eprintln!(
-                    "[{k}/{items}] {}: {} frames, inside {:.3}% (worst {:.3}%), strain {:.2}% mean {:.1}% max",
+                    "[{k}/{items}] {}: {} frames, inside {:.3}% (worst {:.3}%), strain {:.2}% mean {:.1}% max \
+                     (glued to the skin: {:.2}%)",
                     r.id,
                     r.frames,
                     r.quality.mean_inside_percent,
                     r.quality.max_inside_percent,
                     r.quality.mean_strain * 100.0,
-                    r.quality.max_strain * 100.0
+                    r.quality.max_strain * 100.0,
+                    r.quality.mean_glued_strain * 100.0
                 ),
                 ItemOutcome::Skipped(r) => eprintln!("[{k}/{items}] {}: complete, skipped", r.id),
                 ItemOutcome::Failed(f) => eprintln!("[{k}/{items}] {}: FAILED: {}", f.id, f.error),

@@ -73,11 +73,13 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
             q.frames as f64 / secs.max(1e-9)
         );
         println!(
-            "quality: inside the body {:.3}% mean, {:.3}% worst frame; edge strain {:.2}% mean, {:.1}% max; {:.1} substeps/frame",
+            "quality: inside the body {:.3}% mean, {:.3}% worst frame; edge strain {:.2}% mean, {:.1}% max \
+             (the template glued to the skin: {:.2}% mean); {:.1} substeps/frame",
             q.mean_inside_percent,
             q.max_inside_percent,
             q.mean_strain * 100.0,
             q.max_strain * 100.0,
+            q.mean_glued_strain * 100.0,
             q.mean_substeps
         );
         for f in &s.files {
