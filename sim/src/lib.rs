@@ -19,6 +19,7 @@ pub mod fabric;
 pub mod geometry;
 pub mod metrics;
 pub mod partition;
+pub mod repair;
 pub mod sequence;
 pub mod solver;
 pub mod tether;

@@ -50,33 +50,9 @@ pub fn quality_on(
     depth: f32,
     pool: Option<&rayon::ThreadPool>,
 ) -> ClothQuality {
-    // Only the body near the cloth matters: a grid over the triangles whose boxes reach the cloth's.
-    // A plain grid (each triangle in the cells it overlaps, queries look at the 27 around) costs a
-    // fraction of a swept, inflated hash at this radius, and answers the same closest point.
-    let (lo, hi) = points
-        .iter()
-        .fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(l, h), p| {
-            (l.min(*p), h.max(*p))
-        });
-    let (lo, hi) = (lo - Vec3::splat(depth), hi + Vec3::splat(depth));
-    let near: Vec<[u32; 3]> = collider
-        .triangles
-        .iter()
-        .filter(|t| {
-            let [a, b, c] = t.map(|i| frame.points[i as usize]);
-            a.min(b).min(c).cmple(hi).all() && a.max(b).max(c).cmpge(lo).all()
-        })
-        .copied()
-        .collect();
-    let grid = TriangleGrid::new(&frame.points, &near, depth);
-    let is_inside = |p: &Vec3| {
-        grid.closest(*p, depth).is_some_and(|(f, w, _)| {
-            let t = near[f as usize].map(|i| i as usize);
-            let q = frame.points[t[0]] * w[0] + frame.points[t[1]] * w[1] + frame.points[t[2]] * w[2];
-            let n = frame.normals[t[0]] * w[0] + frame.normals[t[1]] * w[1] + frame.normals[t[2]] * w[2];
-            (*p - q).dot(n.normalize_or_zero()) < 0.0
-        })
-    };
+    let near = near_triangles(points, collider, frame, depth);
+    let surface = Surface::new(frame, &near, depth);
+    let is_inside = |p: &Vec3| surface.signed(*p).is_some_and(|c| c.distance < 0.0);
     let inside = match pool {
         Some(pool) => {
             use rayon::prelude::*;
@@ -90,6 +66,75 @@ pub fn quality_on(
         mean_strain,
         max_strain,
         glued_strain: 0.0,
+    }
+}
+
+/// The collider's triangles whose boxes come within `depth` metres of the box of `points`: all that a
+/// [`Surface`] query of those points can need.
+pub fn near_triangles(points: &[Vec3], collider: &Collider, frame: &ColliderFrame, depth: f32) -> Vec<[u32; 3]> {
+    let (lo, hi) = points
+        .iter()
+        .fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(l, h), p| {
+            (l.min(*p), h.max(*p))
+        });
+    let (lo, hi) = (lo - Vec3::splat(depth), hi + Vec3::splat(depth));
+    collider
+        .triangles
+        .iter()
+        .filter(|t| {
+            let [a, b, c] = t.map(|i| frame.points[i as usize]);
+            a.min(b).min(c).cmple(hi).all() && a.max(b).max(c).cmpge(lo).all()
+        })
+        .copied()
+        .collect()
+}
+
+/// Where a point is against the collider at one pose, looking `depth` metres deep: far deeper than the
+/// solver's per-substep query radius, so it also finds cloth that slipped in past it.
+///
+/// A plain grid (each triangle in the cells it overlaps, queries look at the 27 around) costs a fraction
+/// of a swept, inflated hash at this radius, and answers the same closest point.
+pub struct Surface<'a> {
+    frame: &'a ColliderFrame,
+    near: &'a [[u32; 3]],
+    grid: TriangleGrid<'a>,
+    depth: f32,
+}
+
+/// A point's closest surface point.
+#[derive(Clone, Copy, Debug)]
+pub struct SurfacePoint {
+    /// Metres.
+    pub point: Vec3,
+    /// Unit outward normal there (interpolated vertex normals).
+    pub normal: Vec3,
+    /// Signed distance along `normal`, metres: negative inside.
+    pub distance: f32,
+}
+
+impl<'a> Surface<'a> {
+    /// The surface of `near` (see [`near_triangles`]) at `frame`.
+    pub fn new(frame: &'a ColliderFrame, near: &'a [[u32; 3]], depth: f32) -> Self {
+        Self {
+            frame,
+            near,
+            grid: TriangleGrid::new(&frame.points, near, depth),
+            depth,
+        }
+    }
+
+    /// The closest surface point within `depth` of `p`.
+    pub fn signed(&self, p: Vec3) -> Option<SurfacePoint> {
+        let (f, w, _) = self.grid.closest(p, self.depth)?;
+        let t = self.near[f as usize].map(|i| i as usize);
+        let (x, nv) = (&self.frame.points, &self.frame.normals);
+        let point = x[t[0]] * w[0] + x[t[1]] * w[1] + x[t[2]] * w[2];
+        let normal = (nv[t[0]] * w[0] + nv[t[1]] * w[1] + nv[t[2]] * w[2]).normalize_or_zero();
+        Some(SurfacePoint {
+            point,
+            normal,
+            distance: (p - point).dot(normal),
+        })
     }
 }
 

@@ -32,7 +32,8 @@ use serde::{Deserialize, Serialize};
 use crate::cloth::{ClothMesh, Link};
 use crate::collider::{Collider, ColliderFrame};
 use crate::fabric::Fabric;
-use crate::metrics::{ClothQuality, edge_strain, quality_on};
+use crate::metrics::{ClothQuality, Surface, edge_strain, near_triangles};
+use crate::repair;
 use crate::solver::{SimConfig, SimError, Simulator, StepStats};
 
 #[derive(Debug, thiserror::Error)]
@@ -188,6 +189,10 @@ pub struct GarmentSim {
     rest: Vec<Vec3>,
     /// Output frames so far.
     frames: usize,
+    /// Cloth vertices inside the body after the last step's repair.
+    inside: usize,
+    /// [N] each garment vertex's neighbours along the stretch links.
+    neighbours: Vec<Vec<u32>>,
     rest_joints0: Vec3,
 }
 
@@ -252,6 +257,11 @@ impl GarmentSim {
         let band_rest = band.iter().map(|&i| garment.rest[i as usize]).collect();
         let binding = topology.binding.subset(&garment.vertices);
         let collider = Collider::new(model.faces.clone(), model.num_vertices());
+        let mut neighbours = vec![Vec::new(); garment.num_vertices()];
+        for l in sim.stretch_links() {
+            neighbours[l.a as usize].push(l.b);
+            neighbours[l.b as usize].push(l.a);
+        }
         let rest_joints0 = model.joints(betas)[0];
         Ok(Self {
             model,
@@ -268,6 +278,8 @@ impl GarmentSim {
             binding,
             rest: garment.rest.clone(),
             frames: 0,
+            inside: 0,
+            neighbours,
             rest_joints0,
         })
     }
@@ -322,16 +334,14 @@ impl GarmentSim {
         } else {
             self.step_to(pose, "frame", self.frames)?
         };
+        let (mean_strain, max_strain) = edge_strain(self.sim.positions(), self.sim.stretch_links());
+        let q = ClothQuality {
+            inside_percent: 100.0 * self.inside as f32 / self.sim.positions().len().max(1) as f32,
+            mean_strain,
+            max_strain,
+            glued_strain: edge_strain(&self.glued(pose), self.sim.stretch_links()).0,
+        };
         let body = self.body.as_ref().expect("stepped");
-        let mut q = quality_on(
-            self.sim.positions(),
-            self.sim.stretch_links(),
-            &self.collider,
-            body,
-            self.config.quality_depth,
-            self.sim.pool(),
-        );
-        q.glued_strain = edge_strain(&self.glued(pose), self.sim.stretch_links()).0;
         let frame = SimFrame {
             index: self.frames,
             garment: self.sim.positions().to_vec(),
@@ -369,7 +379,9 @@ impl GarmentSim {
         }
         self.sim.set_friction_scale(1.0);
         if blend + hold == 0 {
-            self.body = Some(self.body_frame(target));
+            let body = self.body_frame(target);
+            self.inside = self.repair(&body);
+            self.body = Some(body);
         }
         Ok(stats)
     }
@@ -405,8 +417,33 @@ impl GarmentSim {
             .sim
             .step(self.dt, Some((&self.collider, &from, &next)))
             .map_err(|source| self.step_error(phase, step, source))?;
+        self.inside = self.repair(&next);
         self.body = Some(next);
         Ok(stats)
+    }
+
+    /// Push the cloth out of the body where it went in deeper than the substeps' collision queries look
+    /// ([`crate::repair`]), looking [`SequenceConfig::quality_depth`] deep, and return how many vertices
+    /// are still inside after it: pinned ones, pushes refused because they would tear the cloth, and
+    /// vertices pushed out of one limb into another that overlaps it (the body intersects itself).
+    fn repair(&mut self, body: &ColliderFrame) -> usize {
+        let depth = self.config.quality_depth;
+        let near = near_triangles(self.sim.positions(), &self.collider, body, depth);
+        let surface = Surface::new(body, &near, depth);
+        let (pushes, mut still) = repair::plan(
+            self.sim.positions(),
+            &self.neighbours,
+            &surface,
+            self.config.sim.thickness,
+            self.sim.pool(),
+        );
+        for (i, to, normal) in pushes {
+            let inside_again = surface.signed(to).is_some_and(|c| c.distance < 0.0);
+            if !self.sim.push_out(i, to, normal) || inside_again {
+                still += 1;
+            }
+        }
+        still
     }
 }
 

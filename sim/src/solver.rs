@@ -250,6 +250,21 @@ impl Simulator {
         self.friction_scale = scale.max(0.0);
     }
 
+    /// Move free vertex `i` to `to` (metres) between steps, out of the collider along its outward
+    /// `normal` there, and drop the velocity that points back in. For cloth found inside the body deeper
+    /// than the substeps' collision queries reach ([`crate::GarmentSim`] looks after every step). Returns
+    /// false (and does nothing) for a pinned vertex: it is carried, not simulated.
+    pub fn push_out(&mut self, i: usize, to: Vec3, normal: Vec3) -> bool {
+        if self.w[i] == 0.0 {
+            return false;
+        }
+        self.x[i] = to;
+        let inward = self.v[i].dot(normal).min(0.0);
+        self.v[i] -= normal * inward;
+        self.memory[i] = ContactMemory::unknown(to);
+        true
+    }
+
     /// Pin vertex `i` where it is (infinite mass).
     pub fn pin(&mut self, i: usize) {
         self.w[i] = 0.0;
