@@ -124,11 +124,75 @@ fn simulate_refuses_bad_arguments_and_leaves_no_file() {
         assert_eq!(run.status.code(), Some(1), "{stderr}");
         assert!(stderr.contains(want), "{stderr}");
     }
+    // A preview that is not a PNG is refused before anything is written.
+    let run = drape()
+        .args(["simulate", "--garment", "shorts", "--frames", "0..2"])
+        .arg("--motion")
+        .arg(motion("walk"))
+        .arg("--out")
+        .arg(dir.path().join("a.pc2"))
+        .arg("--preview")
+        .arg(dir.path().join("a.jpg"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("a preview is a .png"), "{stderr}");
     assert_eq!(
         std::fs::read_dir(dir.path()).unwrap().count(),
         0,
         "a failed run left files"
     );
+}
+
+#[test]
+fn simulate_draws_a_preview_sheet_of_the_draped_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("walk.png");
+    let run = drape()
+        .args([
+            "simulate",
+            "--garment",
+            "dress",
+            "--frames",
+            "0..5",
+            "--preview-frames",
+            "3",
+            "-q",
+        ])
+        .arg("--motion")
+        .arg(motion("walk"))
+        .arg("--out")
+        .arg(dir.path().join("walk.pc2"))
+        .arg("--preview")
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let img = image::open(&png).unwrap().to_rgb8();
+    let (w, h) = img.dimensions();
+    // Three frames across, a front and a side row of square tiles.
+    assert!((w as f32 / h as f32 - 1.5).abs() < 0.02, "{w}×{h}");
+    // Both meshes are drawn, each over a good part of the sheet (a dress covers about as much of a
+    // tile as the body does): the garment's warm orange and the body's blue (shaded, so by hue).
+    let (mut warm, mut blue) = (0usize, 0usize);
+    for p in img.pixels() {
+        let [r, g, b] = p.0.map(i32::from);
+        if r > g + 40 && g > b {
+            warm += 1;
+        } else if b > r + 30 {
+            blue += 1;
+        }
+    }
+    let n = (w * h) as usize;
+    assert!(warm > n / 50 && blue > n / 50, "warm {warm}, blue {blue} of {n} pixels");
+    // No temporary file is left beside it.
+    let mut names: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["walk.pc2", "walk.png"]);
 }
 
 #[test]

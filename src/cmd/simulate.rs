@@ -36,6 +36,12 @@ pub struct Args {
     /// Body model (.dbody or SMPL .npz); default the embedded MakeHuman body.
     #[arg(long)]
     pub body: Option<PathBuf>,
+    /// Also draw a PNG contact sheet of the draped frames (garment over body, front and side rows).
+    #[arg(long)]
+    pub preview: Option<PathBuf>,
+    /// Frames on the --preview sheet, spread evenly over the run.
+    #[arg(long, default_value_t = 6, value_parser = clap::value_parser!(u16).range(1..=64))]
+    pub preview_frames: u16,
 }
 
 pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
@@ -56,6 +62,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         out: a.out.clone(),
         with_body: a.with_body,
         threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        preview: a.preview.clone().map(|p| (p, a.preview_frames as usize)),
     })?;
     let report = crate::progress::run_graph(graph, ctx, "simulate")?;
     let s = summary();

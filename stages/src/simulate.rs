@@ -3,6 +3,7 @@
 //! ```text
 //! pose (motion frames retargeted onto the body) ─▶ simulate (1 worker: the cloth state) ─┬▶ cache (USD | PC2 | GLB)
 //!                                                                                       ├▶ body cache (PC2 + --with-body)
+//!                                                                                       ├▶ preview (PNG sheet, --preview)
 //!                                                                                       └▶ quality
 //! ```
 //!
@@ -95,6 +96,9 @@ pub struct SimulateJob {
     /// Solver threads (the frames do not depend on it): all cores for one sequence, 1 where a data set
     /// already runs one sequence per core.
     pub threads: usize,
+    /// A PNG contact sheet of this many frames spread evenly over the run (garment over body, front and
+    /// side rows), written once the last frame is simulated.
+    pub preview: Option<(PathBuf, usize)>,
 }
 
 /// What a finished run measured and wrote.
@@ -204,7 +208,16 @@ pub fn simulate_graph(job: SimulateJob) -> Result<(Graph, impl FnOnce() -> Simul
         out,
         with_body,
         threads,
+        preview,
     } = job;
+    if let Some((path, _)) = &preview
+        && !path.extension().is_some_and(|e| e.eq_ignore_ascii_case("png"))
+    {
+        return Err(SimulateError::Output {
+            path: path.clone(),
+            message: "a preview is a .png contact sheet".into(),
+        });
+    }
     let g = &garment.garment;
     let ext = out
         .extension()
@@ -220,6 +233,7 @@ pub fn simulate_graph(job: SimulateJob) -> Result<(Graph, impl FnOnce() -> Simul
     let mut sim = GarmentSim::new(model.clone(), &garment.topology, g, &[], &fabric, motion.fps, config)?;
     sim.set_threads(threads)?;
     let retarget = Retargeter::new(&model, &[], &motion)?;
+    let facing = retarget.pose(&motion, frames.start).rotations[0];
     let meta = |meshes| CacheMeta {
         root_name: "Drape".into(),
         fps: motion.fps as f64,
@@ -296,12 +310,85 @@ pub fn simulate_graph(job: SimulateJob) -> Result<(Graph, impl FnOnce() -> Simul
             },
         );
     }
+    if let Some((path, count)) = preview {
+        set = set.sink(
+            SinkSpec::new("preview"),
+            PreviewSheet {
+                path,
+                count,
+                total: frames.len(),
+                facing,
+                model: model.clone(),
+                garment: garment.clone(),
+                picked: Vec::new(),
+                files: files.clone(),
+            },
+        );
+    }
     let graph = set.build()?;
     let summary = move || SimulateSummary {
         quality: quality.lock().map(|q| *q).unwrap_or_default(),
         files: files.lock().map(|f| f.clone()).unwrap_or_default(),
     };
     Ok((graph, summary))
+}
+
+/// Keeps a few evenly spread frames and draws them as a contact sheet when the run finishes (nothing is
+/// written for a run that fails or is cancelled).
+struct PreviewSheet {
+    path: PathBuf,
+    count: usize,
+    /// Frames in the run.
+    total: usize,
+    /// The first frame's root rotation: the views are fixed from it.
+    facing: glam::Quat,
+    model: Arc<BodyModel>,
+    garment: Arc<LoadedGarment>,
+    /// (tile centre, garment, body) of the frames kept so far, metres.
+    picked: Vec<(glam::Vec3, Vec<glam::Vec3>, Vec<glam::Vec3>)>,
+    files: Arc<Mutex<Vec<PathBuf>>>,
+}
+
+impl Sink for PreviewSheet {
+    type In = SimFrame;
+
+    fn write(&mut self, meta: &FrameMeta, f: &SimFrame) -> Result<(), StageError> {
+        if crate::sinks::preview::picked(meta.frame as usize, self.total, self.count) {
+            let centre = f.body.iter().copied().sum::<glam::Vec3>() / f.body.len().max(1) as f32;
+            self.picked.push((centre, f.garment.clone(), f.body.clone()));
+        }
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Result<(), StageError> {
+        use drape_body::preview::{BODY_COLOUR, PreviewMesh, contact_sheet_meshes};
+        let layers: Vec<_> = self
+            .picked
+            .iter()
+            .map(|(centre, g, b)| {
+                let meshes = vec![
+                    PreviewMesh {
+                        vertices: b,
+                        faces: &self.model.faces,
+                        colour: BODY_COLOUR,
+                    },
+                    PreviewMesh {
+                        vertices: g,
+                        faces: &self.garment.garment.faces,
+                        colour: crate::sinks::preview::GARMENT_COLOUR,
+                    },
+                ];
+                (*centre, meshes)
+            })
+            .collect();
+        let sheet = contact_sheet_meshes(&layers, self.facing);
+        crate::sinks::preview::write_sheet(&sheet, &self.path).map_err(StageError::new)?;
+        self.files
+            .lock()
+            .map_err(|_| StageError::new("files lock"))?
+            .push(self.path.clone());
+        Ok(())
+    }
 }
 
 /// A data set to simulate: every motion × garment × fabric.
@@ -444,6 +531,7 @@ pub fn run_dataset(
             out: out.clone(),
             with_body: false,
             threads: item_threads,
+            preview: None,
         })
         .map_err(|e| e.to_string())?;
         graph.run_with(cancel, |_| {}).map_err(|e| e.to_string())?;

@@ -13,7 +13,28 @@ use crate::frame::DrapedFrame;
 use crate::sequence::{Sequence, output_kind};
 use crate::sinks::completion::Completion;
 
-const GARMENT_COLOUR: [f32; 3] = [0.85, 0.45, 0.3];
+pub(crate) const GARMENT_COLOUR: [f32; 3] = [0.85, 0.45, 0.3];
+
+/// Is frame `i` (0-based in a range of `n`) one of `count` picks spread evenly over it, first and last
+/// included?
+pub(crate) fn picked(i: usize, n: usize, count: usize) -> bool {
+    let k = count.max(1).min(n);
+    (0..k).any(|j| j * (n - 1) / (k - 1).max(1) == i)
+}
+
+/// Write `sheet` to `out` under a temporary name first, so a failed write leaves nothing there.
+pub(crate) fn write_sheet(sheet: &drape_formats::preview::ContactSheet, out: &std::path::Path) -> Result<(), String> {
+    let tmp = out.with_file_name(format!(
+        ".{}.{}.tmp.png",
+        out.file_name().map(|s| s.to_string_lossy()).unwrap_or_default(),
+        std::process::id()
+    ));
+    sheet.write_png(&tmp).map_err(|e| format!("{}: {e}", out.display()))?;
+    std::fs::rename(&tmp, out).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        format!("{}: {e}", out.display())
+    })
+}
 
 /// A picked frame: (tile centre, garment, body), metres.
 type Picked = (Vec3, Vec<Vec3>, Vec<Vec3>);
@@ -44,12 +65,6 @@ impl PreviewSink {
             .collect()
     }
 
-    /// Is frame `i` (0-based in the sequence's range of `n`) one of the `count` evenly spread picks?
-    fn picked(&self, i: usize, n: usize) -> bool {
-        let k = self.count.min(n);
-        (0..k).any(|j| j * (n - 1) / (k - 1).max(1) == i)
-    }
-
     fn write_sheets(&self, seq: &Sequence, frames: &[Picked]) -> Result<Vec<PathBuf>, String> {
         let model = &seq.assets.model;
         let layers: Vec<(Vec3, Vec<PreviewMesh<'_>>)> = frames
@@ -74,13 +89,7 @@ impl PreviewSink {
         let sheet = contact_sheet_meshes(&layers, facing);
         let mut written = Vec::new();
         for out in Self::outputs(seq) {
-            let tmp = out.with_file_name(format!(
-                ".{}.{}.tmp.png",
-                out.file_name().map(|s| s.to_string_lossy()).unwrap_or_default(),
-                std::process::id()
-            ));
-            sheet.write_png(&tmp).map_err(|e| format!("{}: {e}", out.display()))?;
-            std::fs::rename(&tmp, &out).map_err(|e| format!("{}: {e}", out.display()))?;
+            write_sheet(&sheet, &out)?;
             written.push(out);
         }
         Ok(written)
@@ -96,7 +105,7 @@ impl Sink for PreviewSink {
         if self.open.as_ref().is_none_or(|(id, _)| *id != seq.id) {
             self.open = Some((seq.id, Vec::new()));
         }
-        if wanted && self.picked(meta.frame as usize, seq.frames.len()) {
+        if wanted && picked(meta.frame as usize, seq.frames.len(), self.count) {
             let v = |p: &[[f32; 3]]| p.iter().map(|&x| Vec3::from(x)).collect::<Vec<_>>();
             let body = v(&f.body);
             // The root: the body's centroid is near enough to centre a tile.
