@@ -11,9 +11,13 @@
 //!    output frame: the garment's vertices in template order (the registered vertices on the body
 //!    topology), so frames feed a data set directly.
 //!
+//! After every step (settle and motion), cloth found inside the body deeper than the substeps' collision
+//! queries reach is pushed back out ([`crate::repair`]); the same query gives the frame's inside share.
+//!
 //! Waistbands: bottoms, skirts and the (strapless) dress would slide off a body that only pushes; their
 //! top boundary loop is carried kinematically by skinning it with the body, as an elastic band is held in
-//! place by its tension. Tops hang from the shoulders and need nothing.
+//! place by its tension, and the cloth below hangs from it with long-range tethers ([`crate::tether`]).
+//! Tops hang from the shoulders and need nothing.
 //!
 //! [`GarmentSim`] is a stepper (one body pose in, one frame out), so a caller streams any number of frames
 //! with constant memory; [`MotionFrames`] is the same as an iterator over a retargeted motion.
@@ -100,7 +104,8 @@ pub struct SequenceConfig {
     pub blend_seconds: f32,
     /// Seconds the first frame is held before it is output, for the cloth to come to rest.
     pub hold_seconds: f32,
-    /// How deep below the body surface the inside check looks, metres.
+    /// How deep below the body surface the end-of-step repair ([`crate::repair`]) and the inside
+    /// check look, metres.
     pub quality_depth: f32,
     pub waistband: Waistband,
     /// Friction while settling, as a fraction of the fabric's. Low, so the cloth slides out of the
