@@ -108,8 +108,12 @@ pub struct SequenceConfig {
     /// check look, metres.
     pub quality_depth: f32,
     pub waistband: Waistband,
-    /// Friction while settling, as a fraction of the fabric's. Low, so the cloth slides out of the
-    /// compression the blend-in presses into it (static friction would freeze it there).
+    /// Friction while settling, as a fraction of the fabric's, for garments carried by a waistband. Low,
+    /// so the cloth slides out of the compression the blend-in presses into it (static friction would
+    /// freeze it there); the band holds the garment up meanwhile. Garments without a band (tops) settle
+    /// with the fabric's own friction, which is what holds them on the shoulders: frictionless, a
+    /// t-shirt's wide neckline slips over a sloped shoulder and its sleeves down the arms (at 0 it fell
+    /// clear of the body, at 0.3 it sank 15 cm).
     pub settle_friction: f32,
 }
 
@@ -372,7 +376,9 @@ impl GarmentSim {
         let blend = (self.config.blend_seconds / self.dt).ceil() as usize;
         let hold = (self.config.hold_seconds / self.dt).ceil() as usize;
         let mut stats = StepStats::default();
-        self.sim.set_friction_scale(self.config.settle_friction);
+        if !self.band.is_empty() {
+            self.sim.set_friction_scale(self.config.settle_friction);
+        }
         for k in 1..=blend + hold {
             let s = (k as f32 / blend.max(1) as f32).min(1.0);
             // Smoothstep: the body starts and ends the blend at rest, so the cloth is not jerked.

@@ -254,6 +254,111 @@ fn the_waistband_follows_the_skinned_body_and_the_settle_ends_on_frame_zero() {
     assert!(f.garment.iter().all(|p| p.y <= top + 0.01));
 }
 
+/// The fastest `count` frames of a clip: where the root moves most.
+fn fastest_frames(motion: &drape_formats::motion::Motion, count: usize) -> std::ops::Range<usize> {
+    let n = motion.frames();
+    let speed = |f: usize| motion.root_translation[(f + 1).min(n - 1)].distance(motion.root_translation[f]);
+    let start = (0..n.saturating_sub(count))
+        .max_by(|&a, &b| speed(a).total_cmp(&speed(b)))
+        .unwrap_or(0);
+    start..(start + count).min(n)
+}
+
+/// No NaN and no explosion in frame `f` of garment `g`; returns its mean edge strain (from the faces).
+///
+/// No explosion: no vertex farther outside the body's box than half the garment's own size (the
+/// half-diagonal of its rest box: a garment held by the body cannot swing farther out without tearing;
+/// a loose t-shirt's hem flies 19 cm out in the backflip, silk shorts' legs 17 cm), the mean strain
+/// bounded and no edge more than 5 cm too long. A blown-up solve stretches edges by metres and the mean strain past 100 %; 25 %
+/// sits well above what the clips reach (the shorts' backflip: 13-15 %, a value that moves by ±1.5 % with
+/// any float-level change of the chaotic dynamics, so a bound at 15 % failed at random). Relative max
+/// strain is no test of explosion: 2 mm edges pinched at the crotch reach 900 %. The shorts' 6-15 % mean
+/// strain on fast clips is far above the 3 % goal the walk holds: forced by the skin, see
+/// notes/sim-perf.md.
+fn assert_no_explosion(label: &str, f: &drape_sim::SimFrame, g: &drape_body::garment::Garment) -> f32 {
+    assert!(f.garment.iter().all(|p| p.is_finite()), "{label} frame {}", f.index);
+    let (lo, hi) = f
+        .body
+        .iter()
+        .fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(l, h), p| {
+            (l.min(*p), h.max(*p))
+        });
+    let (rlo, rhi) = g
+        .rest
+        .iter()
+        .fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(l, h), p| {
+            (l.min(*p), h.max(*p))
+        });
+    let m = Vec3::splat(0.5 * rlo.distance(rhi));
+    assert!(
+        f.garment.iter().all(|p| p.cmpge(lo - m).all() && p.cmple(hi + m).all()),
+        "{label} frame {}: the garment left the body: a vertex {:.3} m outside its box (bound {:.3} m)",
+        f.index,
+        f.garment
+            .iter()
+            .map(|p| (lo - *p).max(*p - hi).max_element())
+            .fold(f32::MIN, f32::max),
+        m.x
+    );
+    let (mean, max) = strain_by_faces(&f.garment, &g.rest, &g.faces);
+    let longest = g
+        .faces
+        .iter()
+        .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
+        .map(|(a, b)| {
+            let (a, b) = (a as usize, b as usize);
+            f.garment[a].distance(f.garment[b]) - g.rest[a].distance(g.rest[b])
+        })
+        .fold(0.0f32, f32::max);
+    assert!(
+        longest < 0.05 && mean < 0.25,
+        "{label} frame {}: strain mean {mean}, max {max}, an edge {longest} m too long",
+        f.index
+    );
+    mean
+}
+
+#[test]
+fn every_garment_on_every_clip_stays_finite_and_on_the_body() {
+    // The shorts run every fabric below; the other garments run cotton through each clip's 4 fastest
+    // frames, from 8 frames before them: a settle that blends from the rest pose straight into the
+    // middle of a backflip's tuck drags the legs out of the trousers, a start no data set makes.
+    let model = Arc::new(default_body().unwrap());
+    for kind in drape_body::garment::template::KINDS {
+        if kind == GarmentKind::Shorts {
+            continue;
+        }
+        let (topo, g) = garment(&model, kind);
+        for clip in ["walk", "run", "kick", "spin", "jump", "backflip"] {
+            let motion = read_motion(&motion_path(clip)).unwrap();
+            let label = format!("{}/{clip}", kind.name());
+            let frames = MotionFrames::new(
+                model.clone(),
+                &topo,
+                &g,
+                &[],
+                &Fabric::cotton(),
+                &motion,
+                {
+                    let fast = fastest_frames(&motion, 4);
+                    fast.start.saturating_sub(8)..fast.end
+                },
+                SequenceConfig::default(),
+            )
+            .unwrap();
+            let mut frames = frames;
+            frames.set_threads(2).unwrap();
+            let mut worst_inside = 0.0f32;
+            for f in frames {
+                let f = f.unwrap_or_else(|e| panic!("{label}: {e}"));
+                assert_no_explosion(&label, &f, &g);
+                worst_inside = worst_inside.max(f.quality.inside_percent);
+            }
+            eprintln!("{label}: worst inside {worst_inside:.3}%");
+        }
+    }
+}
+
 #[test]
 fn every_clip_with_every_fabric_stays_finite_and_on_the_body() {
     let model = Arc::new(default_body().unwrap());
@@ -261,12 +366,7 @@ fn every_clip_with_every_fabric_stays_finite_and_on_the_body() {
     let config = SequenceConfig::default();
     for clip in ["walk", "run", "kick", "spin", "jump", "backflip"] {
         let motion = read_motion(&motion_path(clip)).unwrap();
-        // The fastest part of each clip: the 12 frames where the root moves most (plus their settle).
-        let n = motion.frames();
-        let speed = |f: usize| motion.root_translation[(f + 1).min(n - 1)].distance(motion.root_translation[f]);
-        let start = (0..n.saturating_sub(12))
-            .max_by(|&a, &b| speed(a).total_cmp(&speed(b)))
-            .unwrap_or(0);
+        let frames = fastest_frames(&motion, 12);
         for fabric in Fabric::presets() {
             let frames = MotionFrames::new(
                 model.clone(),
@@ -275,7 +375,7 @@ fn every_clip_with_every_fabric_stays_finite_and_on_the_body() {
                 &[],
                 &fabric,
                 &motion,
-                start..(start + 12).min(n),
+                frames.clone(),
                 config.clone(),
             )
             .unwrap();
@@ -283,47 +383,7 @@ fn every_clip_with_every_fabric_stays_finite_and_on_the_body() {
             let (mut strain_sum, mut glued_sum) = (0.0f32, 0.0f32);
             for f in frames {
                 let f = f.unwrap_or_else(|e| panic!("{clip}/{}: {e}", fabric.name));
-                assert!(f.garment.iter().all(|p| p.is_finite()), "{clip}/{}", fabric.name);
-                // No explosion: every vertex within 15 cm of the body's box, the mean strain bounded and no
-                // edge more than 5 cm too long. A blown-up solve stretches edges by metres and the mean
-                // strain past 100 %; 25 % sits well above what the clips reach (the shorts' backflip: 13-15 %,
-                // a value that moves by ±1.5 % with any float-level change of the chaotic dynamics, so a
-                // bound at 15 % failed at random). Relative max strain is no test of explosion: 2 mm edges
-                // pinched at the crotch reach 900 %. The shorts' 6-15 % mean strain on fast clips is far
-                // above the 3 % goal the t-shirt holds on the walk: a known limit, see notes/sim-perf.md.
-                let (lo, hi) = f
-                    .body
-                    .iter()
-                    .fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(l, h), p| {
-                        (l.min(*p), h.max(*p))
-                    });
-                let m = Vec3::splat(0.15);
-                assert!(
-                    f.garment.iter().all(|p| p.cmpge(lo - m).all() && p.cmple(hi + m).all()),
-                    "{clip}/{} frame {}: the garment left the body: a vertex {:.3} m outside its box",
-                    fabric.name,
-                    f.index,
-                    f.garment
-                        .iter()
-                        .map(|p| (lo - *p).max(*p - hi).max_element())
-                        .fold(f32::MIN, f32::max)
-                );
-                let (mean, max) = strain_by_faces(&f.garment, &g.rest, &g.faces);
-                let longest = g
-                    .faces
-                    .iter()
-                    .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
-                    .map(|(a, b)| {
-                        let (a, b) = (a as usize, b as usize);
-                        f.garment[a].distance(f.garment[b]) - g.rest[a].distance(g.rest[b])
-                    })
-                    .fold(0.0f32, f32::max);
-                assert!(
-                    longest < 0.05 && mean < 0.25,
-                    "{clip}/{} frame {}: strain mean {mean}, max {max}, an edge {longest} m too long",
-                    fabric.name,
-                    f.index
-                );
+                let mean = assert_no_explosion(&format!("shorts/{clip}/{}", fabric.name), &f, &g);
                 worst_inside = worst_inside.max(f.quality.inside_percent);
                 worst_mean = worst_mean.max(mean);
                 strain_sum += mean;
