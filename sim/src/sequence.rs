@@ -17,7 +17,11 @@
 //! Waistbands: bottoms, skirts and the (strapless) dress would slide off a body that only pushes; their
 //! top boundary loop is carried kinematically by skinning it with the body, as an elastic band is held in
 //! place by its tension, and the cloth below hangs from it with long-range tethers ([`crate::tether`]).
-//! Tops hang from the shoulders and need nothing.
+//! Tops get the same for their neckline: the templates' necklines sit 4–5 cm below the neck joint, wide
+//! enough to slip over a sloped shoulder, and a t-shirt left to hang on contact and friction alone slid off
+//! the shoulders in the settle (frictionless it fell clear of the body; with the fabric's friction it
+//! still ended at the hips before the backflip's first frame). A collar held where the shoulders hold it
+//! is what a real neckline does.
 //!
 //! [`GarmentSim`] is a stepper (one body pose in, one frame out), so a caller streams any number of frames
 //! with constant memory; [`MotionFrames`] is the same as an iterator over a retargeted motion.
@@ -25,7 +29,7 @@
 use std::ops::Range;
 use std::sync::Arc;
 
-use drape_body::garment::{Garment, GarmentKind, SkinBinding, Topology};
+use drape_body::garment::{Garment, SkinBinding, Topology};
 use drape_body::retarget::{RetargetError, Retargeter};
 use drape_body::unpose::GarmentFrame;
 use drape_body::{BodyModel, BodyPose};
@@ -88,7 +92,8 @@ pub enum SequenceError {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Waistband {
-    /// Built-in bottoms, skirts and dresses: the top boundary loop; tops and user garments: none.
+    /// Built-in garments: the top boundary loop (the waistband of bottoms and skirts, the dress's top
+    /// edge, the neckline of tops); user garments: none.
     #[default]
     Auto,
     /// Always the top boundary loop.
@@ -110,10 +115,8 @@ pub struct SequenceConfig {
     pub waistband: Waistband,
     /// Friction while settling, as a fraction of the fabric's, for garments carried by a waistband. Low,
     /// so the cloth slides out of the compression the blend-in presses into it (static friction would
-    /// freeze it there); the band holds the garment up meanwhile. Garments without a band (tops) settle
-    /// with the fabric's own friction, which is what holds them on the shoulders: frictionless, a
-    /// t-shirt's wide neckline slips over a sloped shoulder and its sleeves down the arms (at 0 it fell
-    /// clear of the body, at 0.3 it sank 15 cm).
+    /// freeze it there); the band holds the garment up meanwhile. Garments without a band settle with the
+    /// fabric's own friction, the only thing that holds them on the body.
     pub settle_friction: f32,
 }
 
@@ -251,7 +254,7 @@ impl GarmentSim {
         let carry = match config.waistband {
             Waistband::Top => true,
             Waistband::None => false,
-            Waistband::Auto => garment.kind.is_some_and(|k: GarmentKind| !k.is_top()),
+            Waistband::Auto => garment.kind.is_some(),
         };
         let band = if carry {
             top_boundary_loop(&rest, &garment.faces)
