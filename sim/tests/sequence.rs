@@ -26,6 +26,27 @@ fn garment(model: &BodyModel, kind: GarmentKind) -> (Topology, drape_body::garme
     (topo, g)
 }
 
+/// `fabric` on the default body over `frames` of `motion`, default settings.
+fn simulate<'m>(
+    model: &Arc<BodyModel>,
+    (topo, g): (&Topology, &drape_body::garment::Garment),
+    fabric: &Fabric,
+    motion: &'m drape_formats::motion::Motion,
+    frames: std::ops::Range<usize>,
+) -> MotionFrames<'m> {
+    MotionFrames::new(
+        model.clone(),
+        topo,
+        g,
+        &[],
+        fabric,
+        motion,
+        frames,
+        SequenceConfig::default(),
+    )
+    .unwrap()
+}
+
 /// Möller–Trumbore: does the ray from `o` along `d` cross triangle (a, b, c) at t > 0?
 fn ray_hits(o: Vec3, d: Vec3, a: Vec3, b: Vec3, c: Vec3) -> bool {
     let (e1, e2) = (b - a, c - a);
@@ -106,23 +127,13 @@ fn strain_by_faces(points: &[Vec3], rest: &[Vec3], faces: &[[u32; 3]]) -> (f32, 
 fn every_garment_on_the_walk_stays_outside_the_body_and_barely_stretches() {
     // The goals on every built-in garment: under 1 % of the vertices inside the body in every
     // checked frame, mean edge strain under 3 % over the sequence (a single frame of the shorts reaches
-    // 3.1 % at mid-stride), checked by the independent references (ray parity over the whole body: slow) at frames 0 and 12 of
-    // the first 24.
+    // 3.1 % at mid-stride), checked by the independent references (ray parity over the whole body: slow)
+    // at frames 0 and 12 of the first 24.
     let model = Arc::new(default_body().unwrap());
     let motion = read_motion(&motion_path("walk")).unwrap();
     for kind in drape_body::garment::template::KINDS {
         let (topo, g) = garment(&model, kind);
-        let frames = MotionFrames::new(
-            model.clone(),
-            &topo,
-            &g,
-            &[],
-            &Fabric::cotton(),
-            &motion,
-            0..24,
-            SequenceConfig::default(),
-        )
-        .unwrap();
+        let frames = simulate(&model, (&topo, &g), &Fabric::cotton(), &motion, 0..24);
         let name = kind.name();
         let (mut checked, mut strain_sum, mut count) = (0, 0.0f32, 0);
         for f in frames {
@@ -176,17 +187,7 @@ fn frames_do_not_depend_on_the_thread_count() {
     let (topo, g) = garment(&model, GarmentKind::TShirt);
     let motion = read_motion(&motion_path("spin")).unwrap();
     let run = |threads: usize| {
-        let mut frames = MotionFrames::new(
-            model.clone(),
-            &topo,
-            &g,
-            &[],
-            &Fabric::silk(),
-            &motion,
-            0..4,
-            SequenceConfig::default(),
-        )
-        .unwrap();
+        let mut frames = simulate(&model, (&topo, &g), &Fabric::silk(), &motion, 0..4);
         frames.set_threads(threads).unwrap();
         frames.map(|f| f.unwrap()).collect::<Vec<_>>()
     };
@@ -332,21 +333,14 @@ fn every_garment_on_every_clip_stays_finite_and_on_the_body() {
         for clip in ["walk", "run", "kick", "spin", "jump", "backflip"] {
             let motion = read_motion(&motion_path(clip)).unwrap();
             let label = format!("{}/{clip}", kind.name());
-            let frames = MotionFrames::new(
-                model.clone(),
-                &topo,
-                &g,
-                &[],
+            let fast = fastest_frames(&motion, 4);
+            let mut frames = simulate(
+                &model,
+                (&topo, &g),
                 &Fabric::cotton(),
                 &motion,
-                {
-                    let fast = fastest_frames(&motion, 4);
-                    fast.start.saturating_sub(8)..fast.end
-                },
-                SequenceConfig::default(),
-            )
-            .unwrap();
-            let mut frames = frames;
+                fast.start.saturating_sub(8)..fast.end,
+            );
             frames.set_threads(2).unwrap();
             let mut worst_inside = 0.0f32;
             for f in frames {
@@ -363,22 +357,11 @@ fn every_garment_on_every_clip_stays_finite_and_on_the_body() {
 fn every_clip_with_every_fabric_stays_finite_and_on_the_body() {
     let model = Arc::new(default_body().unwrap());
     let (topo, g) = garment(&model, GarmentKind::Shorts);
-    let config = SequenceConfig::default();
     for clip in ["walk", "run", "kick", "spin", "jump", "backflip"] {
         let motion = read_motion(&motion_path(clip)).unwrap();
         let frames = fastest_frames(&motion, 12);
         for fabric in Fabric::presets() {
-            let frames = MotionFrames::new(
-                model.clone(),
-                &topo,
-                &g,
-                &[],
-                &fabric,
-                &motion,
-                frames.clone(),
-                config.clone(),
-            )
-            .unwrap();
+            let frames = simulate(&model, (&topo, &g), &fabric, &motion, frames.clone());
             let (mut worst_inside, mut worst_mean) = (0.0f32, 0.0f32);
             let (mut strain_sum, mut glued_sum) = (0.0f32, 0.0f32);
             for f in frames {
