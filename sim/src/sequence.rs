@@ -192,13 +192,14 @@ pub struct GarmentSim {
     sim: Simulator,
     /// The body at the end of the last step.
     body: Option<ColliderFrame>,
-    /// Carried vertices: garment index, their binding rows, their rest (canonical, shaped) positions.
+    /// Carried vertices (garment indices): each goes where [`GarmentSim::glued`] puts it.
     band: Vec<u32>,
-    band_binding: SkinBinding,
-    band_rest: Vec<Vec3>,
     /// Every garment vertex's binding rows and canonical rest position, for [`GarmentSim::glued`].
     binding: SkinBinding,
     rest: Vec<Vec3>,
+    /// [N] the template glued to the body at the last step's pose, metres: the band's targets and the
+    /// frame's strain reference, skinned once per step.
+    glued: Vec<Vec3>,
     /// Output frames so far.
     frames: usize,
     /// Cloth vertices inside the body after the last step's repair.
@@ -264,9 +265,6 @@ impl GarmentSim {
         for &i in &band {
             sim.pin(i as usize);
         }
-        let band_topo: Vec<u32> = band.iter().map(|&i| garment.vertices[i as usize]).collect();
-        let band_binding = topology.binding.subset(&band_topo);
-        let band_rest = band.iter().map(|&i| garment.rest[i as usize]).collect();
         let binding = topology.binding.subset(&garment.vertices);
         let collider = Collider::new(model.faces.clone(), model.num_vertices());
         let mut neighbours = vec![Vec::new(); garment.num_vertices()];
@@ -285,10 +283,9 @@ impl GarmentSim {
             sim,
             body: None,
             band,
-            band_binding,
-            band_rest,
             binding,
             rest: garment.rest.clone(),
+            glued: Vec::new(),
             frames: 0,
             inside: 0,
             neighbours,
@@ -351,7 +348,7 @@ impl GarmentSim {
             inside_percent: 100.0 * self.inside as f32 / self.sim.positions().len().max(1) as f32,
             mean_strain,
             max_strain,
-            glued_strain: edge_strain(&self.glued(pose), self.sim.stretch_links()).0,
+            glued_strain: edge_strain(&self.glued, self.sim.stretch_links()).0,
         };
         let body = self.body.as_ref().expect("stepped");
         let frame = SimFrame {
@@ -396,6 +393,7 @@ impl GarmentSim {
             let body = self.body_frame(target);
             self.inside = self.repair(&body);
             self.body = Some(body);
+            self.glued = self.glued(target);
         }
         Ok(stats)
     }
@@ -419,9 +417,9 @@ impl GarmentSim {
     /// One step of `dt` while the body moves from its last pose to `pose`.
     fn step_to(&mut self, pose: &BodyPose, phase: &'static str, step: usize) -> Result<StepStats, SequenceError> {
         let next = self.body_frame(pose);
+        self.glued = self.glued(pose);
         if !self.band.is_empty() {
-            let skinned = GarmentFrame::new(&self.model, &self.band_binding, &self.betas, pose).skin(&self.band_rest);
-            let targets: Vec<(u32, Vec3)> = self.band.iter().copied().zip(skinned).collect();
+            let targets: Vec<(u32, Vec3)> = self.band.iter().map(|&i| (i, self.glued[i as usize])).collect();
             self.sim
                 .move_pinned(&targets)
                 .map_err(|source| self.step_error(phase, step, source))?;
