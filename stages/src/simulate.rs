@@ -344,8 +344,8 @@ struct PreviewSheet {
     facing: glam::Quat,
     model: Arc<BodyModel>,
     garment: Arc<LoadedGarment>,
-    /// (tile centre, garment, body) of the frames kept so far, metres.
-    picked: Vec<(glam::Vec3, Vec<glam::Vec3>, Vec<glam::Vec3>)>,
+    /// The frames kept so far.
+    picked: Vec<crate::sinks::preview::Picked>,
     files: Arc<Mutex<Vec<PathBuf>>>,
 }
 
@@ -361,27 +361,12 @@ impl Sink for PreviewSheet {
     }
 
     fn finish(&mut self) -> Result<(), StageError> {
-        use drape_body::preview::{BODY_COLOUR, PreviewMesh, contact_sheet_meshes};
-        let layers: Vec<_> = self
-            .picked
-            .iter()
-            .map(|(centre, g, b)| {
-                let meshes = vec![
-                    PreviewMesh {
-                        vertices: b,
-                        faces: &self.model.faces,
-                        colour: BODY_COLOUR,
-                    },
-                    PreviewMesh {
-                        vertices: g,
-                        faces: &self.garment.garment.faces,
-                        colour: crate::sinks::preview::GARMENT_COLOUR,
-                    },
-                ];
-                (*centre, meshes)
-            })
-            .collect();
-        let sheet = contact_sheet_meshes(&layers, self.facing);
+        let sheet = crate::sinks::preview::draw_sheet(
+            &self.picked,
+            &self.model.faces,
+            &self.garment.garment.faces,
+            self.facing,
+        );
         crate::sinks::preview::write_sheet(&sheet, &self.path).map_err(StageError::new)?;
         self.files
             .lock()

@@ -13,7 +13,7 @@ use crate::frame::DrapedFrame;
 use crate::sequence::{Sequence, output_kind};
 use crate::sinks::completion::Completion;
 
-pub(crate) const GARMENT_COLOUR: [f32; 3] = [0.85, 0.45, 0.3];
+const GARMENT_COLOUR: [f32; 3] = [0.85, 0.45, 0.3];
 
 /// Is frame `i` (0-based in a range of `n`) one of `count` picks spread evenly over it, first and last
 /// included?
@@ -37,7 +37,36 @@ pub(crate) fn write_sheet(sheet: &drape_formats::preview::ContactSheet, out: &st
 }
 
 /// A picked frame: (tile centre, garment, body), metres.
-type Picked = (Vec3, Vec<Vec3>, Vec<Vec3>);
+pub(crate) type Picked = (Vec3, Vec<Vec3>, Vec<Vec3>);
+
+/// The contact sheet of `frames`: the garment (`garment_faces`) over the body (`body_faces`), views fixed
+/// from the first frame's root rotation `facing`.
+pub(crate) fn draw_sheet(
+    frames: &[Picked],
+    body_faces: &[[u32; 3]],
+    garment_faces: &[[u32; 3]],
+    facing: glam::Quat,
+) -> drape_formats::preview::ContactSheet {
+    let layers: Vec<(Vec3, Vec<PreviewMesh<'_>>)> = frames
+        .iter()
+        .map(|(root, g, b)| {
+            let meshes = vec![
+                PreviewMesh {
+                    vertices: b,
+                    faces: body_faces,
+                    colour: BODY_COLOUR,
+                },
+                PreviewMesh {
+                    vertices: g,
+                    faces: garment_faces,
+                    colour: GARMENT_COLOUR,
+                },
+            ];
+            (*root, meshes)
+        })
+        .collect();
+    contact_sheet_meshes(&layers, facing)
+}
 
 pub struct PreviewSink {
     /// Frames per sheet.
@@ -66,27 +95,8 @@ impl PreviewSink {
     }
 
     fn write_sheets(&self, seq: &Sequence, frames: &[Picked]) -> Result<Vec<PathBuf>, String> {
-        let model = &seq.assets.model;
-        let layers: Vec<(Vec3, Vec<PreviewMesh<'_>>)> = frames
-            .iter()
-            .map(|(root, g, b)| {
-                let meshes = vec![
-                    PreviewMesh {
-                        vertices: b,
-                        faces: &model.faces,
-                        colour: BODY_COLOUR,
-                    },
-                    PreviewMesh {
-                        vertices: g,
-                        faces: &seq.garment.faces,
-                        colour: GARMENT_COLOUR,
-                    },
-                ];
-                (*root, meshes)
-            })
-            .collect();
         let facing = seq.retargeter.pose(&seq.motion, seq.frames.start).rotations[0];
-        let sheet = contact_sheet_meshes(&layers, facing);
+        let sheet = draw_sheet(frames, &seq.assets.model.faces, &seq.garment.faces, facing);
         let mut written = Vec::new();
         for out in Self::outputs(seq) {
             write_sheet(&sheet, &out)?;
