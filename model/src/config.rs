@@ -143,6 +143,33 @@ pub struct PyramidConfig {
     pub levels: Vec<LevelConfig>,
     pub conditions: ConditionsConfig,
     pub vae_norm: VaeNormConfig,
+    /// What the UV image holds: absolute canonical coordinates (the paper's) or the offset of the
+    /// canonical garment from its template. Left out of the JSON when absolute, so the paper's
+    /// configs and the authors' checkpoints read unchanged.
+    #[serde(default, skip_serializing_if = "UvTarget::is_absolute")]
+    pub target: UvTarget,
+}
+
+/// What the pyramid's UV image (its target and its output) holds, in metres, canonical space.
+///
+/// `TemplateOffset` is this project's choice for the shipped models: level 0 predicts `G_c − T`
+/// instead of `G_c`, so a network that outputs zero is exactly the skinned-template baseline (the
+/// template is added per vertex after read-back, so it carries no UV resampling error), the last
+/// tanh works on centimetre offsets rather than body-sized coordinates it could not reach (tanh ends
+/// at ±1 m, a canonical shoulder sits 1.4 m up), and everything the small CPU budget learns is
+/// drape rather than re-encoding the template through an 8×4 bottleneck.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum UvTarget {
+    #[default]
+    Absolute,
+    TemplateOffset,
+}
+
+impl UvTarget {
+    pub fn is_absolute(&self) -> bool {
+        *self == UvTarget::Absolute
+    }
 }
 
 /// The paper's configuration (four levels up to 512×256, ~40.4M parameters).

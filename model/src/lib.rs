@@ -23,6 +23,7 @@ pub mod loss;
 pub mod noise;
 pub mod pyramid;
 pub mod torch_import;
+pub mod train;
 pub mod upscaler;
 pub mod vae_norm;
 

@@ -22,6 +22,28 @@ pub enum DatasetCommand {
     /// Simulate every motion × garment × fabric into DIR (index.json, garments/, items/ID.pc2); resumable:
     /// items already complete and valid are skipped.
     Simulate(SimulateArgs),
+    /// Build the training set from a simulated data set: every frame unposed into canonical space and
+    /// encoded as the pyramid's UV images (DIR/index.json, garments/, items/); resumable.
+    Build(BuildArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct BuildArgs {
+    /// The simulated data set (`drape dataset simulate --out`).
+    #[arg(long)]
+    pub sim: PathBuf,
+    /// Output training set folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// The model config whose atlas resolution the images are made at: small, paper or a JSON file.
+    #[arg(long, default_value = "small")]
+    pub config: String,
+    /// Motions held out for validation (file stems, comma-separated): never trained on.
+    #[arg(long, value_delimiter = ',', default_value = "humanoid3d_walk,humanoid3d_punch")]
+    pub val: Vec<String>,
+    /// Items built in parallel; default the number of cores.
+    #[arg(long)]
+    pub jobs: Option<usize>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -51,6 +73,7 @@ const MOTION_EXTENSIONS: [&str; 6] = ["txt", "npz", "bvh", "glb", "gltf", "mat"]
 pub fn run(args: Args, ctx: &Ctx) -> anyhow::Result<()> {
     match args.command {
         DatasetCommand::Simulate(a) => simulate_cmd(a, ctx),
+        DatasetCommand::Build(a) => build_cmd(a, ctx),
     }
 }
 
@@ -142,5 +165,63 @@ fn simulate_cmd(a: SimulateArgs, ctx: &Ctx) -> anyhow::Result<()> {
         "{failed} of {items} items failed (listed under `failed` in {})",
         report.index.display()
     );
+    Ok(())
+}
+
+fn build_cmd(a: BuildArgs, ctx: &Ctx) -> anyhow::Result<()> {
+    use drape_stages::training_set::{self, BuildJob, BuildOutcome, Split};
+    let config = drape_stages::model::PyramidConfig::named_or_file(&a.config)?;
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    anyhow::ensure!(jobs >= 1, "--jobs must be at least 1");
+    let started = std::time::Instant::now();
+    let quiet = ctx.quiet;
+    let index = training_set::build(
+        &BuildJob {
+            sim: a.sim.clone(),
+            out: a.out.clone(),
+            atlas: config.atlas,
+            val_motions: a.val.clone(),
+            jobs,
+        },
+        &ctx.cancel,
+        |o, k| {
+            if quiet {
+                return;
+            }
+            match o {
+                BuildOutcome::Built(i) => eprintln!(
+                    "[{k}] {} ({:?}): {} frames, unpose residual {:.4} mm, float16 error {:.4} mm",
+                    i.id, i.split, i.frames, i.unpose_residual_mm, i.f16_error_mm
+                ),
+                BuildOutcome::Skipped(i) => eprintln!("[{k}] {}: complete, skipped", i.id),
+            }
+        },
+    )
+    .map_err(|e| match e {
+        training_set::TrainingSetError::Cancelled => {
+            eprintln!("dataset build: cancelled; the items built so far are kept, run again to resume");
+            anyhow::Error::from(drape_stages::pipeline::PipelineError::Cancelled)
+        }
+        e => anyhow::Error::from(e),
+    })?;
+    let bytes: u64 = std::fs::read_dir(a.out.join("items"))
+        .map(|rd| rd.flatten().filter_map(|e| e.metadata().ok()).map(|m| m.len()).sum())
+        .unwrap_or(0);
+    if !ctx.quiet {
+        println!(
+            "{}: {} items, {} training frames, {} validation frames (motions {}), {}x{} images, {:.1} MB, built in {:.1} s",
+            a.out.display(),
+            index.items.len(),
+            index.frames(Split::Train),
+            index.frames(Split::Val),
+            index.val_motions.join(", "),
+            index.atlas[0],
+            index.atlas[1],
+            bytes as f64 / 1e6,
+            started.elapsed().as_secs_f64()
+        );
+    }
     Ok(())
 }

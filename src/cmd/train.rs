@@ -1,9 +1,163 @@
-//! `drape train`: train the pyramid on a simulated data set.
+//! `drape train`: train the pyramid on a training set (`drape dataset build`).
 
-use super::{Ctx, Pending, not_built};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::time::Duration;
 
-pub type Args = Pending;
+use drape_stages::model::PyramidConfig;
+use drape_stages::model::burn::prelude::Device;
+use drape_stages::model::train::TrainConfig;
+use drape_stages::train_run::{self, TrainJob};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-pub fn run(_args: Args, _ctx: &Ctx) -> anyhow::Result<()> {
-    not_built("train", "train the pyramid on a simulated data set")
+use super::Ctx;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Model config: small, paper or a JSON file.
+    #[arg(long, default_value = "small")]
+    pub config: String,
+    /// The training set (`drape dataset build --out`).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Output folder: checkpoint/, best/, log.jsonl, loss.png.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Total Adam steps.
+    #[arg(long, default_value_t = 4000)]
+    pub steps: usize,
+    /// Go on with the run in --out (same settings) to --steps.
+    #[arg(long)]
+    pub resume: bool,
+    /// Start from the weights of this checkpoint (a fresh optimiser; not with --resume).
+    #[arg(long, conflicts_with = "resume")]
+    pub init: Option<PathBuf>,
+    /// Minutes between checkpoints (also written at the end and on Ctrl-C).
+    #[arg(long, default_value_t = 5.0)]
+    pub checkpoint_minutes: f64,
+    /// Adam's learning rate.
+    #[arg(long, default_value_t = 1e-4)]
+    pub lr: f64,
+    /// Frames per step.
+    #[arg(long, default_value_t = 4)]
+    pub batch: usize,
+    /// KL weight at the start and its ceiling once the reconstruction loss is flat.
+    #[arg(long, default_value_t = 1e-4)]
+    pub beta_start: f64,
+    #[arg(long, default_value_t = 1e-3)]
+    pub beta_max: f64,
+    /// Seed of the data order and the noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Validation frames scored at each checkpoint.
+    #[arg(long, default_value_t = 32)]
+    pub val_frames: usize,
+    /// Leave VAE_norm untrained (an ablation).
+    #[arg(long)]
+    pub no_vae_norm: bool,
+}
+
+pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
+    anyhow::ensure!(a.steps >= 1, "--steps must be at least 1");
+    anyhow::ensure!(a.batch >= 1, "--batch must be at least 1");
+    anyhow::ensure!(a.lr > 0.0 && a.lr.is_finite(), "--lr must be a positive number");
+    anyhow::ensure!(
+        a.checkpoint_minutes > 0.0 && a.checkpoint_minutes.is_finite(),
+        "--checkpoint-minutes must be positive"
+    );
+    let pyramid = PyramidConfig::named_or_file(&a.config)?;
+    let config = TrainConfig {
+        lr: a.lr,
+        batch: a.batch,
+        beta_start: a.beta_start,
+        beta_max: a.beta_max,
+        seed: a.seed,
+        vae_norm: !a.no_vae_norm,
+        ..TrainConfig::default()
+    };
+    let device = Device::flex().autodiff();
+    let init = match &a.init {
+        None => None,
+        Some(dir) => {
+            let (model, stored) = drape_stages::model::checkpoint::open_pyramid(dir, &device)?;
+            anyhow::ensure!(
+                stored.levels == pyramid.levels && stored.atlas == pyramid.atlas,
+                "--init {}: its architecture is not --config {}'s",
+                dir.display(),
+                a.config
+            );
+            Some(model)
+        }
+    };
+    let draw = !ctx.quiet && std::io::stderr().is_terminal();
+    let bar = draw.then(|| {
+        let bar = ProgressBar::with_draw_target(Some(a.steps as u64), ProgressDrawTarget::stderr());
+        bar.set_style(
+            ProgressStyle::with_template("train [{elapsed_precise}] {wide_bar} {pos}/{len} steps (eta {eta}) {msg}")
+                .expect("static template")
+                .progress_chars("=> "),
+        );
+        bar
+    });
+    let quiet = ctx.quiet;
+    let mut last_print = std::time::Instant::now();
+    let summary = train_run::train(
+        TrainJob {
+            data: a.data.clone(),
+            out: a.out.clone(),
+            pyramid,
+            config,
+            steps: a.steps,
+            resume: a.resume,
+            checkpoint_every: Duration::from_secs_f64(a.checkpoint_minutes * 60.0),
+            val_frames: a.val_frames,
+            device,
+            init,
+        },
+        &ctx.cancel,
+        |p| {
+            let msg = format!(
+                "loss {:.3e} (last level {:.3e} m², β {:.1e}), {:.2} samples/s{}",
+                p.losses.total,
+                p.losses.reconstruction(),
+                p.losses.beta,
+                p.samples_per_second,
+                p.val_rms_mm
+                    .map_or_else(String::new, |v| format!(", val {v:.2} mm RMS"))
+            );
+            if let Some(bar) = &bar {
+                bar.set_position(p.step as u64);
+                bar.set_message(msg);
+            } else if !quiet && (last_print.elapsed().as_secs() >= 30 || p.step == p.steps) {
+                // Not a terminal (a log file, a farm): one line every 30 s.
+                eprintln!("train: step {}/{}: {msg}", p.step, p.steps);
+                last_print = std::time::Instant::now();
+            }
+        },
+    )
+    .map_err(anyhow::Error::msg)?;
+    if let Some(bar) = bar {
+        bar.finish_and_clear();
+    }
+    if !ctx.quiet {
+        println!(
+            "{}: {} steps in {:.0} s{}; checkpoint in {}/checkpoint, best in {}/best",
+            a.out.display(),
+            summary.steps,
+            summary.seconds,
+            summary
+                .best_val_rms_mm
+                .map_or_else(String::new, |v| format!(", best validation {v:.2} mm RMS (UV image)")),
+            a.out.display(),
+            a.out.display()
+        );
+    }
+    if summary.cancelled {
+        eprintln!(
+            "train: cancelled at step {}; the checkpoint is saved: run again with --resume",
+            summary.steps
+        );
+        return Err(drape_stages::pipeline::PipelineError::Cancelled.into());
+    }
+    Ok(())
 }

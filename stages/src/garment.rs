@@ -106,7 +106,7 @@ impl TopologyAtlas {
 }
 
 /// The name of the default (MakeHuman) body the shipped atlases belong to.
-const DEFAULT_BODY_NAME: &str = "makehuman-cmu_mb";
+pub const DEFAULT_BODY_NAME: &str = "makehuman-cmu_mb";
 
 /// A body model with its topologies and atlases, each made on first use (building
 /// an atlas for a body other than the default takes about half a second) and shared by every sequence.

@@ -19,6 +19,10 @@ pub struct ModelSet {
     pub device: Device,
     body: Option<(Pyramid, PyramidConfig)>,
     skirt: Option<(Pyramid, PyramidConfig)>,
+    /// A garment whose topology has no model here drapes as the baseline instead of failing: set for
+    /// the shipped weights, which a user did not choose (an explicit `--model` missing the topology
+    /// is an error).
+    pub baseline_when_missing: bool,
 }
 
 /// Where the trained weights ship: `samples/models/trained/` (with `body/` and `skirt/` inside).
@@ -53,6 +57,7 @@ impl ModelSet {
             device,
             body,
             skirt,
+            baseline_when_missing: false,
         })
     }
 
@@ -87,7 +92,22 @@ pub fn choose_models(
     }
     let dir = match model {
         Some(d) => d.to_path_buf(),
-        None if Path::new(DEFAULT_MODEL_DIR).is_dir() => PathBuf::from(DEFAULT_MODEL_DIR),
+        None if Path::new(DEFAULT_MODEL_DIR).is_dir() => {
+            let mut set = ModelSet::open(Path::new(DEFAULT_MODEL_DIR), backend)?;
+            set.baseline_when_missing = true;
+            let missing: Vec<&str> = [(TopologyKind::Body, "non-skirt"), (TopologyKind::Skirt, "skirt")]
+                .into_iter()
+                .filter(|(k, _)| set.get(*k).is_none())
+                .map(|(_, n)| n)
+                .collect();
+            let warning = (!missing.is_empty()).then(|| {
+                format!(
+                    "the shipped weights in {DEFAULT_MODEL_DIR}/ have no {} model: those garments drape as the baseline",
+                    missing.join(" or ")
+                )
+            });
+            return Ok((Some(std::sync::Arc::new(set)), warning));
+        }
         None => {
             return Ok((
                 None,
@@ -193,7 +213,7 @@ impl SequenceModel {
 }
 
 /// A 512×256 image at the model's resolution (the pyramid's downscale: nearest fill, bicubic, mask).
-fn at_resolution(img: UvImage, h: usize, w: usize) -> UvImage {
+pub fn at_resolution(img: UvImage, h: usize, w: usize) -> UvImage {
     if (img.height, img.width) == (h, w) {
         img
     } else {

@@ -1,8 +1,10 @@
 //! Reconstruct, reshape, skin, restore orientation and translation: the canonical garment (the network's
 //! UV image read back at each vertex's UV, or in baseline mode the template itself) is skinned with the
-//! frame's blended transforms into world space.
+//! frame's blended transforms into world space. A model whose UV image holds offsets from the template
+//! (`UvTarget::TemplateOffset`) has them added to the template vertex by vertex.
 
 use drape_body::uv::reconstruct;
+use drape_model::config::UvTarget;
 use drape_model::{Pyramid, PyramidConfig};
 use drape_pipeline::{FrameMeta, StageError, Transform};
 use glam::Vec3;
@@ -22,7 +24,7 @@ impl ReconstructSkin {
         let (Some(sm), Some(state)) = (&seq.model, f.model.take()) else {
             return Ok(None);
         };
-        let Some((pyramid, _)) = &self.models[seq.topology_kind() as usize] else {
+        let Some((pyramid, config)) = &self.models[seq.topology_kind() as usize] else {
             return Err(StageError::new(format!("{}: no model for its topology", seq.name())));
         };
         let prediction = state
@@ -38,11 +40,16 @@ impl ReconstructSkin {
         let img = channel_last(&values, &sm.mask, h, w, 3); // [H, W, 3]
         let flat = reconstruct::bilinear(&sm.garment_plan, &img); // [N * 3], NaN where no UV reads
         let rest = &seq.garment.rest;
+        let offset = config.target == UvTarget::TemplateOffset;
         let g = (0..rest.len())
             .map(|i| {
                 let p = Vec3::new(flat[i * 3], flat[i * 3 + 1], flat[i * 3 + 2]);
                 // A vertex whose UV pixels all fall outside the mask keeps its template position.
-                if p.is_finite() { p } else { rest[i] }
+                match (p.is_finite(), offset) {
+                    (true, true) => rest[i] + p,
+                    (true, false) => p,
+                    (false, _) => rest[i],
+                }
             })
             .collect();
         Ok(Some(g))

@@ -1,0 +1,417 @@
+//! Training the pyramid (DESIGN.md §2, §3b): one Adam step of the whole model on a batch of UV images,
+//! the β schedule of the KL terms, and checkpoints that resume to the same weights.
+//!
+//! What one step optimises (all image terms in m², over the pixels inside the garment mask):
+//! - every level's accumulated prediction against the target at that level's resolution (the
+//!   reconstruction path: each level's encoder sees the ground truth, later levels the residual);
+//! - β · KL of every level's posterior against N(0, I);
+//! - VAE_norm: its decoded normals against the ground-truth normals, plus β · KL. It reads the
+//!   template and body code detached, so the normals' larger loss (unit vectors, not centimetre
+//!   offsets) does not steer the condition encoders the levels share.
+//!
+//! The β schedule follows the paper: start small and hold it while the reconstruction loss still
+//! falls; once it is flat (the mean of the last window improves on the window before by less than a
+//! tolerance), raise β linearly to its maximum. The schedule's state is part of the checkpoint.
+//!
+//! Deliberate departures from the paper's schedule, for a CPU budget of hours rather than GPU-days:
+//! the condition encoders and upscalers train jointly with the levels (end to end from the start,
+//! not pretrained as MS-SSIM autoencoders and frozen), and the 3D terms (L2 3D, collision, edge and
+//! normal losses) are not in the loss. Both are named in notes/training.md with what they would cost.
+
+use std::path::Path;
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::checkpoint::{load_pyramid, save_pyramid};
+use crate::config::PyramidConfig;
+use crate::error::ModelError;
+use crate::loss::{kl_divergence, masked_l2};
+use crate::noise::{VAE_NORM_STREAM, gaussian};
+use crate::pyramid::{Conditions, LevelImages, Pyramid};
+
+/// The settings of a training run (saved in every checkpoint; a resume checks them).
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct TrainConfig {
+    /// Adam's learning rate (paper: 1e-4).
+    pub lr: f64,
+    /// Frames per step (paper: 4).
+    pub batch: usize,
+    /// β at the start (paper: below 1e-3) and its ceiling.
+    pub beta_start: f64,
+    pub beta_max: f64,
+    /// Steps of the linear ramp from `beta_start` to `beta_max` once the loss is flat.
+    pub beta_ramp_steps: usize,
+    /// Steps per window of the plateau test, and the relative improvement below which it is flat.
+    pub plateau_window: usize,
+    pub plateau_tolerance: f64,
+    /// Seed of the data order and the posterior noise.
+    pub seed: u64,
+    /// Train VAE_norm (off: the normals' model keeps its weights, for an ablation without it).
+    pub vae_norm: bool,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            lr: 1e-4,
+            batch: 4,
+            beta_start: 1e-4,
+            beta_max: 1e-3,
+            beta_ramp_steps: 2000,
+            plateau_window: 200,
+            plateau_tolerance: 0.02,
+            seed: 0,
+            vae_norm: true,
+        }
+    }
+}
+
+/// A batch of training images, every one at the model's atlas resolution.
+#[derive(Clone, Debug)]
+pub struct TrainBatch {
+    /// What the UV image should hold (canonical xyz or offsets, per the config's target) `[B, 3, H, W]`.
+    pub target: Tensor<4>,
+    /// Template garment xyz `[B, 3, H, W]`.
+    pub template: Tensor<4>,
+    /// Posed body xyz in canonical space `[B, 3, H, W]`.
+    pub body: Tensor<4>,
+    /// The simulated garment's canonical normals `[B, 3, H, W]`.
+    pub normals: Tensor<4>,
+    /// Garment mask `[B, 1, H, W]`.
+    pub mask: Tensor<4>,
+}
+
+impl TrainBatch {
+    /// The conditions (with ground-truth normals) and the per-level images of the reconstruction path:
+    /// box-downscaled and masked (the level images feed only the encoders, which the sampling path
+    /// never runs; the decoders' conditions are the atlas-resolution images).
+    pub fn prepare(&self, config: &PyramidConfig) -> (Conditions, Vec<LevelImages>) {
+        let conds = Conditions::new(config, self.template.clone(), self.body.clone(), self.mask.clone())
+            .with_normals(self.normals.clone());
+        let images = conds
+            .level_masks
+            .iter()
+            .map(|m| LevelImages::downscaled(&self.target, &self.template, &self.body, &self.normals, m))
+            .collect();
+        (conds, images)
+    }
+}
+
+/// The losses of one step (scalars, for logs).
+#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
+pub struct StepLosses {
+    /// The optimised total.
+    pub total: f64,
+    /// Masked L2 of each level's prediction (m²).
+    pub levels: Vec<f64>,
+    /// KL of each level's posterior (nats per sample).
+    pub kl: Vec<f64>,
+    /// VAE_norm's masked L2 and KL (0 when it is not trained).
+    pub normals: f64,
+    pub normals_kl: f64,
+    /// β this step used.
+    pub beta: f64,
+}
+
+impl StepLosses {
+    /// The reconstruction term the plateau test watches: the last level's L2.
+    pub fn reconstruction(&self) -> f64 {
+        self.levels.last().copied().unwrap_or(0.0)
+    }
+}
+
+/// The β schedule's state.
+#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
+pub struct BetaSchedule {
+    /// Step at which the ramp started (the loss was found flat), if it has.
+    pub ramp_from: Option<usize>,
+    /// Reconstruction losses of the window being filled.
+    pub window: Vec<f64>,
+    /// Mean of the last full window.
+    pub last_mean: Option<f64>,
+}
+
+impl BetaSchedule {
+    pub fn beta(&self, c: &TrainConfig, step: usize) -> f64 {
+        match self.ramp_from {
+            None => c.beta_start,
+            Some(s) => {
+                let t = ((step - s) as f64 / c.beta_ramp_steps.max(1) as f64).min(1.0);
+                c.beta_start + t * (c.beta_max - c.beta_start)
+            }
+        }
+    }
+
+    /// Records the reconstruction loss of `step`; starts the ramp when a window is flat.
+    pub fn observe(&mut self, c: &TrainConfig, step: usize, reconstruction: f64) {
+        if self.ramp_from.is_some() {
+            return;
+        }
+        self.window.push(reconstruction);
+        if self.window.len() < c.plateau_window.max(1) {
+            return;
+        }
+        let mean = self.window.iter().sum::<f64>() / self.window.len() as f64;
+        self.window.clear();
+        if let Some(prev) = self.last_mean
+            && mean > prev * (1.0 - c.plateau_tolerance)
+        {
+            self.ramp_from = Some(step + 1);
+        }
+        self.last_mean = Some(mean);
+    }
+}
+
+/// What a checkpoint stores beside the weights and the optimiser state.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct TrainerState {
+    /// Steps taken.
+    pub step: usize,
+    pub config: TrainConfig,
+    pub schedule: BetaSchedule,
+}
+
+/// The model, its optimiser and the schedule: one training run.
+pub struct Trainer {
+    pub model: Pyramid,
+    pub pyramid: PyramidConfig,
+    optim: ModuleOptimizer,
+    pub state: TrainerState,
+}
+
+const STATE_FILE: &str = "trainer.json";
+const OPTIMISER_FILE: &str = "optimiser.bpk";
+
+impl Trainer {
+    /// A fresh run: the model initialised on `device` (an autodiff device).
+    pub fn new(pyramid: PyramidConfig, config: TrainConfig, device: &Device) -> Trainer {
+        // Seeded, so that the initial weights (and so the whole run) follow from the settings.
+        device.seed(config.seed);
+        Trainer {
+            model: pyramid.init(device),
+            pyramid,
+            optim: AdamConfig::new().init(),
+            state: TrainerState {
+                step: 0,
+                config,
+                schedule: BetaSchedule::default(),
+            },
+        }
+    }
+
+    /// A run that starts from given weights (fine-tuning, or a later phase); the optimiser starts anew.
+    pub fn from_model(model: Pyramid, pyramid: PyramidConfig, config: TrainConfig) -> Trainer {
+        Trainer {
+            model,
+            pyramid,
+            optim: AdamConfig::new().init(),
+            state: TrainerState {
+                step: 0,
+                config,
+                schedule: BetaSchedule::default(),
+            },
+        }
+    }
+
+    /// One Adam step on `batch` (tensors on the trainer's device).
+    pub fn step(&mut self, batch: &TrainBatch) -> Result<StepLosses, ModelError> {
+        let c = self.state.config.clone();
+        let step = self.state.step;
+        let beta = self.state.schedule.beta(&c, step);
+        let (conds, images) = batch.prepare(&self.pyramid);
+        // The posterior noise of this step: reproducible from the seed and the step alone.
+        let noise = c.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ step as u64;
+        let r = self.model.reconstruct(&conds, &images, Some(noise))?;
+        let mut losses = StepLosses {
+            beta,
+            ..StepLosses::default()
+        };
+        let mut total: Option<Tensor<1>> = None;
+        let mut add = |t: Tensor<1>| {
+            total = Some(match total.take() {
+                None => t,
+                Some(s) => s + t,
+            })
+        };
+        for (i, l) in r.levels.iter().enumerate() {
+            let l2 = masked_l2(
+                l.prediction.clone(),
+                images[i].target.clone(),
+                conds.level_masks[i].clone(),
+            );
+            let kl = kl_divergence(&l.posterior);
+            losses.levels.push(scalar(&l2));
+            losses.kl.push(scalar(&kl));
+            add(l2 + kl.mul_scalar(beta));
+        }
+        let last_res = self.pyramid.levels.last().map(|l| l.resolution);
+        if last_res != Some(self.pyramid.atlas) {
+            // The last level is below the atlas: its upscaled output is what users get.
+            add(masked_l2(r.uv.clone(), batch.target.clone(), batch.mask.clone()));
+        }
+        if c.vae_norm {
+            let z_tb = self
+                .model
+                .conditions
+                .encode_template_body(batch.template.clone(), batch.body.clone())
+                .detach(); // [B, Ct+Cb, 8, 4]
+            let posterior =
+                self.model
+                    .vae_norm
+                    .encode(batch.normals.clone(), batch.template.clone(), batch.body.clone());
+            let eps = gaussian(posterior.mean.dims(), noise, VAE_NORM_STREAM, &batch.mask.device());
+            let z = posterior.sample(Some(eps)); // [B, Cv, 8, 4]
+            let n = self.model.vae_norm.decode(z, z_tb, batch.mask.clone()); // [B, 3, H, W]
+            let l2 = masked_l2(n, batch.normals.clone(), batch.mask.clone());
+            let kl = kl_divergence(&posterior);
+            losses.normals = scalar(&l2);
+            losses.normals_kl = scalar(&kl);
+            add(l2 + kl.mul_scalar(beta));
+        }
+        let total = total.expect("at least one level");
+        losses.total = scalar(&total);
+        if !losses.total.is_finite() {
+            return Err(ModelError::Input {
+                name: "loss".into(),
+                message: format!("not finite at step {step}: {losses:?}"),
+            });
+        }
+        let grads = GradientsParams::from_grads(total.backward(), &self.model);
+        let model = self.model.clone();
+        self.model = self.optim.step(c.lr, model, grads);
+        self.state.schedule.observe(&c, step, losses.reconstruction());
+        self.state.step += 1;
+        Ok(losses)
+    }
+
+    /// Writes the checkpoint to `dir`: the pyramid (loadable by `drape run --model DIR`), the
+    /// optimiser's state and the trainer's. Written into `DIR.tmp` and swapped in, so an interrupted
+    /// save leaves the previous checkpoint whole.
+    pub fn save(&self, dir: &Path) -> Result<(), ModelError> {
+        let tmp = sibling(dir, "tmp");
+        let old = sibling(dir, "old");
+        let _ = std::fs::remove_dir_all(&tmp);
+        save_pyramid(&self.model.valid(), &self.pyramid, &tmp)?;
+        self.optim
+            .save(tmp.join(OPTIMISER_FILE))
+            .map_err(|e| ckpt(&tmp, format!("saving the optimiser: {e:?}")))?;
+        let json = serde_json::to_string_pretty(&self.state).expect("state serialises");
+        std::fs::write(tmp.join(STATE_FILE), json).map_err(|e| io(&tmp, e))?;
+        sync_dir(&tmp);
+        let _ = std::fs::remove_dir_all(&old);
+        if dir.exists() {
+            std::fs::rename(dir, &old).map_err(|e| io(dir, e))?;
+        }
+        std::fs::rename(&tmp, dir).map_err(|e| io(dir, e))?;
+        let _ = std::fs::remove_dir_all(&old);
+        Ok(())
+    }
+
+    /// Resumes the run saved in `dir` on `device` (autodiff); `config` must equal the saved one.
+    pub fn resume(
+        dir: &Path,
+        pyramid: &PyramidConfig,
+        config: &TrainConfig,
+        device: &Device,
+    ) -> Result<Trainer, ModelError> {
+        let path = dir.join(STATE_FILE);
+        let text = std::fs::read_to_string(&path).map_err(|e| io(&path, e))?;
+        let state: TrainerState =
+            serde_json::from_str(&text).map_err(|e| ckpt(&path, format!("trainer state: {e}")))?;
+        if &state.config != config {
+            return Err(ckpt(
+                &path,
+                format!(
+                    "was trained with {:?}; resuming needs the same settings, got {config:?}",
+                    state.config
+                ),
+            ));
+        }
+        let model = load_pyramid(dir, pyramid, device)?;
+        let optim = AdamConfig::new()
+            .init()
+            .load(dir.join(OPTIMISER_FILE))
+            .map_err(|e| ckpt(dir, format!("loading the optimiser: {e:?}")))?;
+        Ok(Trainer {
+            model,
+            pyramid: pyramid.clone(),
+            optim,
+            state,
+        })
+    }
+}
+
+fn scalar(t: &Tensor<1>) -> f64 {
+    t.clone().into_scalar::<f32>() as f64
+}
+
+fn sibling(dir: &Path, ext: &str) -> std::path::PathBuf {
+    let mut s = dir.as_os_str().to_os_string();
+    s.push(".");
+    s.push(ext);
+    s.into()
+}
+
+fn sync_dir(dir: &Path) {
+    if let Ok(rd) = std::fs::read_dir(dir) {
+        for e in rd.flatten() {
+            if let Ok(f) = std::fs::File::open(e.path()) {
+                let _ = f.sync_all();
+            }
+        }
+    }
+}
+
+fn io(path: &Path, source: std::io::Error) -> ModelError {
+    ModelError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn ckpt(path: &Path, message: String) -> ModelError {
+    ModelError::Checkpoint {
+        path: path.to_path_buf(),
+        message,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn beta_holds_until_the_loss_is_flat_then_ramps_linearly() {
+        let c = TrainConfig {
+            beta_start: 1e-4,
+            beta_max: 1e-2,
+            beta_ramp_steps: 10,
+            plateau_window: 4,
+            plateau_tolerance: 0.05,
+            ..TrainConfig::default()
+        };
+        let mut s = BetaSchedule::default();
+        // Falling by half each window: never flat.
+        let mut step = 0;
+        for w in 0..3 {
+            for _ in 0..4 {
+                s.observe(&c, step, 1.0 / f64::powi(2.0, w));
+                step += 1;
+            }
+        }
+        assert_eq!(s.ramp_from, None);
+        assert_eq!(s.beta(&c, step), 1e-4);
+        // A window within 5 % of the last: flat, the ramp starts at the next step.
+        for _ in 0..4 {
+            s.observe(&c, step, 0.25 * 0.99);
+            step += 1;
+        }
+        assert_eq!(s.ramp_from, Some(step));
+        let mid = s.beta(&c, step + 5);
+        assert!((mid - (1e-4 + 0.5 * (1e-2 - 1e-4))).abs() < 1e-12, "{mid}");
+        assert_eq!(s.beta(&c, step + 100), 1e-2);
+    }
+}

@@ -1,0 +1,159 @@
+//! Training on tiny data (the tiny fixture config, 64×32): the loss on a fixed batch falls by a stated
+//! factor, and a run saved and resumed half way ends at the weights of an uninterrupted run.
+
+use drape_model::burn::prelude::*;
+use drape_model::noise::SplitMix64;
+use drape_model::train::{TrainBatch, TrainConfig, Trainer};
+use drape_model::{Conditions, LevelImages, PyramidConfig, SampleOptions};
+
+fn tiny() -> PyramidConfig {
+    let mut c = PyramidConfig::from_json(include_str!("fixtures/tiny.json"), "tiny.json").unwrap();
+    c.target = drape_model::config::UvTarget::TemplateOffset;
+    c
+}
+
+fn rand(shape: [usize; 4], seed: u64, scale: f64, device: &Device) -> Tensor<4> {
+    let mut rng = SplitMix64::new(seed);
+    let v: Vec<f32> = (0..shape.iter().product())
+        .map(|_| ((rng.next_unit() * 2.0 - 1.0) * scale) as f32)
+        .collect();
+    Tensor::from_data(TensorData::new(v, shape), device)
+}
+
+/// A garment-like batch: a rectangle mask on each atlas half, a smooth offset field (a few cm)
+/// that depends on the "body" image, so there is something to learn from the conditions.
+fn batch(config: &PyramidConfig, b: usize, seed: u64, device: &Device) -> TrainBatch {
+    let [h, w] = config.atlas;
+    let mut m = vec![0.0f32; b * h * w];
+    let mut target = vec![0.0f32; b * 3 * h * w];
+    let body = rand([b, 3, h, w], seed, 0.5, device);
+    let bv = body.clone().into_data().try_to_vec::<f32>().unwrap();
+    for k in 0..b {
+        for i in 0..h {
+            for j in 0..w {
+                let half = i % (h / 2);
+                if half >= h / 8 && half < h / 2 - h / 8 && j >= w / 4 && j < w - w / 4 {
+                    m[k * h * w + i * w + j] = 1.0;
+                    for c in 0..3 {
+                        let p = ((k * 3 + c) * h + i) * w + j;
+                        target[p] = 0.05 * ((i as f32 / h as f32) * 3.0 + c as f32).sin() + 0.02 * bv[p];
+                    }
+                }
+            }
+        }
+    }
+    let mask = Tensor::from_data(TensorData::new(m, [b, 1, h, w]), device);
+    TrainBatch {
+        target: Tensor::from_data(TensorData::new(target, [b, 3, h, w]), device),
+        template: rand([b, 3, h, w], seed + 1, 0.5, device) * mask.clone(),
+        body: body * mask.clone(),
+        normals: rand([b, 3, h, w], seed + 2, 1.0, device) * mask.clone(),
+        mask,
+    }
+}
+
+fn to_vec(t: Tensor<4>) -> Vec<f32> {
+    t.into_data().try_to_vec::<f32>().unwrap()
+}
+
+/// Outputs that depend on every part's weights: the sampling path (decoders, VAE_norm, condition
+/// encoders, upscalers) and the reconstruction path's posterior means (the level encoders).
+fn fingerprint(t: &Trainer, b: &TrainBatch) -> Vec<f32> {
+    let model = t.model.valid();
+    let dev = Device::flex();
+    let b = TrainBatch {
+        target: b.target.clone().to_device(&dev),
+        template: b.template.clone().to_device(&dev),
+        body: b.body.clone().to_device(&dev),
+        normals: b.normals.clone().to_device(&dev),
+        mask: b.mask.clone().to_device(&dev),
+    };
+    let conds = Conditions::new(&t.pyramid, b.template.clone(), b.body.clone(), b.mask.clone());
+    let mut v = to_vec(model.sample(&conds, SampleOptions::seed(3)).unwrap().uv);
+    let (conds, images): (Conditions, Vec<LevelImages>) = b.prepare(&t.pyramid);
+    let r = model.reconstruct(&conds, &images, None).unwrap();
+    for l in r.levels {
+        v.extend(to_vec(l.posterior.mean));
+    }
+    v
+}
+
+#[test]
+fn adam_steps_on_a_fixed_batch_cut_the_loss_by_three() {
+    let device = Device::flex().autodiff();
+    let config = tiny();
+    let tc = TrainConfig {
+        lr: 2e-3,
+        batch: 2,
+        ..TrainConfig::default()
+    };
+    let mut t = Trainer::new(config.clone(), tc, &device);
+    let b = batch(&config, 2, 11, &device);
+    let first = t.step(&b).unwrap();
+    let mut last = first.clone();
+    for _ in 0..40 {
+        last = t.step(&b).unwrap();
+    }
+    assert!(first.total.is_finite() && last.total.is_finite());
+    assert!(
+        last.reconstruction() < first.reconstruction() / 3.0,
+        "last level L2 {:.3e} -> {:.3e}",
+        first.reconstruction(),
+        last.reconstruction()
+    );
+    // VAE_norm learns too (its own loss).
+    assert!(last.normals < first.normals, "{} -> {}", first.normals, last.normals);
+    assert_eq!(t.state.step, 41);
+}
+
+#[test]
+fn a_resumed_run_ends_at_the_weights_of_an_uninterrupted_one() {
+    let device = Device::flex().autodiff();
+    let config = tiny();
+    let tc = TrainConfig {
+        lr: 1e-3,
+        batch: 2,
+        // A short window so the β ramp starts inside the run and its state crosses the save.
+        plateau_window: 1,
+        plateau_tolerance: 10.0,
+        beta_ramp_steps: 4,
+        ..TrainConfig::default()
+    };
+    let batches: Vec<TrainBatch> = (0..6).map(|s| batch(&config, 2, 100 + s, &device)).collect();
+    let mut a = Trainer::new(config.clone(), tc.clone(), &device);
+    // Same initial weights for the second run: save the fresh model and start b from it.
+    let dir = tempfile::tempdir().unwrap();
+    a.save(&dir.path().join("init")).unwrap();
+    for b in &batches {
+        a.step(b).unwrap();
+    }
+    let mut b = Trainer::resume(&dir.path().join("init"), &config, &tc, &device).unwrap();
+    for x in &batches[..3] {
+        b.step(x).unwrap();
+    }
+    b.save(&dir.path().join("half")).unwrap();
+    // Saving again over an existing checkpoint swaps it whole.
+    b.save(&dir.path().join("half")).unwrap();
+    drop(b);
+    let mut c = Trainer::resume(&dir.path().join("half"), &config, &tc, &device).unwrap();
+    assert_eq!(c.state.step, 3);
+    for x in &batches[3..] {
+        c.step(x).unwrap();
+    }
+    assert_eq!(c.state, a.state, "schedule and step");
+    assert!(a.state.schedule.ramp_from.is_some(), "the ramp started");
+    let probe = batch(&config, 1, 999, &device);
+    let (fa, fc) = (fingerprint(&a, &probe), fingerprint(&c, &probe));
+    assert!(fa.iter().any(|v| *v != 0.0));
+    assert_eq!(fa, fc, "resumed weights differ from the uninterrupted run's");
+    // And the check can fail: one more step moves the weights.
+    c.step(&batches[0]).unwrap();
+    assert_ne!(fingerprint(&c, &probe), fa);
+    // A resume with other settings is refused, naming them.
+    let other = TrainConfig { lr: 5e-4, ..tc };
+    let e = Trainer::resume(&dir.path().join("half"), &config, &other, &device)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("same settings"), "{e}");
+}

@@ -1,0 +1,364 @@
+//! `drape train`'s loop: batches from the training set in a seeded order, Adam steps
+//! (`drape_model::train`), a JSON log line per step, checkpoints every few minutes, at the end and
+//! on cancel, a validation loss at every checkpoint (the sampling path, as users get it), the best
+//! of them kept, and the loss curve as a PNG.
+//!
+//! ```text
+//! OUT/checkpoint/   the latest state: pyramid (a `drape run --model` folder), optimiser, trainer.json
+//! OUT/best/         the pyramid with the lowest validation loss so far
+//! OUT/log.jsonl     one JSON object per step (losses, β, seconds) and per validation
+//! OUT/loss.png      training and validation loss curves (log scale)
+//! ```
+//!
+//! Resuming (`--resume`) reads OUT/checkpoint, cuts the log back to its step, and goes on: the data
+//! order and the noise of a step depend on the seed and the step alone, and the optimiser's state is
+//! restored, so the weights equal those of an uninterrupted run.
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use drape_model::burn::module::Module;
+use drape_model::burn::prelude::{Device, Tensor, TensorData};
+use drape_model::checkpoint::save_pyramid;
+use drape_model::train::{StepLosses, TrainBatch, TrainConfig, Trainer};
+use drape_model::{Conditions, Pyramid, PyramidConfig, SampleOptions, loss::masked_l2};
+use drape_pipeline::CancelToken;
+use serde::{Deserialize, Serialize};
+
+use crate::training_set::{FlatBatch, Split, TrainingSet, step_picks};
+
+pub struct TrainJob {
+    pub data: PathBuf,
+    pub out: PathBuf,
+    pub pyramid: PyramidConfig,
+    pub config: TrainConfig,
+    /// Total steps of the run (a resumed run goes on to the same total).
+    pub steps: usize,
+    pub resume: bool,
+    pub checkpoint_every: Duration,
+    /// Validation frames per check (a fixed, evenly spaced subset of the validation split).
+    pub val_frames: usize,
+    /// The autodiff device training runs on.
+    pub device: Device,
+    /// Start from these weights instead of a fresh initialisation (ignored on resume).
+    pub init: Option<Pyramid>,
+}
+
+/// A log line.
+#[derive(Serialize, Deserialize, Clone, Debug)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum LogLine {
+    Step {
+        step: usize,
+        seconds: f64,
+        #[serde(flatten)]
+        losses: StepLosses,
+    },
+    Val {
+        step: usize,
+        /// Masked L2 of the sampling path's UV image against the target (m²), and its root in mm.
+        l2: f64,
+        rms_mm: f64,
+    },
+}
+
+impl LogLine {
+    fn step(&self) -> usize {
+        match self {
+            LogLine::Step { step, .. } | LogLine::Val { step, .. } => *step,
+        }
+    }
+}
+
+/// Progress of the run, for the progress bar.
+pub struct Progress<'a> {
+    pub step: usize,
+    pub steps: usize,
+    pub losses: &'a StepLosses,
+    /// Training frames per second over this session's steps.
+    pub samples_per_second: f64,
+    /// The last validation RMS (mm), if one ran.
+    pub val_rms_mm: Option<f64>,
+}
+
+pub struct TrainSummary {
+    pub steps: usize,
+    pub best_val_rms_mm: Option<f64>,
+    pub seconds: f64,
+    pub cancelled: bool,
+}
+
+fn io(path: &Path, e: std::io::Error) -> String {
+    format!("{}: {e}", path.display())
+}
+
+fn tensors(b: &FlatBatch, device: &Device) -> TrainBatch {
+    let [h, w] = b.hw;
+    let t = |v: &[f32], c: usize| Tensor::<4>::from_data(TensorData::new(v.to_vec(), [b.batch, c, h, w]), device);
+    TrainBatch {
+        target: t(&b.target, 3),
+        template: t(&b.template, 3),
+        body: t(&b.body, 3),
+        normals: t(&b.normals, 3),
+        mask: t(&b.mask, 1),
+    }
+}
+
+/// The validation loss: the sampling path (VAE_norm's normals, prior latents of seed 0), as `drape
+/// run` drapes, against the target; on the plain (inference) device.
+pub fn validation_l2(
+    model: &Pyramid,
+    config: &PyramidConfig,
+    val: &TrainingSet,
+    picks: &[usize],
+    device: &Device,
+) -> f64 {
+    let mut sum = 0.0;
+    let chunk = 4;
+    for p in picks.chunks(chunk) {
+        let b = tensors(&val.batch(p), device);
+        let conds = Conditions::new(config, b.template.clone(), b.body.clone(), b.mask.clone());
+        let out = model.sample(&conds, SampleOptions::seed(0)).expect("validated shapes");
+        let l = masked_l2(out.uv, b.target, b.mask).into_scalar::<f32>() as f64;
+        sum += l * p.len() as f64;
+    }
+    sum / picks.len().max(1) as f64
+}
+
+fn read_log(path: &Path, before: usize) -> Result<Vec<LogLine>, String> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(io(path, e)),
+    };
+    let mut out = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let l: LogLine = serde_json::from_str(line).map_err(|e| format!("{}: line {}: {e}", path.display(), n + 1))?;
+        if l.step() < before {
+            out.push(l);
+        }
+    }
+    Ok(out)
+}
+
+fn write_log(path: &Path, lines: &[LogLine]) -> Result<(), String> {
+    let mut text = String::new();
+    for l in lines {
+        text.push_str(&serde_json::to_string(l).expect("log serialises"));
+        text.push('\n');
+    }
+    std::fs::write(path, text).map_err(|e| io(path, e))
+}
+
+/// Draws the last level's training loss (mean per 20 steps) and the validation loss on a log scale.
+pub fn loss_curve(lines: &[LogLine], path: &Path) -> Result<(), String> {
+    use drape_formats::preview::{ContactSheet, Image};
+    use glam::Vec2;
+    let (w, h) = (800usize, 400usize);
+    let mut img = Image::new(w, h, [255, 255, 255]);
+    let train: Vec<(usize, f64)> = lines
+        .iter()
+        .filter_map(|l| match l {
+            LogLine::Step { step, losses, .. } => Some((*step, losses.reconstruction())),
+            _ => None,
+        })
+        .collect();
+    let val: Vec<(usize, f64)> = lines
+        .iter()
+        .filter_map(|l| match l {
+            LogLine::Val { step, l2, .. } => Some((*step, *l2)),
+            _ => None,
+        })
+        .collect();
+    let smooth: Vec<(usize, f64)> = train
+        .chunks(20)
+        .map(|c| (c[c.len() / 2].0, c.iter().map(|x| x.1).sum::<f64>() / c.len() as f64))
+        .collect();
+    let all: Vec<f64> = smooth.iter().chain(&val).map(|x| x.1).filter(|v| *v > 0.0).collect();
+    if all.is_empty() {
+        return Ok(());
+    }
+    let (lo, hi) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+        (a.min(v.log10()), b.max(v.log10()))
+    });
+    let (lo, hi) = (lo.floor(), hi.ceil().max(lo.floor() + 1.0));
+    let last = train
+        .last()
+        .map_or(1, |x| x.0)
+        .max(val.last().map_or(1, |x| x.0))
+        .max(1);
+    let (mx, my) = (40.0f32, 20.0f32);
+    let px = |s: usize, v: f64| {
+        Vec2::new(
+            mx + (w as f32 - 2.0 * mx) * s as f32 / last as f32,
+            my + (h as f32 - 2.0 * my) * ((hi - v.max(1e-30).log10()) / (hi - lo)) as f32,
+        )
+    };
+    // Decade grid lines.
+    let mut d = lo;
+    while d <= hi {
+        let y = px(0, 10f64.powf(d)).y;
+        img.line(Vec2::new(mx, y), Vec2::new(w as f32 - mx, y), [220, 220, 220]);
+        d += 1.0;
+    }
+    img.line(Vec2::new(mx, my), Vec2::new(mx, h as f32 - my), [0, 0, 0]);
+    img.line(
+        Vec2::new(mx, h as f32 - my),
+        Vec2::new(w as f32 - mx, h as f32 - my),
+        [0, 0, 0],
+    );
+    for pair in smooth.windows(2) {
+        img.line(px(pair[0].0, pair[0].1), px(pair[1].0, pair[1].1), [30, 90, 200]);
+    }
+    for pair in val.windows(2) {
+        img.line(px(pair[0].0, pair[0].1), px(pair[1].0, pair[1].1), [220, 60, 30]);
+    }
+    for &(s, v) in &val {
+        let p = px(s, v);
+        for dy in -2..=2 {
+            img.line(
+                p + Vec2::new(-2.0, dy as f32),
+                p + Vec2::new(2.0, dy as f32),
+                [220, 60, 30],
+            );
+        }
+    }
+    let mut sheet = ContactSheet::new(w, h, 1);
+    sheet.push(img).map_err(|e| e.to_string())?;
+    let tmp = path.with_extension("partial.png");
+    sheet.write_png(&tmp).map_err(|e| e.to_string())?;
+    std::fs::rename(&tmp, path).map_err(|e| io(path, e))
+}
+
+/// Runs (or resumes) a training run; `on_step` sees every step's progress.
+pub fn train(job: TrainJob, cancel: &CancelToken, mut on_step: impl FnMut(&Progress)) -> Result<TrainSummary, String> {
+    let started = Instant::now();
+    let train_set = TrainingSet::open(&job.data, Split::Train).map_err(|e| e.to_string())?;
+    let val_set = TrainingSet::open(&job.data, Split::Val).ok();
+    let mut pyramid = job.pyramid.clone();
+    // The data decides what the UV image holds; the config's architecture is the user's.
+    pyramid.target = train_set.index.target;
+    if pyramid.atlas != train_set.index.atlas {
+        return Err(format!(
+            "model config {}: atlas {:?}, but the training set {} was built at {:?} (rebuild it with --config {})",
+            pyramid.name,
+            pyramid.atlas,
+            job.data.display(),
+            train_set.index.atlas,
+            pyramid.name
+        ));
+    }
+    std::fs::create_dir_all(&job.out).map_err(|e| io(&job.out, e))?;
+    let ckpt = job.out.join("checkpoint");
+    let best = job.out.join("best");
+    let log_path = job.out.join("log.jsonl");
+    let mut trainer = if job.resume {
+        Trainer::resume(&ckpt, &pyramid, &job.config, &job.device).map_err(|e| e.to_string())?
+    } else {
+        if ckpt.exists() {
+            return Err(format!(
+                "{}: a run is there already; --resume to go on with it, or choose another --out",
+                ckpt.display()
+            ));
+        }
+        match job.init {
+            Some(m) => Trainer::from_model(m, pyramid.clone(), job.config.clone()),
+            None => Trainer::new(pyramid.clone(), job.config.clone(), &job.device),
+        }
+    };
+    let mut log = read_log(&log_path, trainer.state.step)?;
+    write_log(&log_path, &log)?;
+    let mut best_val = log
+        .iter()
+        .filter_map(|l| match l {
+            LogLine::Val { l2, .. } => Some(*l2),
+            _ => None,
+        })
+        .fold(None, |b: Option<f64>, v| Some(b.map_or(v, |b| b.min(v))));
+    let val_picks: Vec<usize> = val_set.as_ref().map_or_else(Vec::new, |v| {
+        let n = job.val_frames.min(v.len()).max(1);
+        (0..n).map(|i| i * v.len() / n).collect()
+    });
+    let inference = Device::flex();
+    let mut last_val: Option<f64> = best_val.map(|v| v.sqrt() * 1000.0);
+    let mut append = std::fs::OpenOptions::new()
+        .append(true)
+        .create(true)
+        .open(&log_path)
+        .map_err(|e| io(&log_path, e))?;
+    let mut checkpoint =
+        |trainer: &Trainer, log: &mut Vec<LogLine>, append: &mut std::fs::File| -> Result<Option<f64>, String> {
+            let step = trainer.state.step;
+            let mut val_rms = None;
+            if let Some(v) = &val_set {
+                let model = trainer.model.valid().to_device(&inference);
+                let l2 = validation_l2(&model, &trainer.pyramid, v, &val_picks, &inference);
+                let rms_mm = l2.max(0.0).sqrt() * 1000.0;
+                let line = LogLine::Val { step, l2, rms_mm };
+                writeln!(append, "{}", serde_json::to_string(&line).expect("log serialises"))
+                    .map_err(|e| io(&log_path, e))?;
+                log.push(line);
+                if best_val.is_none_or(|b| l2 < b) {
+                    best_val = Some(l2);
+                    let tmp = job.out.join("best.tmp");
+                    let _ = std::fs::remove_dir_all(&tmp);
+                    save_pyramid(&model, &trainer.pyramid, &tmp).map_err(|e| e.to_string())?;
+                    let _ = std::fs::remove_dir_all(&best);
+                    std::fs::rename(&tmp, &best).map_err(|e| io(&best, e))?;
+                }
+                val_rms = Some(rms_mm);
+            }
+            trainer.save(&ckpt).map_err(|e| e.to_string())?;
+            loss_curve(log, &job.out.join("loss.png"))?;
+            Ok(val_rms)
+        };
+    let first_step = trainer.state.step;
+    let session = Instant::now();
+    let mut last_ckpt = Instant::now();
+    let mut cancelled = false;
+    while trainer.state.step < job.steps {
+        if cancel.is_cancelled() {
+            cancelled = true;
+            break;
+        }
+        let step = trainer.state.step;
+        let picks = step_picks(train_set.len(), job.config.batch, job.config.seed, step);
+        let batch = tensors(&train_set.batch(&picks), &job.device);
+        let t = Instant::now();
+        let losses = trainer.step(&batch).map_err(|e| e.to_string())?;
+        let line = LogLine::Step {
+            step,
+            seconds: t.elapsed().as_secs_f64(),
+            losses: losses.clone(),
+        };
+        writeln!(append, "{}", serde_json::to_string(&line).expect("log serialises")).map_err(|e| io(&log_path, e))?;
+        log.push(line);
+        let done = trainer.state.step - first_step;
+        on_step(&Progress {
+            step: trainer.state.step,
+            steps: job.steps,
+            losses: &losses,
+            samples_per_second: (done * job.config.batch) as f64 / session.elapsed().as_secs_f64().max(1e-9),
+            val_rms_mm: last_val,
+        });
+        if last_ckpt.elapsed() >= job.checkpoint_every && trainer.state.step < job.steps {
+            if let Some(v) = checkpoint(&trainer, &mut log, &mut append)? {
+                last_val = Some(v);
+            }
+            last_ckpt = Instant::now();
+        }
+    }
+    if trainer.state.step > first_step || !ckpt.exists() {
+        checkpoint(&trainer, &mut log, &mut append)?;
+    }
+    Ok(TrainSummary {
+        steps: trainer.state.step,
+        best_val_rms_mm: best_val.map(|v| v.max(0.0).sqrt() * 1000.0),
+        seconds: started.elapsed().as_secs_f64(),
+        cancelled,
+    })
+}

@@ -1,0 +1,235 @@
+//! End to end on tiny data: `drape dataset simulate` → `drape dataset build` → `drape train` (and
+//! `--resume`) → `drape eval`, with a short clip for each side of the split.
+//!
+//! What can fail here: the canonical-space round trip of the build (its residual), the split by
+//! motion, the build's resume, a resumed training run that does not end at the uninterrupted run's
+//! weights (checked through the drapes both make, byte for byte), and the evaluator's V2V of the
+//! baseline against an independent computation from the PC2 files.
+
+mod common;
+
+use std::path::Path;
+
+use common::{drape, motion, ok};
+
+/// The first `n` frames of a DeepMimic clip, as a clip of its own.
+fn short_clip(src: &Path, n: usize, out: &Path) {
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(src).unwrap()).unwrap();
+    let frames: Vec<serde_json::Value> = v["Frames"].as_array().unwrap()[..n].to_vec();
+    let clip = serde_json::json!({"Loop": "none", "Frames": frames});
+    std::fs::write(out, serde_json::to_vec(&clip).unwrap()).unwrap();
+}
+
+fn read_pc2(path: &Path) -> Vec<Vec<[f32; 3]>> {
+    let b = std::fs::read(path).unwrap();
+    let i = |o: usize| i32::from_le_bytes(b[o..o + 4].try_into().unwrap()) as usize;
+    let f = |o: usize| f32::from_le_bytes(b[o..o + 4].try_into().unwrap());
+    let (points, samples) = (i(16), i(28));
+    (0..samples)
+        .map(|s| {
+            (0..points)
+                .map(|p| std::array::from_fn(|k| f(32 + ((s * points + p) * 3 + k) * 4)))
+                .collect()
+        })
+        .collect()
+}
+
+fn stdout(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn stderr(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn build_train_resume_and_evaluate_on_tiny_data() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let motions = d.join("motions");
+    std::fs::create_dir_all(&motions).unwrap();
+    short_clip(&motion("walk"), 6, &motions.join("walk6.txt"));
+    short_clip(&motion("run"), 5, &motions.join("run5.txt"));
+    let sim = d.join("sim");
+    ok(drape()
+        .args(["--quiet", "dataset", "simulate", "--garments", "t-shirt", "--motions"])
+        .arg(&motions)
+        .arg("--out")
+        .arg(&sim));
+
+    // A validation motion that is not in the data set is refused, naming the ones that are.
+    let data = d.join("data");
+    let bad = drape()
+        .args(["dataset", "build", "--val", "walk7", "--sim"])
+        .arg(&sim)
+        .arg("--out")
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(1));
+    assert!(
+        stderr(&bad).contains("walk7") && stderr(&bad).contains("run5"),
+        "{}",
+        stderr(&bad)
+    );
+
+    let built = ok(drape()
+        .args(["dataset", "build", "--val", "run5", "--sim"])
+        .arg(&sim)
+        .arg("--out")
+        .arg(&data));
+    assert!(
+        stdout(&built).contains("6 training frames, 5 validation frames"),
+        "{}",
+        stdout(&built)
+    );
+    let index: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(data.join("index.json")).unwrap()).unwrap();
+    assert_eq!(index["atlas"], serde_json::json!([256, 128]));
+    assert_eq!(index["target"], "template_offset");
+    for item in index["items"].as_array().unwrap() {
+        let split = if item["motion"] == "run5" { "val" } else { "train" };
+        assert_eq!(item["split"], split, "{item}");
+        // Unposing is exact up to float rounding, and float16 costs well under 0.1 mm.
+        assert!(item["unpose_residual_mm"].as_f64().unwrap() < 0.01, "{item}");
+        assert!(item["f16_error_mm"].as_f64().unwrap() < 0.1, "{item}");
+    }
+    // A second build finds every item complete.
+    let again = ok(drape()
+        .args(["dataset", "build", "--val", "run5", "--sim"])
+        .arg(&sim)
+        .arg("--out")
+        .arg(&data));
+    assert_eq!(
+        stderr(&again).matches("complete, skipped").count(),
+        2,
+        "{}",
+        stderr(&again)
+    );
+
+    // Four steps straight, and two + a resume to four: the same weights.
+    let train = |out: &Path, steps: &str, resume: bool| {
+        let mut c = drape();
+        c.args([
+            "train",
+            "--config",
+            "small",
+            "--batch",
+            "2",
+            "--val-frames",
+            "2",
+            "--steps",
+            steps,
+        ])
+        .arg("--data")
+        .arg(&data)
+        .arg("--out")
+        .arg(out);
+        if resume {
+            c.arg("--resume");
+        }
+        ok(&mut c)
+    };
+    let (a, b) = (d.join("a"), d.join("b"));
+    let run_a = train(&a, "4", false);
+    assert!(stdout(&run_a).contains("4 steps"), "{}", stdout(&run_a));
+    train(&b, "2", false);
+    // Without --resume an existing run is not overwritten.
+    let clash = drape()
+        .args(["train", "--steps", "4", "--data"])
+        .arg(&data)
+        .arg("--out")
+        .arg(&b)
+        .output()
+        .unwrap();
+    assert_eq!(clash.status.code(), Some(1));
+    assert!(stderr(&clash).contains("--resume"), "{}", stderr(&clash));
+    train(&b, "4", true);
+    for f in [
+        "checkpoint/config.json",
+        "checkpoint/trainer.json",
+        "best/levels.2.bpk",
+        "loss.png",
+    ] {
+        assert!(a.join(f).is_file(), "{f}");
+    }
+    let log_a = std::fs::read_to_string(a.join("log.jsonl")).unwrap();
+    let log_b = std::fs::read_to_string(b.join("log.jsonl")).unwrap();
+    let steps = |l: &str| l.lines().filter(|x| x.contains("\"kind\":\"step\"")).count();
+    assert_eq!((steps(&log_a), steps(&log_b)), (4, 4));
+    let drape_with = |model: &Path, out: &Path| {
+        ok(drape()
+            .args([
+                "--quiet",
+                "run",
+                "--garment",
+                "t-shirt",
+                "--frames",
+                "0..3",
+                "--no-push-out",
+                "--model",
+            ])
+            .arg(model)
+            .arg("--motion")
+            .arg(motions.join("run5.txt"))
+            .arg("--out")
+            .arg(out));
+        std::fs::read(out).unwrap()
+    };
+    let pa = drape_with(&a.join("checkpoint"), &d.join("a.pc2"));
+    let pb = drape_with(&b.join("checkpoint"), &d.join("b.pc2"));
+    assert!(pa == pb, "the resumed run's drape differs from the uninterrupted run's");
+    let baseline = {
+        ok(drape()
+            .args([
+                "--quiet",
+                "run",
+                "--garment",
+                "t-shirt",
+                "--frames",
+                "0..3",
+                "--baseline",
+                "--motion",
+            ])
+            .arg(motions.join("run5.txt"))
+            .arg("--out")
+            .arg(d.join("base.pc2")));
+        std::fs::read(d.join("base.pc2")).unwrap()
+    };
+    assert!(pa != baseline, "four steps of training changed nothing");
+
+    // The evaluator's baseline V2V against one computed here from the PC2 files.
+    let report = d.join("report");
+    let keep = d.join("drapes");
+    ok(drape()
+        .args(["--quiet", "eval", "--baseline", "--data"])
+        .arg(&data)
+        .arg("--report")
+        .arg(&report)
+        .arg("--keep")
+        .arg(&keep));
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(report.with_extension("json")).unwrap()).unwrap();
+    let got = r["overall"]["v2v_mm"].as_f64().unwrap();
+    let id = r["items"][0]["id"].as_str().unwrap().to_string();
+    let pred = read_pc2(&keep.join(format!("{id}.pc2")));
+    let simf = read_pc2(&sim.join(format!("items/{id}.pc2")));
+    assert_eq!(pred.len(), 5);
+    let mut s = 0.0f64;
+    for (p, g) in pred.iter().zip(&simf) {
+        s += p
+            .iter()
+            .zip(g)
+            .map(|(a, b)| ((0..3).map(|k| ((a[k] - b[k]) as f64).powi(2)).sum::<f64>()).sqrt())
+            .sum::<f64>()
+            / p.len() as f64;
+    }
+    let want = s / pred.len() as f64 * 1000.0;
+    assert!(want > 1.0, "the simulated t-shirt is not the template ({want} mm)");
+    assert!(
+        (got - want).abs() < 1e-3 * want,
+        "eval V2V {got} mm, computed {want} mm"
+    );
+    let md = std::fs::read_to_string(report.with_extension("md")).unwrap();
+    assert!(md.contains("| **overall** |") && md.contains(&id), "{md}");
+}
