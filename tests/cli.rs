@@ -20,7 +20,8 @@ fn version_is_the_crate_version() {
 #[test]
 fn unbuilt_subcommands_say_so_and_fail() {
     // Those a later issue fills; each must fail loudly rather than succeed doing nothing.
-    for cmd in ["farm"] {
+    {
+        let cmd = "farm";
         let out = drape().args([cmd, "--some-flag", "value"]).output().unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert_eq!(

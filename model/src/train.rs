@@ -21,12 +21,13 @@
 use std::path::Path;
 
 use burn::module::Module;
+use burn::nn::{Initializer, LinearConfig};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::checkpoint::{load_pyramid, save_pyramid};
-use crate::config::PyramidConfig;
+use crate::config::{PyramidConfig, UvTarget};
 use crate::error::ModelError;
 use crate::loss::{kl_divergence, masked_l2};
 use crate::noise::{VAE_NORM_STREAM, gaussian};
@@ -35,8 +36,13 @@ use crate::pyramid::{Conditions, LevelImages, Pyramid};
 /// The settings of a training run (saved in every checkpoint; a resume checks them).
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct TrainConfig {
-    /// Adam's learning rate (paper: 1e-4).
+    /// Adam's learning rate (paper: 1e-4) at the first step, and at `decay_steps` (linear between,
+    /// constant after; equal to `lr` for a constant rate).
     pub lr: f64,
+    #[serde(default)]
+    pub lr_end: Option<f64>,
+    #[serde(default)]
+    pub decay_steps: usize,
     /// Frames per step (paper: 4).
     pub batch: usize,
     /// β at the start (paper: below 1e-3) and its ceiling.
@@ -51,12 +57,20 @@ pub struct TrainConfig {
     pub seed: u64,
     /// Train VAE_norm (off: the normals' model keeps its weights, for an ablation without it).
     pub vae_norm: bool,
+    /// The levels' decoders see the normals VAE_norm decodes from a prior sample (detached), as at
+    /// inference, rather than the simulation's. The paper conditions on the true normals, with
+    /// VAE_norm trained to convergence first; trained jointly, an early VAE_norm's normals differ
+    /// from the truth, and decoders that only ever saw the truth are then fed a code they never met.
+    #[serde(default)]
+    pub sampled_normals: bool,
 }
 
 impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
             lr: 1e-4,
+            lr_end: None,
+            decay_steps: 0,
             batch: 4,
             beta_start: 1e-4,
             beta_max: 1e-3,
@@ -65,6 +79,7 @@ impl Default for TrainConfig {
             plateau_tolerance: 0.02,
             seed: 0,
             vae_norm: true,
+            sampled_normals: true,
         }
     }
 }
@@ -134,6 +149,19 @@ pub struct BetaSchedule {
     pub last_mean: Option<f64>,
 }
 
+impl TrainConfig {
+    /// The learning rate of `step`.
+    pub fn lr_at(&self, step: usize) -> f64 {
+        match self.lr_end {
+            Some(end) if self.decay_steps > 0 => {
+                let t = (step as f64 / self.decay_steps as f64).min(1.0);
+                self.lr + t * (end - self.lr)
+            }
+            _ => self.lr,
+        }
+    }
+}
+
 impl BetaSchedule {
     pub fn beta(&self, c: &TrainConfig, step: usize) -> f64 {
         match self.ramp_from {
@@ -190,8 +218,12 @@ impl Trainer {
     pub fn new(pyramid: PyramidConfig, config: TrainConfig, device: &Device) -> Trainer {
         // Seeded, so that the initial weights (and so the whole run) follow from the settings.
         device.seed(config.seed);
+        let mut model = pyramid.init(device);
+        if pyramid.target == UvTarget::TemplateOffset {
+            zero_heads(&mut model, &pyramid, device);
+        }
         Trainer {
-            model: pyramid.init(device),
+            model,
             pyramid,
             optim: AdamConfig::new().init(),
             state: TrainerState {
@@ -221,9 +253,27 @@ impl Trainer {
         let c = self.state.config.clone();
         let step = self.state.step;
         let beta = self.state.schedule.beta(&c, step);
-        let (conds, images) = batch.prepare(&self.pyramid);
+        let (mut conds, images) = batch.prepare(&self.pyramid);
         // The posterior noise of this step: reproducible from the seed and the step alone.
         let noise = c.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ step as u64;
+        let device = batch.mask.device();
+        // The template and body code, detached: what VAE_norm reads.
+        let z_tb = self
+            .model
+            .conditions
+            .encode_template_body(batch.template.clone(), batch.body.clone())
+            .detach(); // [B, Ct+Cb, 8, 4]
+        if c.sampled_normals {
+            let cv = self.pyramid.vae_norm_latent_channels();
+            let [b, _, lh, lw] = z_tb.dims();
+            let prior = gaussian([b, cv, lh, lw], !noise, VAE_NORM_STREAM, &device);
+            let sampled = self
+                .model
+                .vae_norm
+                .decode(prior, z_tb.clone(), batch.mask.clone())
+                .detach(); // [B, 3, H, W]
+            conds.normals = Some(sampled);
+        }
         let r = self.model.reconstruct(&conds, &images, Some(noise))?;
         let mut losses = StepLosses {
             beta,
@@ -253,16 +303,11 @@ impl Trainer {
             add(masked_l2(r.uv.clone(), batch.target.clone(), batch.mask.clone()));
         }
         if c.vae_norm {
-            let z_tb = self
-                .model
-                .conditions
-                .encode_template_body(batch.template.clone(), batch.body.clone())
-                .detach(); // [B, Ct+Cb, 8, 4]
             let posterior =
                 self.model
                     .vae_norm
                     .encode(batch.normals.clone(), batch.template.clone(), batch.body.clone());
-            let eps = gaussian(posterior.mean.dims(), noise, VAE_NORM_STREAM, &batch.mask.device());
+            let eps = gaussian(posterior.mean.dims(), noise, VAE_NORM_STREAM, &device);
             let z = posterior.sample(Some(eps)); // [B, Cv, 8, 4]
             let n = self.model.vae_norm.decode(z, z_tb, batch.mask.clone()); // [B, 3, H, W]
             let l2 = masked_l2(n, batch.normals.clone(), batch.mask.clone());
@@ -281,7 +326,7 @@ impl Trainer {
         }
         let grads = GradientsParams::from_grads(total.backward(), &self.model);
         let model = self.model.clone();
-        self.model = self.optim.step(c.lr, model, grads);
+        self.model = self.optim.step(c.lr_at(step), model, grads);
         self.state.schedule.observe(&c, step, losses.reconstruction());
         self.state.step += 1;
         Ok(losses)
@@ -341,6 +386,20 @@ impl Trainer {
             optim,
             state,
         })
+    }
+}
+
+/// Every level decoder's last per-pixel Linear set to zero, so that a fresh offset model outputs
+/// zero: it starts as the baseline and learns only the drape. With the default initialisation the
+/// untrained levels' tanh outputs sit at about ±0.6 m (a first masked L2 of 0.37 m² on our data),
+/// and at the paper's learning rate most of the first thousand steps go to undoing that.
+fn zero_heads(model: &mut Pyramid, pyramid: &PyramidConfig, device: &Device) {
+    for (level, lc) in model.levels.iter_mut().zip(&pyramid.levels) {
+        let d = &lc.decoder;
+        let input = d.stages.last().and_then(|s| s.out()).unwrap_or(d.output_channels);
+        level.decoder.head = LinearConfig::new(input, d.output_channels)
+            .with_initializer(Initializer::Zeros)
+            .init(device);
     }
 }
 

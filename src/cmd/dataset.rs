@@ -38,7 +38,8 @@ pub struct BuildArgs {
     /// The model config whose atlas resolution the images are made at: small, paper or a JSON file.
     #[arg(long, default_value = "small")]
     pub config: String,
-    /// Motions held out for validation (file stems, comma-separated): never trained on.
+    /// Motions held out for validation (file stems, comma-separated; a `STEM_mirror` goes with its
+    /// original): never trained on.
     #[arg(long, value_delimiter = ',', default_value = "humanoid3d_walk,humanoid3d_punch")]
     pub val: Vec<String>,
     /// Items built in parallel; default the number of cores.

@@ -179,6 +179,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     }
     if !ctx.quiet {
         for s in &log.started {
+            println!("{}: draped with the {}", s.name, s.draped_with);
             if let Some((mean, max)) = s.registration {
                 println!(
                     "{}: garment registered on the body, error mean {:.2} mm, max {:.2} mm",

@@ -38,6 +38,9 @@ pub struct Args {
     /// Adam's learning rate.
     #[arg(long, default_value_t = 1e-4)]
     pub lr: f64,
+    /// Decay the learning rate linearly to this by the last step (default: constant).
+    #[arg(long)]
+    pub lr_end: Option<f64>,
     /// Frames per step.
     #[arg(long, default_value_t = 4)]
     pub batch: usize,
@@ -61,6 +64,9 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     anyhow::ensure!(a.steps >= 1, "--steps must be at least 1");
     anyhow::ensure!(a.batch >= 1, "--batch must be at least 1");
     anyhow::ensure!(a.lr > 0.0 && a.lr.is_finite(), "--lr must be a positive number");
+    if let Some(e) = a.lr_end {
+        anyhow::ensure!(e > 0.0 && e.is_finite(), "--lr-end must be a positive number");
+    }
     anyhow::ensure!(
         a.checkpoint_minutes > 0.0 && a.checkpoint_minutes.is_finite(),
         "--checkpoint-minutes must be positive"
@@ -68,6 +74,8 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     let pyramid = PyramidConfig::named_or_file(&a.config)?;
     let config = TrainConfig {
         lr: a.lr,
+        lr_end: a.lr_end,
+        decay_steps: if a.lr_end.is_some() { a.steps } else { 0 },
         batch: a.batch,
         beta_start: a.beta_start,
         beta_max: a.beta_max,

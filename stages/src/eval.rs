@@ -152,9 +152,9 @@ fn jitter(frames: &[Vec<Vec3>], fps: f64) -> f64 {
     }
     let mut s = 0.0;
     let mut n = 0usize;
-    for t in 1..frames.len() - 1 {
-        for i in 0..frames[t].len() {
-            s += (frames[t + 1][i] - 2.0 * frames[t][i] + frames[t - 1][i]).length() as f64;
+    for w in frames.windows(3) {
+        for ((a, b), c) in w[0].iter().zip(&w[1]).zip(&w[2]) {
+            s += (*c - 2.0 * *b + *a).length() as f64;
             n += 1;
         }
     }
@@ -226,14 +226,14 @@ pub fn measure(
     m
 }
 
-fn read_frames(path: &Path) -> Result<(Vec<Vec<Vec3>>, f64), String> {
+fn read_frames(path: &Path) -> Result<Vec<Vec<Vec3>>, String> {
     let c = read_pc2(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let frames = c
         .frames
         .iter()
         .map(|f| f.iter().map(|p| Vec3::from_array(*p)).collect())
         .collect();
-    Ok((frames, c.sample_rate as f64))
+    Ok(frames)
 }
 
 /// Drapes every item of the split in one graph run, then measures each against the simulation.
@@ -311,9 +311,11 @@ pub fn evaluate(
             .garment(&GarmentSpec::Obj(g.template.clone()))
             .map_err(|e| e.to_string())?
             .garment;
-        let (pred, fps) = read_frames(&out)?;
-        let (body, _) = read_frames(&crate::simulate::body_cache_path(&out))?;
-        let (sim, _) = read_frames(&index.source.join(&rec.output))?;
+        // PC2's rate field is the sample step, not frames per second: the record has the motion's.
+        let pred = read_frames(&out)?;
+        let fps = rec.fps as f64;
+        let body = read_frames(&crate::simulate::body_cache_path(&out))?;
+        let sim = read_frames(&index.source.join(&rec.output))?;
         let measures = measure(
             &pred,
             &sim,

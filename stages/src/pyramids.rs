@@ -12,6 +12,29 @@ use drape_model::{BackendKind, Pyramid, PyramidConfig, checkpoint};
 
 use crate::garment::{BodyAssets, TopologyAtlas};
 
+/// What a shipped checkpoint says of itself (`card.json` beside its `config.json`, written when it
+/// is shipped): printed by `drape run` so a user sees which model draped and how well it measured.
+#[derive(serde::Serialize, serde::Deserialize, Clone, Debug, PartialEq)]
+pub struct ModelCard {
+    /// The config's name and the training steps.
+    pub config: String,
+    pub steps: usize,
+    /// The garments and motions it was trained on, and the held-out validation motions.
+    pub garments: Vec<String>,
+    pub val_motions: Vec<String>,
+    /// `drape eval` on the validation motions: the model's V2V and the skinned template's (mm).
+    pub val_v2v_mm: f64,
+    pub baseline_v2v_mm: f64,
+}
+
+impl ModelCard {
+    pub const FILE: &'static str = "card.json";
+
+    fn read(dir: &Path) -> Option<ModelCard> {
+        serde_json::from_str(&std::fs::read_to_string(dir.join(Self::FILE)).ok()?).ok()
+    }
+}
+
 /// Pyramids by topology, loaded once per run.
 pub struct ModelSet {
     pub dir: PathBuf,
@@ -23,6 +46,8 @@ pub struct ModelSet {
     /// the shipped weights, which a user did not choose (an explicit `--model` missing the topology
     /// is an error).
     pub baseline_when_missing: bool,
+    /// The cards of the body and skirt checkpoints, where they have one.
+    pub cards: [Option<ModelCard>; 2],
 }
 
 /// Where the trained weights ship: `samples/models/trained/` (with `body/` and `skirt/` inside).
@@ -34,7 +59,13 @@ impl ModelSet {
     pub fn open(dir: &Path, backend: BackendKind) -> Result<ModelSet, String> {
         let device = backend.device().map_err(|e| e.to_string())?;
         let open = |d: &Path| checkpoint::open_pyramid(d, &device).map_err(|e| e.to_string());
-        let (body, skirt) = if dir.join("config.json").is_file() {
+        let single = dir.join("config.json").is_file();
+        let cards = if single {
+            [ModelCard::read(dir), ModelCard::read(dir)]
+        } else {
+            [ModelCard::read(&dir.join("body")), ModelCard::read(&dir.join("skirt"))]
+        };
+        let (body, skirt) = if single {
             let p = open(dir)?;
             let q = open(dir)?;
             (Some(p), Some(q))
@@ -58,7 +89,32 @@ impl ModelSet {
             body,
             skirt,
             baseline_when_missing: false,
+            cards,
         })
+    }
+
+    /// One line on the model used for `kind`: its folder, config and, from its card, training and
+    /// validation figures.
+    pub fn describe(&self, kind: TopologyKind) -> String {
+        let sub = match (self.dir.join("config.json").is_file(), kind) {
+            (true, _) => self.dir.clone(),
+            (false, TopologyKind::Body) => self.dir.join("body"),
+            (false, TopologyKind::Skirt) => self.dir.join("skirt"),
+        };
+        match (self.get(kind), &self.cards[kind as usize]) {
+            (None, _) => format!("no {} model in {}", kind.name(), self.dir.display()),
+            (Some((_, c)), None) => format!("model {} ({} config)", sub.display(), c.name),
+            (Some(_), Some(card)) => format!(
+                "model {} ({} config, {} steps on {}; validation V2V {:.1} mm against the skinned template's {:.1} mm on {})",
+                sub.display(),
+                card.config,
+                card.steps,
+                card.garments.join(", "),
+                card.val_v2v_mm,
+                card.baseline_v2v_mm,
+                card.val_motions.join(", ")
+            ),
+        }
     }
 
     /// The pyramid for garments on `kind`.

@@ -25,6 +25,8 @@ pub struct StartedSequence {
     pub frames: usize,
     pub fps: f64,
     pub registration: Option<(f32, f32)>,
+    /// What draped it: the model (with its card's figures) or the baseline.
+    pub draped_with: String,
 }
 
 pub type SharedLog = Arc<Mutex<RunLog>>;
@@ -79,6 +81,10 @@ impl MotionSource {
                         frames: s.frames.len(),
                         fps: s.fps,
                         registration: s.registration,
+                        draped_with: match (&s.model, &self.opts.model) {
+                            (Some(_), Some(set)) => set.describe(s.topology_kind()),
+                            _ => "baseline (the template skinned with the body, no network)".into(),
+                        },
                     });
                     return Some(Arc::new(s));
                 }

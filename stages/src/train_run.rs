@@ -60,6 +60,9 @@ pub enum LogLine {
         /// Masked L2 of the sampling path's UV image against the target (m²), and its root in mm.
         l2: f64,
         rms_mm: f64,
+        /// The same for an all-zero offset image: the skinned template (offset models only).
+        #[serde(default)]
+        baseline_rms_mm: Option<f64>,
     },
 }
 
@@ -78,8 +81,9 @@ pub struct Progress<'a> {
     pub losses: &'a StepLosses,
     /// Training frames per second over this session's steps.
     pub samples_per_second: f64,
-    /// The last validation RMS (mm), if one ran.
+    /// The last validation RMS (mm), if one ran, and the skinned template's on the same frames.
     pub val_rms_mm: Option<f64>,
+    pub baseline_rms_mm: Option<f64>,
 }
 
 pub struct TrainSummary {
@@ -114,13 +118,32 @@ pub fn validation_l2(
     picks: &[usize],
     device: &Device,
 ) -> f64 {
+    validation_pass(Some(model), config, val, picks, device)
+}
+
+/// The masked L2 of the model's sampling path (or, with no model, of an all-zero image) on `picks`.
+fn validation_pass(
+    model: Option<&Pyramid>,
+    config: &PyramidConfig,
+    val: &TrainingSet,
+    picks: &[usize],
+    device: &Device,
+) -> f64 {
     let mut sum = 0.0;
     let chunk = 4;
     for p in picks.chunks(chunk) {
         let b = tensors(&val.batch(p), device);
-        let conds = Conditions::new(config, b.template.clone(), b.body.clone(), b.mask.clone());
-        let out = model.sample(&conds, SampleOptions::seed(0)).expect("validated shapes");
-        let l = masked_l2(out.uv, b.target, b.mask).into_scalar::<f32>() as f64;
+        let uv = match model {
+            Some(model) => {
+                let conds = Conditions::new(config, b.template.clone(), b.body.clone(), b.mask.clone());
+                model
+                    .sample(&conds, SampleOptions::seed(0))
+                    .expect("validated shapes")
+                    .uv
+            }
+            None => b.target.zeros_like(),
+        };
+        let l = masked_l2(uv, b.target, b.mask).into_scalar::<f32>() as f64;
         sum += l * p.len() as f64;
     }
     sum / picks.len().max(1) as f64
@@ -284,6 +307,15 @@ pub fn train(job: TrainJob, cancel: &CancelToken, mut on_step: impl FnMut(&Progr
         (0..n).map(|i| i * v.len() / n).collect()
     });
     let inference = Device::flex();
+    let baseline_rms_mm = match (&val_set, pyramid.target) {
+        (Some(v), drape_model::config::UvTarget::TemplateOffset) => Some(
+            validation_pass(None, &pyramid, v, &val_picks, &inference)
+                .max(0.0)
+                .sqrt()
+                * 1000.0,
+        ),
+        _ => None,
+    };
     let mut last_val: Option<f64> = best_val.map(|v| v.sqrt() * 1000.0);
     let mut append = std::fs::OpenOptions::new()
         .append(true)
@@ -298,7 +330,12 @@ pub fn train(job: TrainJob, cancel: &CancelToken, mut on_step: impl FnMut(&Progr
                 let model = trainer.model.valid().to_device(&inference);
                 let l2 = validation_l2(&model, &trainer.pyramid, v, &val_picks, &inference);
                 let rms_mm = l2.max(0.0).sqrt() * 1000.0;
-                let line = LogLine::Val { step, l2, rms_mm };
+                let line = LogLine::Val {
+                    step,
+                    l2,
+                    rms_mm,
+                    baseline_rms_mm,
+                };
                 writeln!(append, "{}", serde_json::to_string(&line).expect("log serialises"))
                     .map_err(|e| io(&log_path, e))?;
                 log.push(line);
@@ -344,6 +381,7 @@ pub fn train(job: TrainJob, cancel: &CancelToken, mut on_step: impl FnMut(&Progr
             losses: &losses,
             samples_per_second: (done * job.config.batch) as f64 / session.elapsed().as_secs_f64().max(1e-9),
             val_rms_mm: last_val,
+            baseline_rms_mm,
         });
         if last_ckpt.elapsed() >= job.checkpoint_every && trainer.state.step < job.steps {
             if let Some(v) = checkpoint(&trainer, &mut log, &mut append)? {

@@ -197,6 +197,21 @@ fn motion_stem(motion: &str) -> String {
         .map_or_else(|| motion.to_string(), |s| s.to_string_lossy().into_owned())
 }
 
+/// The side of the split a motion is on. A left-right mirror (`STEM_mirror`, from
+/// scripts/mirror_deepmimic.py) goes with its original: it is the same performance, and training on
+/// it would leak the validation motion into training.
+pub fn split_of(motion: &str, val_motions: &[String]) -> Split {
+    let original = motion.strip_suffix(MIRROR_SUFFIX).unwrap_or(motion);
+    if val_motions.iter().any(|v| v == motion || v == original) {
+        Split::Val
+    } else {
+        Split::Train
+    }
+}
+
+/// The stem suffix of a mirrored motion.
+pub const MIRROR_SUFFIX: &str = "_mirror";
+
 /// One garment of the source data set, ready to encode frames with.
 struct GarmentEncoder {
     name: String,
@@ -374,11 +389,7 @@ pub fn build(
         let file = format!("items/{}.img", rec.id);
         let path = job.out.join(&file);
         let record_path = job.out.join(format!("items/{}.json", rec.id));
-        let split = if job.val_motions.contains(&motion) {
-            Split::Val
-        } else {
-            Split::Train
-        };
+        let split = split_of(&motion, &job.val_motions);
         if let Ok(item) = dataset::read_json::<TrainingItem>(&record_path)
             && item.frames == rec.frames
             && item.split == split
@@ -632,6 +643,15 @@ pub fn step_picks(len: usize, batch: usize, seed: u64, step: usize) -> Vec<usize
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_mirror_goes_with_its_original() {
+        let val = vec!["walk".to_string()];
+        assert_eq!(split_of("walk", &val), Split::Val);
+        assert_eq!(split_of("walk_mirror", &val), Split::Val);
+        assert_eq!(split_of("walker", &val), Split::Train);
+        assert_eq!(split_of("run_mirror", &val), Split::Train);
+    }
 
     #[test]
     fn an_epoch_visits_every_frame_once_and_orders_differ_by_epoch() {
