@@ -1,0 +1,120 @@
+//! The shipped pyramid (samples/models/trained/) must beat the baseline, live: the project's simulator
+//! drapes validation motions (never trained on), `drape run` drapes them with the shipped model and
+//! with `--baseline`, and V2V against the simulation is computed here from the PC2 files. While no
+//! model ships (none beats the template yet: notes/training.md), the main command must say that it
+//! drapes the baseline.
+
+mod common;
+
+use std::path::Path;
+
+use common::{drape, motion, ok, repo};
+
+fn read_pc2(path: &Path) -> Vec<Vec<[f32; 3]>> {
+    let b = std::fs::read(path).unwrap();
+    assert_eq!(&b[..12], b"POINTCACHE2\0");
+    let i = |o: usize| i32::from_le_bytes(b[o..o + 4].try_into().unwrap()) as usize;
+    let f = |o: usize| f32::from_le_bytes(b[o..o + 4].try_into().unwrap());
+    let (points, samples) = (i(16), i(28));
+    (0..samples)
+        .map(|s| {
+            (0..points)
+                .map(|p| std::array::from_fn(|k| f(32 + ((s * points + p) * 3 + k) * 4)))
+                .collect()
+        })
+        .collect()
+}
+
+/// Mean vertex distance over all frames (mm).
+fn v2v_mm(a: &[Vec<[f32; 3]>], b: &[Vec<[f32; 3]>]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    let mut s = 0.0;
+    for (fa, fb) in a.iter().zip(b) {
+        assert_eq!(fa.len(), fb.len());
+        s += fa
+            .iter()
+            .zip(fb)
+            .map(|(p, q)| ((0..3).map(|k| ((p[k] - q[k]) as f64).powi(2)).sum::<f64>()).sqrt())
+            .sum::<f64>()
+            / fa.len() as f64;
+    }
+    s / a.len() as f64 * 1000.0
+}
+
+/// Validation motions of the shipped model (its card.json names them) × garments it was trained on.
+const CASES: [(&str, &str); 2] = [("walk", "t-shirt"), ("punch", "trousers")];
+
+#[test]
+fn the_shipped_model_beats_the_skinned_template_on_validation_motions() {
+    let dir = tempfile::tempdir().unwrap();
+    let card_path = repo().join("samples/models/trained/body/card.json");
+    if !repo().join("samples/models/trained").exists() {
+        // Nothing ships yet (notes/training.md): the main command must say so and drape the baseline,
+        // never pass off an untrained or worse network as the method.
+        let out = dir.path().join("walk.pc2");
+        let run = ok(drape()
+            .args(["run", "--garment", "t-shirt", "--frames", "0..2", "--motion"])
+            .arg(motion("walk"))
+            .arg("--out")
+            .arg(&out));
+        let (stdout, stderr) = (
+            String::from_utf8_lossy(&run.stdout),
+            String::from_utf8_lossy(&run.stderr),
+        );
+        assert!(stderr.contains("falling back to the baseline"), "{stderr}");
+        assert!(stdout.contains("draped with the baseline"), "{stdout}");
+        return;
+    }
+    let card: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&card_path).expect("the shipped card")).unwrap();
+    for (m, g) in CASES {
+        let stem = format!("humanoid3d_{m}");
+        assert!(
+            card["val_motions"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|v| v == stem.as_str()),
+            "{stem} is not one of the shipped model's validation motions: {card}"
+        );
+        let sim = dir.path().join(format!("{m}_{g}_sim.pc2"));
+        ok(drape()
+            .args(["--quiet", "simulate", "--garment", g, "--motion"])
+            .arg(motion(m))
+            .arg("--out")
+            .arg(&sim));
+        let model = dir.path().join(format!("{m}_{g}_model.pc2"));
+        let run = ok(drape()
+            .args(["run", "--garment", g, "--no-push-out", "--motion"])
+            .arg(motion(m))
+            .arg("--out")
+            .arg(&model));
+        let stdout = String::from_utf8_lossy(&run.stdout);
+        assert!(
+            stdout.contains("draped with the model samples/models/trained/body"),
+            "{stdout}"
+        );
+        let base = dir.path().join(format!("{m}_{g}_base.pc2"));
+        ok(drape()
+            .args([
+                "--quiet",
+                "run",
+                "--baseline",
+                "--garment",
+                g,
+                "--no-push-out",
+                "--motion",
+            ])
+            .arg(motion(m))
+            .arg("--out")
+            .arg(&base));
+        let s = read_pc2(&sim);
+        let (vm, vb) = (v2v_mm(&read_pc2(&model), &s), v2v_mm(&read_pc2(&base), &s));
+        assert!(vb > 5.0, "{m} {g}: the simulation is the template ({vb:.2} mm)");
+        // The margin is below what was measured when the model shipped (notes/training.md).
+        assert!(
+            vm < 0.9 * vb,
+            "{m} {g}: the shipped model's V2V {vm:.2} mm is not below 0.9 × the skinned template's {vb:.2} mm"
+        );
+    }
+}
