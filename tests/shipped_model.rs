@@ -5,25 +5,7 @@
 //! drapes the baseline.
 
 mod common;
-
-use std::path::Path;
-
-use common::{drape, motion, ok, repo};
-
-fn read_pc2(path: &Path) -> Vec<Vec<[f32; 3]>> {
-    let b = std::fs::read(path).unwrap();
-    assert_eq!(&b[..12], b"POINTCACHE2\0");
-    let i = |o: usize| i32::from_le_bytes(b[o..o + 4].try_into().unwrap()) as usize;
-    let f = |o: usize| f32::from_le_bytes(b[o..o + 4].try_into().unwrap());
-    let (points, samples) = (i(16), i(28));
-    (0..samples)
-        .map(|s| {
-            (0..points)
-                .map(|p| std::array::from_fn(|k| f(32 + ((s * points + p) * 3 + k) * 4)))
-                .collect()
-        })
-        .collect()
-}
+use common::{drape, motion, ok, read_pc2, repo};
 
 /// Mean vertex distance over all frames (mm).
 fn v2v_mm(a: &[Vec<[f32; 3]>], b: &[Vec<[f32; 3]>]) -> f64 {

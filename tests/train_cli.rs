@@ -10,7 +10,7 @@ mod common;
 
 use std::path::Path;
 
-use common::{drape, motion, ok};
+use common::{drape, motion, ok, read_pc2};
 
 /// The first `n` frames of a DeepMimic clip, as a clip of its own.
 fn short_clip(src: &Path, n: usize, out: &Path) {
@@ -18,20 +18,6 @@ fn short_clip(src: &Path, n: usize, out: &Path) {
     let frames: Vec<serde_json::Value> = v["Frames"].as_array().unwrap()[..n].to_vec();
     let clip = serde_json::json!({"Loop": "none", "Frames": frames});
     std::fs::write(out, serde_json::to_vec(&clip).unwrap()).unwrap();
-}
-
-fn read_pc2(path: &Path) -> Vec<Vec<[f32; 3]>> {
-    let b = std::fs::read(path).unwrap();
-    let i = |o: usize| i32::from_le_bytes(b[o..o + 4].try_into().unwrap()) as usize;
-    let f = |o: usize| f32::from_le_bytes(b[o..o + 4].try_into().unwrap());
-    let (points, samples) = (i(16), i(28));
-    (0..samples)
-        .map(|s| {
-            (0..points)
-                .map(|p| std::array::from_fn(|k| f(32 + ((s * points + p) * 3 + k) * 4)))
-                .collect()
-        })
-        .collect()
 }
 
 fn stdout(o: &std::process::Output) -> String {

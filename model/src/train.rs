@@ -222,16 +222,7 @@ impl Trainer {
         if pyramid.target == UvTarget::TemplateOffset {
             zero_heads(&mut model, &pyramid, device);
         }
-        Trainer {
-            model,
-            pyramid,
-            optim: AdamConfig::new().init(),
-            state: TrainerState {
-                step: 0,
-                config,
-                schedule: BetaSchedule::default(),
-            },
-        }
+        Trainer::from_model(model, pyramid, config)
     }
 
     /// A run that starts from given weights (fine-tuning, or a later phase); the optimiser starts anew.

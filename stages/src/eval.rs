@@ -255,10 +255,7 @@ pub fn evaluate(
         return Err(format!("{}: no {:?} items to evaluate", job.data.display(), job.split));
     }
     std::fs::create_dir_all(&job.work).map_err(|e| format!("{}: {e}", job.work.display()))?;
-    let model = crate::body::default_body::load_body(
-        (src.body != crate::garment::DEFAULT_BODY_NAME).then(|| Path::new(&src.body)),
-    )
-    .map_err(|e| format!("body `{}`: {e}", src.body))?;
+    let model = crate::training_set::source_body(&src)?;
     let assets = Arc::new(BodyAssets::new(model));
     let mut specs = Vec::new();
     let mut plan = Vec::new();

@@ -197,6 +197,12 @@ fn motion_stem(motion: &str) -> String {
         .map_or_else(|| motion.to_string(), |s| s.to_string_lossy().into_owned())
 }
 
+/// The body model a simulated data set was made on: the embedded default, or the file its index names.
+pub fn source_body(src: &DatasetIndex) -> Result<BodyModel, String> {
+    crate::body::default_body::load_body((src.body != crate::garment::DEFAULT_BODY_NAME).then(|| Path::new(&src.body)))
+        .map_err(|e| format!("body `{}`: {e}", src.body))
+}
+
 /// The side of the split a motion is on. A left-right mirror (`STEM_mirror`, from
 /// scripts/mirror_deepmimic.py) goes with its original: it is the same performance, and training on
 /// it would leak the validation motion into training.
@@ -347,10 +353,7 @@ pub fn build(
             ));
         }
     }
-    let model = crate::body::default_body::load_body(
-        (src.body != crate::garment::DEFAULT_BODY_NAME).then(|| Path::new(&src.body)),
-    )
-    .map_err(|e| invalid(&src_index_path, format!("body `{}`: {e}", src.body)))?;
+    let model = source_body(&src).map_err(|m| invalid(&src_index_path, m))?;
     let assets = BodyAssets::new(model);
     for d in ["items", "garments"] {
         let p = job.out.join(d);

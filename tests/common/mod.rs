@@ -90,3 +90,26 @@ pub fn tree(dir: &Path) -> Vec<PathBuf> {
     v.sort();
     v
 }
+
+/// A PC2 cache read from the published layout (header, then f32 samples), not by the formats crate:
+/// frames of points.
+pub fn read_pc2(path: &Path) -> Vec<Vec<[f32; 3]>> {
+    let b = std::fs::read(path).unwrap();
+    assert_eq!(&b[..12], b"POINTCACHE2\0", "{}", path.display());
+    let i = |o: usize| i32::from_le_bytes(b[o..o + 4].try_into().unwrap()) as usize;
+    let f = |o: usize| f32::from_le_bytes(b[o..o + 4].try_into().unwrap());
+    let (points, samples) = (i(16), i(28));
+    assert_eq!(
+        b.len(),
+        32 + points * samples * 12,
+        "{}: size and header disagree",
+        path.display()
+    );
+    (0..samples)
+        .map(|s| {
+            (0..points)
+                .map(|p| std::array::from_fn(|k| f(32 + ((s * points + p) * 3 + k) * 4)))
+                .collect()
+        })
+        .collect()
+}
