@@ -184,6 +184,48 @@ fn build_train_resume_and_evaluate_on_tiny_data() {
     };
     assert!(pa != baseline, "four steps of training changed nothing");
 
+    // The paper's incremental phases: level 0 alone is a one-level pyramid (no finer level's
+    // weights) that drapes as it is; the whole pyramid then starts from it.
+    let coarse = d.join("coarse");
+    let phase = |out: &Path, extra: &[&str]| {
+        let mut c = drape();
+        c.args(["--quiet", "train", "--batch", "2", "--val-frames", "2"])
+            .args(extra)
+            .arg("--data")
+            .arg(&data)
+            .arg("--out")
+            .arg(out);
+        c.output().unwrap()
+    };
+    assert!(
+        phase(&coarse, &["--config", "small", "--levels", "1", "--steps", "3"])
+            .status
+            .success()
+    );
+    let cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(coarse.join("best/config.json")).unwrap()).unwrap();
+    assert_eq!(cfg["levels"].as_array().unwrap().len(), 1, "{cfg}");
+    assert!(!coarse.join("best/levels.1.bpk").exists());
+    let pc = drape_with(&coarse.join("best"), &d.join("coarse.pc2"));
+    assert!(pc != baseline, "the level-0 model drapes as the baseline");
+    let whole = d.join("whole");
+    let mut init = vec!["--config", "small", "--steps", "1", "--init"];
+    let coarse_ckpt = coarse.join("checkpoint").to_string_lossy().into_owned();
+    init.push(&coarse_ckpt);
+    let extended = phase(&whole, &init);
+    assert!(extended.status.success(), "{}", stderr(&extended));
+    assert!(whole.join("best/levels.2.bpk").is_file());
+    let too_many = phase(&d.join("four"), &["--config", "small", "--levels", "4", "--steps", "1"]);
+    assert_eq!(too_many.status.code(), Some(1));
+    assert!(stderr(&too_many).contains("has 3 levels"), "{}", stderr(&too_many));
+    // A checkpoint whose levels are not the config's first ones is refused before any step.
+    let other = phase(
+        &d.join("other"),
+        &["--config", "paper", "--steps", "1", "--init", &coarse_ckpt],
+    );
+    assert_eq!(other.status.code(), Some(1));
+    assert!(stderr(&other).contains("neither --config"), "{}", stderr(&other));
+
     // The evaluator's baseline V2V against one computed here from the PC2 files.
     let report = d.join("report");
     let keep = d.join("drapes");

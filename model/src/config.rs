@@ -307,12 +307,18 @@ impl PyramidConfig {
             if needs_upscaler && level.upscaler.is_none() {
                 return Err(format!("{name}.upscaler: needed to reach the next resolution"));
             }
+            // Below the atlas by a power of two (the paper's last level is half of it; a pyramid of
+            // the first levels of an incremental run ends lower), so the upscaler's bilinear resize
+            // keeps the pixel grid's alignment.
+            let [h, w] = level.resolution;
+            let factor = self.atlas[0] / h.max(1);
             if last
-                && level.resolution != self.atlas
-                && self.atlas != [level.resolution[0] * 2, level.resolution[1] * 2]
+                && (self.atlas[0] % h.max(1) != 0
+                    || !factor.is_power_of_two()
+                    || self.atlas != [h * factor, w * factor])
             {
                 return Err(format!(
-                    "{name}: the last level must be the atlas resolution or half of it"
+                    "{name}: the last level must be the atlas resolution divided by a power of two"
                 ));
             }
         }
@@ -407,6 +413,22 @@ mod tests {
         c.levels[0].decoder.stages[0].1 = Some(7);
         let err = c.validate().unwrap_err();
         assert!(err.contains("levels[0].decoder.stages[0]"), "{err}");
+    }
+
+    #[test]
+    fn first_levels_are_a_pyramid_and_the_last_level_must_divide_the_atlas() {
+        let mut c = PyramidConfig::small();
+        c.levels.truncate(1); // 64×32 on a 256×128 atlas: a factor of four
+        c.validate().unwrap();
+        let mut odd = PyramidConfig::small();
+        odd.atlas = [192, 96]; // 64×32 is a third of it
+        odd.levels.truncate(1);
+        let err = odd.validate().unwrap_err();
+        assert!(err.contains("divided by a power of two"), "{err}");
+        let mut skew = PyramidConfig::small();
+        skew.levels.truncate(1);
+        skew.atlas = [256, 64]; // another factor across than down
+        assert!(skew.validate().is_err());
     }
 
     #[test]

@@ -216,12 +216,7 @@ const OPTIMISER_FILE: &str = "optimiser.bpk";
 impl Trainer {
     /// A fresh run: the model initialised on `device` (an autodiff device).
     pub fn new(pyramid: PyramidConfig, config: TrainConfig, device: &Device) -> Trainer {
-        // Seeded, so that the initial weights (and so the whole run) follow from the settings.
-        device.seed(config.seed);
-        let mut model = pyramid.init(device);
-        if pyramid.target == UvTarget::TemplateOffset {
-            zero_heads(&mut model, &pyramid, device);
-        }
+        let model = fresh_model(&pyramid, config.seed, device);
         Trainer::from_model(model, pyramid, config)
     }
 
@@ -378,6 +373,48 @@ impl Trainer {
             state,
         })
     }
+}
+
+/// The initial weights of a run: seeded, so that they (and so the whole run) follow from the
+/// settings; an offset model's level heads are zero, so it starts as the baseline.
+pub fn fresh_model(pyramid: &PyramidConfig, seed: u64, device: &Device) -> Pyramid {
+    device.seed(seed);
+    let mut model = pyramid.init(device);
+    if pyramid.target == UvTarget::TemplateOffset {
+        zero_heads(&mut model, pyramid, device);
+    }
+    model
+}
+
+/// A model of `pyramid` that starts from `trained`, a checkpoint of its first levels (the paper's
+/// incremental phases): the condition encoders, VAE_norm and those levels are `trained`'s, the finer
+/// levels fresh (zero heads: they add nothing until trained). `None` when `trained`'s config is not
+/// a prefix of `pyramid` (other levels, conditions, atlas or target).
+pub fn extend_model(
+    trained: Pyramid,
+    trained_config: &PyramidConfig,
+    pyramid: &PyramidConfig,
+    seed: u64,
+    device: &Device,
+) -> Option<Pyramid> {
+    let k = trained_config.levels.len();
+    let prefix = k <= pyramid.levels.len()
+        && trained_config.levels[..] == pyramid.levels[..k]
+        && trained_config.conditions == pyramid.conditions
+        && trained_config.vae_norm == pyramid.vae_norm
+        && trained_config.atlas == pyramid.atlas
+        && trained_config.latent == pyramid.latent
+        && trained_config.target == pyramid.target;
+    if !prefix {
+        return None;
+    }
+    let mut model = fresh_model(pyramid, seed, device);
+    model.conditions = trained.conditions;
+    model.vae_norm = trained.vae_norm;
+    for (i, level) in trained.levels.into_iter().enumerate() {
+        model.levels[i] = level;
+    }
+    Some(model)
 }
 
 /// Every level decoder's last per-pixel Linear set to zero, so that a fresh offset model outputs

@@ -158,3 +158,64 @@ fn a_resumed_run_ends_at_the_weights_of_an_uninterrupted_one() {
         .to_string();
     assert!(e.contains("same settings"), "{e}");
 }
+
+/// The paper's incremental phases: level 0 trained as a pyramid of its own (the config's first
+/// level, its upscaler bringing it to the atlas), then extended with fresh finer levels that add
+/// nothing until trained; the coarse level keeps its weights, a config that is not a prefix is refused.
+#[test]
+fn a_coarse_phase_trains_alone_and_extends_to_the_whole_pyramid() {
+    let device = Device::flex().autodiff();
+    let whole = tiny();
+    let mut coarse = whole.clone();
+    coarse.levels.truncate(1);
+    coarse.validate().unwrap();
+    let tc = TrainConfig {
+        lr: 2e-3,
+        batch: 2,
+        ..TrainConfig::default()
+    };
+    let mut t = Trainer::new(coarse.clone(), tc.clone(), &device);
+    let b = batch(&coarse, 2, 21, &device);
+    let first = t.step(&b).unwrap();
+    let mut last = first.clone();
+    for _ in 0..100 {
+        last = t.step(&b).unwrap();
+    }
+    assert_eq!(first.levels.len(), 1, "one level trained");
+    // Slower than the whole pyramid's halving (the fixture's row-dependent target is hard to place
+    // at 32×16 with no finer level): 11 % measured over 100 steps.
+    assert!(
+        last.reconstruction() < 0.95 * first.reconstruction(),
+        "level 0 alone: {:.3e} -> {:.3e}",
+        first.reconstruction(),
+        last.reconstruction()
+    );
+    let trained = t.model.clone();
+    let extended =
+        drape_model::train::extend_model(trained.clone(), &coarse, &whole, 5, &device).expect("a prefix extends");
+    assert_eq!(extended.levels.len(), 2);
+    let dev = Device::flex();
+    let probe = batch(&whole, 1, 77, &dev);
+    let conds = Conditions::new(&whole, probe.template.clone(), probe.body.clone(), probe.mask.clone());
+    let opts = SampleOptions::seed(4).stop_after(0);
+    let coarse_conds = Conditions::new(&coarse, probe.template.clone(), probe.body.clone(), probe.mask.clone());
+    let a = trained.valid().sample(&coarse_conds, opts).unwrap();
+    let e = extended.valid().sample(&conds, opts).unwrap();
+    let (la, le) = (to_vec(a.levels[0].clone()), to_vec(e.levels[0].clone()));
+    assert!(la.iter().any(|v| v.abs() > 1e-4), "level 0 learnt an offset");
+    assert_eq!(la, le, "the extension changed the trained level 0");
+    // The fresh level 1 adds no residual until trained: its decoder's head is zero.
+    let head = extended.levels[1]
+        .decoder
+        .head
+        .weight
+        .val()
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
+    assert!(!head.is_empty() && head.iter().all(|v| *v == 0.0));
+    // Not a prefix: another level 0.
+    let mut other = coarse.clone();
+    other.levels[0].decoder.kernel += 2;
+    assert!(drape_model::train::extend_model(trained, &other, &whole, 5, &device).is_none());
+}

@@ -58,11 +58,18 @@ pub struct Args {
     /// Leave VAE_norm untrained (an ablation).
     #[arg(long)]
     pub no_vae_norm: bool,
+    /// Train the pyramid of the config's first N levels (the paper's incremental phases: `--levels
+    /// 1` fits level 0 alone, at a fraction of a whole step's cost, and its checkpoints drape with
+    /// that level; a later run with `--init` and more levels adds the finer ones on the residual).
+    /// Default: every level.
+    #[arg(long)]
+    pub levels: Option<usize>,
 }
 
 pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     anyhow::ensure!(a.steps >= 1, "--steps must be at least 1");
     anyhow::ensure!(a.batch >= 1, "--batch must be at least 1");
+    anyhow::ensure!(a.levels != Some(0), "--levels must be at least 1");
     anyhow::ensure!(a.lr > 0.0 && a.lr.is_finite(), "--lr must be a positive number");
     if let Some(e) = a.lr_end {
         anyhow::ensure!(e > 0.0 && e.is_finite(), "--lr-end must be a positive number");
@@ -71,7 +78,17 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         a.checkpoint_minutes > 0.0 && a.checkpoint_minutes.is_finite(),
         "--checkpoint-minutes must be positive"
     );
-    let pyramid = PyramidConfig::named_or_file(&a.config)?;
+    let mut pyramid = PyramidConfig::named_or_file(&a.config)?;
+    if let Some(l) = a.levels {
+        let n = pyramid.levels.len();
+        anyhow::ensure!(l <= n, "--levels {l}: the {} config has {n} levels", a.config);
+        // The first `l` levels are a pyramid of their own (level l − 1's upscaler brings its output
+        // to the atlas), so checkpoints, resume, eval and `drape run --model` need nothing else.
+        if l < n {
+            pyramid.levels.truncate(l);
+            pyramid.name = format!("{}-L{l}", pyramid.name);
+        }
+    }
     let config = TrainConfig {
         lr: a.lr,
         lr_end: a.lr_end,
@@ -83,18 +100,26 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         vae_norm: !a.no_vae_norm,
         ..TrainConfig::default()
     };
+    // What the UV image holds is the data's (the run sets it too): known before an --init model is
+    // built, so its fresh levels start as an offset model's do.
+    pyramid.target = drape_stages::training_set::TrainingIndex::read(&a.data)?.target;
     let device = Device::flex().autodiff();
     let init = match &a.init {
         None => None,
         Some(dir) => {
             let (model, stored) = drape_stages::model::checkpoint::open_pyramid(dir, &device)?;
+            // The same architecture, or its first levels (a later incremental phase: the finer
+            // levels start fresh on the trained coarse ones).
+            let model = drape_stages::model::train::extend_model(model, &stored, &pyramid, a.seed, &device);
             anyhow::ensure!(
-                stored.levels == pyramid.levels && stored.atlas == pyramid.atlas,
-                "--init {}: its architecture is not --config {}'s",
+                model.is_some(),
+                "--init {}: its architecture ({}, {} levels) is neither --config {}'s nor its first levels",
                 dir.display(),
+                stored.name,
+                stored.levels.len(),
                 a.config
             );
-            Some(model)
+            model
         }
     };
     let draw = !ctx.quiet && std::io::stderr().is_terminal();
