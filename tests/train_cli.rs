@@ -218,6 +218,18 @@ fn build_train_resume_and_evaluate_on_tiny_data() {
     let too_many = phase(&d.join("four"), &["--config", "small", "--levels", "4", "--steps", "1"]);
     assert_eq!(too_many.status.code(), Some(1));
     assert!(stderr(&too_many).contains("has 3 levels"), "{}", stderr(&too_many));
+    // --skip-motions: a stem that is not in the set is named; skipping the only training motion
+    // leaves nothing to train on (the filter is applied, not ignored).
+    let typo = phase(&d.join("typo"), &["--steps", "1", "--skip-motions", "walk7"]);
+    assert_eq!(typo.status.code(), Some(1));
+    assert!(
+        stderr(&typo).contains("no motion walk7 to skip") && stderr(&typo).contains("walk6"),
+        "{}",
+        stderr(&typo)
+    );
+    let empty = phase(&d.join("empty"), &["--steps", "1", "--skip-motions", "walk6"]);
+    assert_eq!(empty.status.code(), Some(1));
+    assert!(stderr(&empty).contains("no Train frames"), "{}", stderr(&empty));
     // A checkpoint whose levels are not the config's first ones is refused before any step.
     let other = phase(
         &d.join("other"),

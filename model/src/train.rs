@@ -63,6 +63,9 @@ pub struct TrainConfig {
     /// from the truth, and decoders that only ever saw the truth are then fed a code they never met.
     #[serde(default)]
     pub sampled_normals: bool,
+    /// Training motions left out of this run (stems; a stem's `_mirror` goes with it).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub skip_motions: Vec<String>,
 }
 
 impl Default for TrainConfig {
@@ -80,6 +83,7 @@ impl Default for TrainConfig {
             seed: 0,
             vae_norm: true,
             sampled_normals: true,
+            skip_motions: Vec::new(),
         }
     }
 }

@@ -58,6 +58,10 @@ pub struct Args {
     /// Leave VAE_norm untrained (an ablation).
     #[arg(long)]
     pub no_vae_norm: bool,
+    /// Leave these training motions out (comma-separated stems; a stem's `_mirror` goes with it),
+    /// e.g. the floor motions for a model of standing ones.
+    #[arg(long, value_delimiter = ',')]
+    pub skip_motions: Vec<String>,
     /// Train the pyramid of the config's first N levels (the paper's incremental phases: `--levels
     /// 1` fits level 0 alone, at a fraction of a whole step's cost, and its checkpoints drape with
     /// that level; a later run with `--init` and more levels adds the finer ones on the residual).
@@ -98,6 +102,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         beta_max: a.beta_max,
         seed: a.seed,
         vae_norm: !a.no_vae_norm,
+        skip_motions: a.skip_motions.clone(),
         ..TrainConfig::default()
     };
     // What the UV image holds is the data's (the run sets it too): known before an --init model is

@@ -260,7 +260,8 @@ pub fn loss_curve(lines: &[LogLine], path: &Path) -> Result<(), String> {
 /// Runs (or resumes) a training run; `on_step` sees every step's progress.
 pub fn train(job: TrainJob, cancel: &CancelToken, mut on_step: impl FnMut(&Progress)) -> Result<TrainSummary, String> {
     let started = Instant::now();
-    let train_set = TrainingSet::open(&job.data, Split::Train).map_err(|e| e.to_string())?;
+    let skip = &job.config.skip_motions;
+    let train_set = TrainingSet::open_without(&job.data, Split::Train, skip).map_err(|e| e.to_string())?;
     let val_set = TrainingSet::open(&job.data, Split::Val).ok();
     let mut pyramid = job.pyramid.clone();
     // The data decides what the UV image holds; the config's architecture is the user's.

@@ -536,7 +536,29 @@ pub struct FlatBatch {
 impl TrainingSet {
     /// Reads every frame of `split` (and of the garments they use) into memory.
     pub fn open(dir: &Path, split: Split) -> Result<TrainingSet, TrainingSetError> {
-        let index = TrainingIndex::read(dir)?;
+        Self::open_without(dir, split, &[])
+    }
+
+    /// As [`open`](Self::open), less the items of the motions `skip` names (a stem takes its
+    /// `_mirror` with it, as the split does). A stem that is not in the set is an error naming those
+    /// that are, so a typo does not train on everything.
+    pub fn open_without(dir: &Path, split: Split, skip: &[String]) -> Result<TrainingSet, TrainingSetError> {
+        let mut index = TrainingIndex::read(dir)?;
+        let stems: std::collections::BTreeSet<&str> = index.items.iter().map(|i| i.motion.as_str()).collect();
+        if let Some(bad) = skip.iter().find(|s| !stems.contains(s.as_str())) {
+            return Err(invalid(
+                &dir.join(INDEX_FILE),
+                format!(
+                    "no motion {bad} to skip; the set has {}",
+                    stems.iter().copied().collect::<Vec<_>>().join(", ")
+                ),
+            ));
+        }
+        let skipped = |m: &str| {
+            skip.iter()
+                .any(|s| m == s || m.strip_suffix("_mirror") == Some(s.as_str()))
+        };
+        index.items.retain(|i| !skipped(&i.motion));
         let [h, w] = index.atlas;
         let hw = h * w;
         let mut garments = Vec::new();
