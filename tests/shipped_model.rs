@@ -23,8 +23,15 @@ fn v2v_mm(a: &[Vec<[f32; 3]>], b: &[Vec<[f32; 3]>]) -> f64 {
     s / a.len() as f64 * 1000.0
 }
 
-/// Validation motions of the shipped model (its card.json names them) × garments it was trained on.
-const CASES: [(&str, &str); 2] = [("walk", "t-shirt"), ("punch", "trousers")];
+/// Validation motions of the shipped model (its card.json names them) × garments: each one the
+/// card lists must beat the template live; each one it does not list must drape the baseline, saying
+/// why (the shipped model is validated for its card's garments only).
+const CASES: [(&str, &str); 4] = [
+    ("walk", "t-shirt"),
+    ("punch", "trousers"),
+    ("walk", "shorts"),
+    ("punch", "long-sleeve"),
+];
 
 #[test]
 fn the_shipped_model_beats_the_skinned_template_on_validation_motions() {
@@ -49,7 +56,26 @@ fn the_shipped_model_beats_the_skinned_template_on_validation_motions() {
     }
     let card: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&card_path).expect("the shipped card")).unwrap();
+    let listed = |g: &str| card["garments"].as_array().unwrap().iter().any(|v| v == g);
+    assert!(
+        CASES.iter().any(|(_, g)| listed(g)),
+        "the card lists none of {CASES:?}: {card}"
+    );
     for (m, g) in CASES {
+        if !listed(g) {
+            let out = dir.path().join(format!("{m}_{g}_gate.pc2"));
+            let run = ok(drape()
+                .args(["run", "--garment", g, "--frames", "0..2", "--motion"])
+                .arg(motion(m))
+                .arg("--out")
+                .arg(&out));
+            let stdout = String::from_utf8_lossy(&run.stdout);
+            assert!(
+                stdout.contains("draped with the baseline") && stdout.contains("validated for"),
+                "{g} is not on the card, so it must drape the baseline and say why: {stdout}"
+            );
+            continue;
+        }
         let stem = format!("humanoid3d_{m}");
         assert!(
             card["val_motions"]

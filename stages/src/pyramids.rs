@@ -117,6 +117,30 @@ impl ModelSet {
         }
     }
 
+    /// Why the shipped weights drape `garment` as the baseline, if they do: no model for its
+    /// topology, or one whose card does not list it (validated on other garments only; a user's
+    /// garment is not one the card can vouch for). A set the user chose (`--model`) drapes every
+    /// garment it has a topology for, and says nothing here.
+    pub fn shipped_skips(&self, garment: &Garment) -> Option<String> {
+        if !self.baseline_when_missing {
+            return None;
+        }
+        let kind = garment.topology;
+        if self.get(kind).is_none() {
+            return Some(format!("the shipped weights have no {} model", kind.name()));
+        }
+        let card = self.cards[kind as usize].as_ref()?;
+        let name = garment.kind.map(|k| k.name());
+        if name.is_some_and(|n| card.garments.iter().any(|g| g == n)) {
+            return None;
+        }
+        Some(format!(
+            "the shipped model is validated for {} only (--model {} to use it anyway)",
+            card.garments.join(", "),
+            self.dir.display()
+        ))
+    }
+
     /// The pyramid for garments on `kind`.
     pub fn get(&self, kind: TopologyKind) -> Option<&(Pyramid, PyramidConfig)> {
         match kind {

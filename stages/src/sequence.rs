@@ -197,7 +197,7 @@ impl Sequence {
         let binding = topology.topology.binding.subset(&garment.vertices);
         let seq_model = match &opts.model {
             None => None,
-            Some(set) if set.baseline_when_missing && set.get(topology.topology.kind).is_none() => None,
+            Some(set) if set.shipped_skips(&garment).is_some() => None,
             Some(set) => Some(
                 SequenceModel::prepare(set, &opts.assets, &topology, &garment, spec.seed, opts.levels).map_err(fail)?,
             ),
