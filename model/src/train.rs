@@ -63,6 +63,12 @@ pub struct TrainConfig {
     /// from the truth, and decoders that only ever saw the truth are then fed a code they never met.
     #[serde(default)]
     pub sampled_normals: bool,
+    /// Adam's ε. PyTorch's (and the paper's) 1e-8, not burn's default 1e-5: our losses are in m²
+    /// (about 1e-3), so most gradients sit below 1e-5, and an ε of that size turns Adam into a
+    /// plain SGD with a tiny rate (a fixed batch of real frames hardly fitted in 100 steps;
+    /// notes/training.md). Runs saved without the field used 1e-5 and resume with it.
+    #[serde(default = "legacy_adam_epsilon")]
+    pub adam_epsilon: f64,
     /// Training motions left out of this run (stems; a stem's `_mirror` goes with it).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub skip_motions: Vec<String>,
@@ -84,8 +90,13 @@ impl Default for TrainConfig {
             vae_norm: true,
             sampled_normals: true,
             skip_motions: Vec::new(),
+            adam_epsilon: 1e-8,
         }
     }
+}
+
+fn legacy_adam_epsilon() -> f64 {
+    1e-5
 }
 
 /// A batch of training images, every one at the model's atlas resolution.
@@ -229,7 +240,7 @@ impl Trainer {
         Trainer {
             model,
             pyramid,
-            optim: AdamConfig::new().init(),
+            optim: adam(&config),
             state: TrainerState {
                 step: 0,
                 config,
@@ -366,8 +377,7 @@ impl Trainer {
             ));
         }
         let model = load_pyramid(dir, pyramid, device)?;
-        let optim = AdamConfig::new()
-            .init()
+        let optim = adam(config)
             .load(dir.join(OPTIMISER_FILE))
             .map_err(|e| ckpt(dir, format!("loading the optimiser: {e:?}")))?;
         Ok(Trainer {
@@ -377,6 +387,10 @@ impl Trainer {
             state,
         })
     }
+}
+
+fn adam(config: &TrainConfig) -> ModuleOptimizer {
+    AdamConfig::new().with_epsilon(config.adam_epsilon as f32).init()
 }
 
 /// The initial weights of a run: seeded, so that they (and so the whole run) follow from the

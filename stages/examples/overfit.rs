@@ -4,7 +4,8 @@
 //! offsets) every 25 steps.
 //!
 //! `cargo build --release -p drape-model -p drape-stages -p drape --examples`, then
-//! `target/release/examples/overfit TRAINING_SET FRAMES STEPS [LEVELS]` (env: `LR`, default 1e-3; `BETA`, default 1e-2; `LAYER_SCALE` of the levels' blocks, default the config's;
+//! `target/release/examples/overfit TRAINING_SET FRAMES STEPS [LEVELS]` (env: `LR`, default 1e-3; `BETA`, default 1e-2; `EPS`, Adam's ε, default 1e-8; `LAYER_SCALE` of the levels' blocks, default the config's; `LAST_CHANNELS` of level 0's
+//! last transposed conv (the head maps them to 3);
 //! `INIT=default` keeps the default-initialised heads rather than zero ones).
 
 use std::path::Path;
@@ -27,6 +28,13 @@ fn main() {
     let mut config = PyramidConfig::small();
     config.levels.truncate(levels);
     config.target = set.index.target;
+    if let Ok(c) = std::env::var("LAST_CHANNELS") {
+        // Level 0's last transposed conv to C channels and a C → 3 head (the config's: 3 → 3).
+        let c: usize = c.parse().unwrap();
+        let d = &mut config.levels[0].decoder;
+        let last = d.stages.len() - 1;
+        d.stages[last].1 = Some(c);
+    }
     if let Ok(ls) = std::env::var("LAYER_SCALE") {
         let ls: f64 = ls.parse().unwrap();
         for l in &mut config.levels {
@@ -39,10 +47,17 @@ fn main() {
     let f = set.batch(&picks);
     let [h, w] = f.hw;
     let t = |v: &[f32], c: usize| Tensor::<4>::from_data(TensorData::new(v.to_vec(), [f.batch, c, h, w]), &dev);
+    // BODY_REL=1: the body image relative to the template (posed body − rest garment), a test of
+    // whether the pose signal is buried under the body's absolute coordinates.
+    let body = if std::env::var("BODY_REL").is_ok() {
+        (t(&f.body, 3) - t(&f.template, 3)) * t(&f.mask, 1)
+    } else {
+        t(&f.body, 3)
+    };
     let b = TrainBatch {
         target: t(&f.target, 3),
         template: t(&f.template, 3),
-        body: t(&f.body, 3),
+        body,
         normals: t(&f.normals, 3),
         mask: t(&f.mask, 1),
     };
@@ -52,6 +67,7 @@ fn main() {
         batch: n,
         beta_start: beta,
         beta_max: beta,
+        adam_epsilon: std::env::var("EPS").map_or(1e-8, |s| s.parse().unwrap()),
         ..TrainConfig::default()
     };
     let mut trainer = if std::env::var("INIT").is_ok_and(|s| s == "default") {
