@@ -313,7 +313,7 @@ impl PyramidConfig {
             let [h, w] = level.resolution;
             let factor = self.atlas[0] / h.max(1);
             if last
-                && (self.atlas[0] % h.max(1) != 0
+                && (!self.atlas[0].is_multiple_of(h.max(1))
                     || !factor.is_power_of_two()
                     || self.atlas != [h * factor, w * factor])
             {
