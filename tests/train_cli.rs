@@ -208,6 +208,49 @@ fn build_train_resume_and_evaluate_on_tiny_data() {
     assert!(!coarse.join("best/levels.1.bpk").exists());
     let pc = drape_with(&coarse.join("best"), &d.join("coarse.pc2"));
     assert!(pc != baseline, "the level-0 model drapes as the baseline");
+    // Shipped weights drape only the garments their card lists: a working directory whose
+    // samples/models/trained/body/ is this checkpoint, with a card for trousers only, drapes the
+    // t-shirt as the baseline and says why; with a card for the t-shirt, with the model.
+    let farm = d.join("farm");
+    let shipped = farm.join("samples/models/trained/body");
+    std::fs::create_dir_all(&shipped).unwrap();
+    for e in std::fs::read_dir(coarse.join("best")).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), shipped.join(e.file_name())).unwrap();
+    }
+    // (`baseline` above was made with the push-out, `pc` without: each run here matches its reference.)
+    let shipped_run = |garments: &[&str], push_out: bool| {
+        let card = serde_json::json!({
+            "config": "small-L1", "steps": 3, "garments": garments, "val_motions": ["run5"],
+            "val_v2v_mm": 1.0, "baseline_v2v_mm": 2.0
+        });
+        std::fs::write(shipped.join("card.json"), card.to_string()).unwrap();
+        let out = farm.join("shirt.pc2");
+        let run = ok(drape()
+            .current_dir(&farm)
+            .args(["run", "--garment", "t-shirt", "--frames", "0..3"])
+            .args(if push_out { &[][..] } else { &["--no-push-out"][..] })
+            .arg("--motion")
+            .arg(motions.join("run5.txt"))
+            .arg("--out")
+            .arg(&out));
+        (stdout(&run), std::fs::read(&out).unwrap())
+    };
+    let (said, bytes) = shipped_run(&["trousers"], true);
+    assert!(
+        said.contains("draped with the baseline") && said.contains("validated for trousers only"),
+        "{said}"
+    );
+    assert!(
+        bytes == baseline,
+        "a garment off the card must drape exactly the baseline"
+    );
+    let (said, bytes) = shipped_run(&["t-shirt", "trousers"], false);
+    assert!(
+        said.contains("draped with the model samples/models/trained/body"),
+        "{said}"
+    );
+    assert!(bytes == pc, "a garment on the card drapes with the shipped model");
     let whole = d.join("whole");
     let mut init = vec!["--config", "small", "--steps", "1", "--init"];
     let coarse_ckpt = coarse.join("checkpoint").to_string_lossy().into_owned();
@@ -223,10 +266,19 @@ fn build_train_resume_and_evaluate_on_tiny_data() {
     let typo = phase(&d.join("typo"), &["--steps", "1", "--skip-motions", "walk7"]);
     assert_eq!(typo.status.code(), Some(1));
     assert!(
-        stderr(&typo).contains("no motion walk7 to skip") && stderr(&typo).contains("walk6"),
+        stderr(&typo).contains("no motion to skip: walk7") && stderr(&typo).contains("walk6"),
         "{}",
         stderr(&typo)
     );
+    let shirtless = phase(&d.join("shirtless"), &["--steps", "1", "--garments", "trousers"]);
+    assert_eq!(shirtless.status.code(), Some(1));
+    assert!(
+        stderr(&shirtless).contains("no garment trousers") && stderr(&shirtless).contains("t-shirt"),
+        "{}",
+        stderr(&shirtless)
+    );
+    let named = phase(&d.join("named"), &["--steps", "1", "--garments", "t-shirt"]);
+    assert!(named.status.success(), "{}", stderr(&named));
     let empty = phase(&d.join("empty"), &["--steps", "1", "--skip-motions", "walk6"]);
     assert_eq!(empty.status.code(), Some(1));
     assert!(stderr(&empty).contains("no Train frames"), "{}", stderr(&empty));

@@ -72,6 +72,9 @@ pub struct TrainConfig {
     /// Training motions left out of this run (stems; a stem's `_mirror` goes with it).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub skip_motions: Vec<String>,
+    /// The garments this run trains and validates on (names in the training set); empty: all.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub garments: Vec<String>,
 }
 
 impl Default for TrainConfig {
@@ -90,6 +93,7 @@ impl Default for TrainConfig {
             vae_norm: true,
             sampled_normals: true,
             skip_motions: Vec::new(),
+            garments: Vec::new(),
             adam_epsilon: 1e-8,
         }
     }

@@ -62,6 +62,9 @@ pub struct Args {
     /// e.g. the floor motions for a model of standing ones.
     #[arg(long, value_delimiter = ',')]
     pub skip_motions: Vec<String>,
+    /// Train (and validate) on these garments of the set only (comma-separated names).
+    #[arg(long, value_delimiter = ',')]
+    pub garments: Vec<String>,
     /// Train the pyramid of the config's first N levels (the paper's incremental phases: `--levels
     /// 1` fits level 0 alone, at a fraction of a whole step's cost, and its checkpoints drape with
     /// that level; a later run with `--init` and more levels adds the finer ones on the residual).
@@ -103,6 +106,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         seed: a.seed,
         vae_norm: !a.no_vae_norm,
         skip_motions: a.skip_motions.clone(),
+        garments: a.garments.clone(),
         ..TrainConfig::default()
     };
     // What the UV image holds is the data's (the run sets it too): known before an --init model is

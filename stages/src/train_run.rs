@@ -260,9 +260,10 @@ pub fn loss_curve(lines: &[LogLine], path: &Path) -> Result<(), String> {
 /// Runs (or resumes) a training run; `on_step` sees every step's progress.
 pub fn train(job: TrainJob, cancel: &CancelToken, mut on_step: impl FnMut(&Progress)) -> Result<TrainSummary, String> {
     let started = Instant::now();
-    let skip = &job.config.skip_motions;
-    let train_set = TrainingSet::open_without(&job.data, Split::Train, skip).map_err(|e| e.to_string())?;
-    let val_set = TrainingSet::open(&job.data, Split::Val).ok();
+    let (skip, garments) = (&job.config.skip_motions, &job.config.garments);
+    let train_set = TrainingSet::open_subset(&job.data, Split::Train, skip, garments).map_err(|e| e.to_string())?;
+    // Validation on the same garments (a model of bottoms is judged on bottoms).
+    let val_set = TrainingSet::open_subset(&job.data, Split::Val, &[], garments).ok();
     let mut pyramid = job.pyramid.clone();
     // The data decides what the UV image holds; the config's architecture is the user's.
     pyramid.target = train_set.index.target;

@@ -536,29 +536,43 @@ pub struct FlatBatch {
 impl TrainingSet {
     /// Reads every frame of `split` (and of the garments they use) into memory.
     pub fn open(dir: &Path, split: Split) -> Result<TrainingSet, TrainingSetError> {
-        Self::open_without(dir, split, &[])
+        Self::open_subset(dir, split, &[], &[])
     }
 
     /// As [`open`](Self::open), less the items of the motions `skip` names (a stem takes its
-    /// `_mirror` with it, as the split does). A stem that is not in the set is an error naming those
-    /// that are, so a typo does not train on everything.
-    pub fn open_without(dir: &Path, split: Split, skip: &[String]) -> Result<TrainingSet, TrainingSetError> {
+    /// `_mirror` with it, as the split does) and, when `garments` is not empty, of every garment it
+    /// does not name. A motion or garment that is not in the set is an error naming those that are,
+    /// so a typo does not train on everything.
+    pub fn open_subset(
+        dir: &Path,
+        split: Split,
+        skip: &[String],
+        garments: &[String],
+    ) -> Result<TrainingSet, TrainingSetError> {
         let mut index = TrainingIndex::read(dir)?;
+        let unknown = |what: &str, bad: &str, have: Vec<&str>| {
+            invalid(
+                &dir.join(INDEX_FILE),
+                format!("no {what} {bad}; the set has {}", have.join(", ")),
+            )
+        };
         let stems: std::collections::BTreeSet<&str> = index.items.iter().map(|i| i.motion.as_str()).collect();
         if let Some(bad) = skip.iter().find(|s| !stems.contains(s.as_str())) {
-            return Err(invalid(
-                &dir.join(INDEX_FILE),
-                format!(
-                    "no motion {bad} to skip; the set has {}",
-                    stems.iter().copied().collect::<Vec<_>>().join(", ")
-                ),
-            ));
+            return Err(unknown("motion to skip:", bad, stems.into_iter().collect()));
         }
+        let names: Vec<&str> = index.garments.iter().map(|g| g.name.as_str()).collect();
+        if let Some(bad) = garments.iter().find(|g| !names.contains(&g.as_str())) {
+            return Err(unknown("garment", bad, names));
+        }
+        let kept: Vec<bool> = names
+            .iter()
+            .map(|n| garments.is_empty() || garments.iter().any(|g| g == n))
+            .collect();
         let skipped = |m: &str| {
             skip.iter()
                 .any(|s| m == s || m.strip_suffix("_mirror") == Some(s.as_str()))
         };
-        index.items.retain(|i| !skipped(&i.motion));
+        index.items.retain(|i| !skipped(&i.motion) && kept[i.garment]);
         let [h, w] = index.atlas;
         let hw = h * w;
         let mut garments = Vec::new();
