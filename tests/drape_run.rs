@@ -6,7 +6,7 @@ mod common;
 
 use std::path::Path;
 
-use common::{drape, motion, ok, tree, validator};
+use common::{drape, motion, ok, repo, tree, validator};
 use drape_stages::body::default_body::default_body;
 use drape_stages::body::{retarget, skin};
 use drape_stages::formats::cache::read_pc2;
@@ -163,14 +163,25 @@ fn bad_inputs_name_the_file_and_leave_nothing() {
 }
 
 #[test]
-fn without_weights_it_warns_and_drapes_the_baseline() {
+fn the_default_run_says_what_drapes_the_shorts() {
     let dir = tempfile::tempdir().unwrap();
     let out = ok(drape()
         .args(["run", "--garment", "shorts", "--frames", "0..3", "--out"])
         .arg(dir.path().join("s.pc2"))
         .arg("--motion")
         .arg(motion("kick")));
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("falling back to the baseline"), "{stderr}");
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    if repo().join("samples/models/trained/body/card.json").is_file() {
+        // Weights ship (tests/shipped_model.rs measures them): the shorts are on their card.
+        assert!(
+            stdout.contains("draped with the model samples/models/trained/body"),
+            "{stdout}"
+        );
+    } else {
+        assert!(stderr.contains("falling back to the baseline"), "{stderr}");
+    }
     assert_eq!(read_pc2(&dir.path().join("s.pc2")).unwrap().frames.len(), 3);
 }
