@@ -118,7 +118,10 @@ fn the_shipped_model_beats_the_skinned_template_on_validation_motions() {
             .arg(&base));
         let s = read_pc2(&sim);
         let (vm, vb) = (v2v_mm(&read_pc2(&model), &s), v2v_mm(&read_pc2(&base), &s));
-        eprintln!("{m} {g}: V2V model {vm:.2} mm, skinned template {vb:.2} mm ({:.2} ×)", vm / vb);
+        eprintln!(
+            "{m} {g}: V2V model {vm:.2} mm, skinned template {vb:.2} mm ({:.2} ×)",
+            vm / vb
+        );
         assert!(vb > 5.0, "{m} {g}: the simulation is the template ({vb:.2} mm)");
         // The margin is below what was measured when the model shipped (notes/training.md).
         assert!(
