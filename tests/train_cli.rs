@@ -277,8 +277,25 @@ fn build_train_resume_and_evaluate_on_tiny_data() {
         "{}",
         stderr(&shirtless)
     );
-    let named = phase(&d.join("named"), &["--steps", "1", "--garments", "t-shirt"]);
+    let named = phase(
+        &d.join("named"),
+        &["--steps", "1", "--garments", "t-shirt", "--adam-epsilon", "1e-5"],
+    );
     assert!(named.status.success(), "{}", stderr(&named));
+    // The run's settings keep what it was given (a resume must match them); the default ε is 1e-8.
+    let settings = |run: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(d.join(run).join("checkpoint/trainer.json")).unwrap()).unwrap()
+    };
+    assert_eq!(settings("named")["config"]["adam_epsilon"].as_f64(), Some(1e-5));
+    assert_eq!(settings("named")["config"]["garments"], serde_json::json!(["t-shirt"]));
+    assert_eq!(settings("coarse")["config"]["adam_epsilon"].as_f64(), Some(1e-8));
+    let zero = phase(&d.join("zero"), &["--steps", "1", "--adam-epsilon", "0"]);
+    assert_eq!(zero.status.code(), Some(1));
+    assert!(
+        stderr(&zero).contains("--adam-epsilon must be a positive"),
+        "{}",
+        stderr(&zero)
+    );
     let empty = phase(&d.join("empty"), &["--steps", "1", "--skip-motions", "walk6"]);
     assert_eq!(empty.status.code(), Some(1));
     assert!(stderr(&empty).contains("no Train frames"), "{}", stderr(&empty));

@@ -55,6 +55,9 @@ pub struct Args {
     /// Validation frames scored at each checkpoint.
     #[arg(long, default_value_t = 32)]
     pub val_frames: usize,
+    /// Adam's ε (PyTorch's 1e-8 by default; burn's own default is 1e-5, too large for losses in m²).
+    #[arg(long, default_value_t = 1e-8)]
+    pub adam_epsilon: f64,
     /// Leave VAE_norm untrained (an ablation).
     #[arg(long)]
     pub no_vae_norm: bool,
@@ -77,6 +80,10 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     anyhow::ensure!(a.steps >= 1, "--steps must be at least 1");
     anyhow::ensure!(a.batch >= 1, "--batch must be at least 1");
     anyhow::ensure!(a.levels != Some(0), "--levels must be at least 1");
+    anyhow::ensure!(
+        a.adam_epsilon > 0.0 && a.adam_epsilon.is_finite(),
+        "--adam-epsilon must be a positive number"
+    );
     anyhow::ensure!(a.lr > 0.0 && a.lr.is_finite(), "--lr must be a positive number");
     if let Some(e) = a.lr_end {
         anyhow::ensure!(e > 0.0 && e.is_finite(), "--lr-end must be a positive number");
@@ -107,6 +114,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         vae_norm: !a.no_vae_norm,
         skip_motions: a.skip_motions.clone(),
         garments: a.garments.clone(),
+        adam_epsilon: a.adam_epsilon,
         ..TrainConfig::default()
     };
     // What the UV image holds is the data's (the run sets it too): known before an --init model is
