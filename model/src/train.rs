@@ -64,9 +64,10 @@ pub struct TrainConfig {
     #[serde(default)]
     pub sampled_normals: bool,
     /// Adam's ε. PyTorch's (and the paper's) 1e-8, not burn's default 1e-5: our losses are in m²
-    /// (about 1e-3), so most gradients sit below 1e-5, and an ε of that size turns Adam into a
-    /// plain SGD with a tiny rate (a fixed batch of real frames hardly fitted in 100 steps;
-    /// notes/training.md). Runs saved without the field used 1e-5 and resume with it.
+    /// (about 1e-3), so most gradients sit below 1e-5, and an ε of that size shrinks Adam's steps
+    /// far below the learning rate (from the same weights and schedule, validation 12.3 mm after
+    /// 350 steps with 1e-8 against 16.7 with 1e-5; notes/training.md). Runs saved without the
+    /// field used 1e-5 and resume with it.
     #[serde(default = "legacy_adam_epsilon")]
     pub adam_epsilon: f64,
     /// Training motions left out of this run (stems; a stem's `_mirror` goes with it).
