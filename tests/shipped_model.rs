@@ -5,23 +5,7 @@
 //! drapes the baseline.
 
 mod common;
-use common::{drape, motion, ok, read_pc2, repo};
-
-/// Mean vertex distance over all frames (mm).
-fn v2v_mm(a: &[Vec<[f32; 3]>], b: &[Vec<[f32; 3]>]) -> f64 {
-    assert_eq!(a.len(), b.len());
-    let mut s = 0.0;
-    for (fa, fb) in a.iter().zip(b) {
-        assert_eq!(fa.len(), fb.len());
-        s += fa
-            .iter()
-            .zip(fb)
-            .map(|(p, q)| ((0..3).map(|k| ((p[k] - q[k]) as f64).powi(2)).sum::<f64>()).sqrt())
-            .sum::<f64>()
-            / fa.len() as f64;
-    }
-    s / a.len() as f64 * 1000.0
-}
+use common::{drape, motion, ok, read_pc2, repo, v2v_mm};
 
 /// Validation motions of the shipped model (its card.json names them) × garments: each one the
 /// card lists must beat the template live; each one it does not list must drape the baseline, saying

@@ -10,7 +10,7 @@ mod common;
 
 use std::path::Path;
 
-use common::{drape, motion, ok, read_pc2};
+use common::{drape, motion, ok, read_pc2, refused, v2v_mm};
 
 /// The first `n` frames of a DeepMimic clip, as a clip of its own.
 fn short_clip(src: &Path, n: usize, out: &Path) {
@@ -52,12 +52,7 @@ fn build_train_resume_and_evaluate_on_tiny_data() {
         .arg(&data)
         .output()
         .unwrap();
-    assert_eq!(bad.status.code(), Some(1));
-    assert!(
-        stderr(&bad).contains("walk7") && stderr(&bad).contains("run5"),
-        "{}",
-        stderr(&bad)
-    );
+    refused(&bad, &["walk7", "run5"]);
 
     let built = ok(drape()
         .args(["dataset", "build", "--val", "run5", "--sim"])
@@ -128,8 +123,7 @@ fn build_train_resume_and_evaluate_on_tiny_data() {
         .arg(&b)
         .output()
         .unwrap();
-    assert_eq!(clash.status.code(), Some(1));
-    assert!(stderr(&clash).contains("--resume"), "{}", stderr(&clash));
+    refused(&clash, &["--resume"]);
     train(&b, "4", true);
     for f in [
         "checkpoint/config.json",
@@ -259,24 +253,13 @@ fn build_train_resume_and_evaluate_on_tiny_data() {
     assert!(extended.status.success(), "{}", stderr(&extended));
     assert!(whole.join("best/levels.2.bpk").is_file());
     let too_many = phase(&d.join("four"), &["--config", "small", "--levels", "4", "--steps", "1"]);
-    assert_eq!(too_many.status.code(), Some(1));
-    assert!(stderr(&too_many).contains("has 3 levels"), "{}", stderr(&too_many));
+    refused(&too_many, &["has 3 levels"]);
     // --skip-motions: a stem that is not in the set is named; skipping the only training motion
     // leaves nothing to train on (the filter is applied, not ignored).
     let typo = phase(&d.join("typo"), &["--steps", "1", "--skip-motions", "walk7"]);
-    assert_eq!(typo.status.code(), Some(1));
-    assert!(
-        stderr(&typo).contains("no motion to skip: walk7") && stderr(&typo).contains("walk6"),
-        "{}",
-        stderr(&typo)
-    );
+    refused(&typo, &["no motion to skip: walk7", "walk6"]);
     let shirtless = phase(&d.join("shirtless"), &["--steps", "1", "--garments", "trousers"]);
-    assert_eq!(shirtless.status.code(), Some(1));
-    assert!(
-        stderr(&shirtless).contains("no garment trousers") && stderr(&shirtless).contains("t-shirt"),
-        "{}",
-        stderr(&shirtless)
-    );
+    refused(&shirtless, &["no garment trousers", "t-shirt"]);
     let named = phase(
         &d.join("named"),
         &["--steps", "1", "--garments", "t-shirt", "--adam-epsilon", "1e-5"],
@@ -290,22 +273,15 @@ fn build_train_resume_and_evaluate_on_tiny_data() {
     assert_eq!(settings("named")["config"]["garments"], serde_json::json!(["t-shirt"]));
     assert_eq!(settings("coarse")["config"]["adam_epsilon"].as_f64(), Some(1e-8));
     let zero = phase(&d.join("zero"), &["--steps", "1", "--adam-epsilon", "0"]);
-    assert_eq!(zero.status.code(), Some(1));
-    assert!(
-        stderr(&zero).contains("--adam-epsilon must be a positive"),
-        "{}",
-        stderr(&zero)
-    );
+    refused(&zero, &["--adam-epsilon must be a positive"]);
     let empty = phase(&d.join("empty"), &["--steps", "1", "--skip-motions", "walk6"]);
-    assert_eq!(empty.status.code(), Some(1));
-    assert!(stderr(&empty).contains("no Train frames"), "{}", stderr(&empty));
+    refused(&empty, &["no Train frames"]);
     // A checkpoint whose levels are not the config's first ones is refused before any step.
     let other = phase(
         &d.join("other"),
         &["--config", "paper", "--steps", "1", "--init", &coarse_ckpt],
     );
-    assert_eq!(other.status.code(), Some(1));
-    assert!(stderr(&other).contains("neither --config"), "{}", stderr(&other));
+    refused(&other, &["neither --config"]);
 
     // The evaluator's baseline V2V against one computed here from the PC2 files.
     let report = d.join("report");
@@ -324,16 +300,7 @@ fn build_train_resume_and_evaluate_on_tiny_data() {
     let pred = read_pc2(&keep.join(format!("{id}.pc2")));
     let simf = read_pc2(&sim.join(format!("items/{id}.pc2")));
     assert_eq!(pred.len(), 5);
-    let mut s = 0.0f64;
-    for (p, g) in pred.iter().zip(&simf) {
-        s += p
-            .iter()
-            .zip(g)
-            .map(|(a, b)| ((0..3).map(|k| ((a[k] - b[k]) as f64).powi(2)).sum::<f64>()).sqrt())
-            .sum::<f64>()
-            / p.len() as f64;
-    }
-    let want = s / pred.len() as f64 * 1000.0;
+    let want = v2v_mm(&pred, &simf);
     assert!(want > 1.0, "the simulated t-shirt is not the template ({want} mm)");
     assert!(
         (got - want).abs() < 1e-3 * want,

@@ -13,7 +13,8 @@ use std::path::Path;
 use drape_model::PyramidConfig;
 use drape_model::burn::prelude::*;
 use drape_model::loss::masked_l2;
-use drape_model::train::{TrainBatch, TrainConfig, Trainer};
+use drape_model::train::{TrainConfig, Trainer};
+use drape_stages::train_run::tensors;
 use drape_stages::training_set::{Split, TrainingSet};
 
 fn main() {
@@ -45,22 +46,12 @@ fn main() {
     let dev = Device::flex().autodiff();
     let picks: Vec<usize> = (0..n).map(|i| i * set.len() / n).collect();
     let f = set.batch(&picks);
-    let [h, w] = f.hw;
-    let t = |v: &[f32], c: usize| Tensor::<4>::from_data(TensorData::new(v.to_vec(), [f.batch, c, h, w]), &dev);
+    let mut b = tensors(&f, &dev);
     // BODY_REL=1: the body image relative to the template (posed body − rest garment), a test of
     // whether the pose signal is buried under the body's absolute coordinates.
-    let body = if std::env::var("BODY_REL").is_ok() {
-        (t(&f.body, 3) - t(&f.template, 3)) * t(&f.mask, 1)
-    } else {
-        t(&f.body, 3)
-    };
-    let b = TrainBatch {
-        target: t(&f.target, 3),
-        template: t(&f.template, 3),
-        body,
-        normals: t(&f.normals, 3),
-        mask: t(&f.mask, 1),
-    };
+    if std::env::var("BODY_REL").is_ok() {
+        b.body = (b.body - b.template.clone()) * b.mask.clone();
+    }
     let template_l2 = masked_l2(b.target.zeros_like(), b.target.clone(), b.mask.clone()).into_scalar::<f32>();
     let tc = TrainConfig {
         lr,

@@ -9,8 +9,8 @@ use std::path::Path;
 
 use drape_model::burn::prelude::*;
 use drape_model::loss::masked_l2;
-use drape_model::train::TrainBatch;
 use drape_model::{Conditions, Latents};
+use drape_stages::train_run::tensors;
 use drape_stages::training_set::{Split, TrainingSet};
 
 fn main() {
@@ -29,15 +29,7 @@ fn main() {
     let mut sums = [0.0f64; 5];
     for p in picks.chunks(4) {
         let f = set.batch(p);
-        let [h, w] = f.hw;
-        let t = |v: &[f32], c: usize| Tensor::<4>::from_data(TensorData::new(v.to_vec(), [f.batch, c, h, w]), &dev);
-        let b = TrainBatch {
-            target: t(&f.target, 3),
-            template: t(&f.template, 3),
-            body: t(&f.body, 3),
-            normals: t(&f.normals, 3),
-            mask: t(&f.mask, 1),
-        };
+        let b = tensors(&f, &dev);
         let l2 = |uv: Tensor<4>| masked_l2(uv, b.target.clone(), b.mask.clone()).into_scalar::<f32>() as f64;
         let conds = Conditions::new(&config, b.template.clone(), b.body.clone(), b.mask.clone());
         let sampled = model.sample(&conds, drape_model::SampleOptions::seed(0)).unwrap();

@@ -83,11 +83,10 @@ impl MotionSource {
                         registration: s.registration,
                         draped_with: match (&s.model, &self.opts.model) {
                             (Some(_), Some(set)) => set.describe(s.topology_kind()),
-                            (None, Some(set)) => match set.shipped_skips(&s.garment) {
+                            (_, set) => match set.as_ref().and_then(|set| set.shipped_skips(&s.garment)) {
                                 Some(why) => format!("baseline (the template skinned with the body: {why})"),
                                 None => "baseline (the template skinned with the body, no network)".into(),
                             },
-                            _ => "baseline (the template skinned with the body, no network)".into(),
                         },
                     });
                     return Some(Arc::new(s));

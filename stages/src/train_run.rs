@@ -97,7 +97,8 @@ fn io(path: &Path, e: std::io::Error) -> String {
     format!("{}: {e}", path.display())
 }
 
-fn tensors(b: &FlatBatch, device: &Device) -> TrainBatch {
+/// A batch of flat arrays as tensors on `device`.
+pub fn tensors(b: &FlatBatch, device: &Device) -> TrainBatch {
     let [h, w] = b.hw;
     let t = |v: &[f32], c: usize| Tensor::<4>::from_data(TensorData::new(v.to_vec(), [b.batch, c, h, w]), device);
     TrainBatch {

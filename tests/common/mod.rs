@@ -113,3 +113,29 @@ pub fn read_pc2(path: &Path) -> Vec<Vec<[f32; 3]>> {
         })
         .collect()
 }
+
+/// Mean vertex distance between two animations of the same mesh, over all frames (mm): the paper's
+/// V2V, computed here independently of `drape eval`.
+pub fn v2v_mm(a: &[Vec<[f32; 3]>], b: &[Vec<[f32; 3]>]) -> f64 {
+    assert_eq!(a.len(), b.len(), "frame counts differ");
+    let mut s = 0.0;
+    for (fa, fb) in a.iter().zip(b) {
+        assert_eq!(fa.len(), fb.len(), "vertex counts differ");
+        s += fa
+            .iter()
+            .zip(fb)
+            .map(|(p, q)| ((0..3).map(|k| ((p[k] - q[k]) as f64).powi(2)).sum::<f64>()).sqrt())
+            .sum::<f64>()
+            / fa.len() as f64;
+    }
+    s / a.len() as f64 * 1000.0
+}
+
+/// The command failed with status 1 and its stderr names every one of `needles`.
+pub fn refused(out: &Output, needles: &[&str]) {
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    for n in needles {
+        assert!(stderr.contains(n), "expected {n:?} in: {stderr}");
+    }
+}
