@@ -262,7 +262,18 @@ fn build_train_resume_and_evaluate_on_tiny_data() {
     refused(&shirtless, &["no garment trousers", "t-shirt"]);
     let named = phase(
         &d.join("named"),
-        &["--steps", "1", "--garments", "t-shirt", "--adam-epsilon", "1e-5"],
+        &[
+            "--steps",
+            "1",
+            "--garments",
+            "t-shirt",
+            "--adam-epsilon",
+            "1e-5",
+            "--collision",
+            "10",
+            "--collision-mm",
+            "30",
+        ],
     );
     assert!(named.status.success(), "{}", stderr(&named));
     // The run's settings keep what it was given (a resume must match them); the default ε is 1e-8.
@@ -272,6 +283,21 @@ fn build_train_resume_and_evaluate_on_tiny_data() {
     assert_eq!(settings("named")["config"]["adam_epsilon"].as_f64(), Some(1e-5));
     assert_eq!(settings("named")["config"]["garments"], serde_json::json!(["t-shirt"]));
     assert_eq!(settings("coarse")["config"]["adam_epsilon"].as_f64(), Some(1e-8));
+    assert_eq!(settings("named")["config"]["collision"].as_f64(), Some(10.0));
+    assert_eq!(settings("named")["config"]["collision_eps"].as_f64(), Some(0.03));
+    assert_eq!(settings("coarse")["config"]["collision"].as_f64(), Some(0.0));
+    // With a 30 mm margin every skin-tight pixel costs: the term is in the step's losses, and the
+    // validation reports the inside share beside the template's.
+    let log = std::fs::read_to_string(d.join("named/log.jsonl")).unwrap();
+    let lines: Vec<serde_json::Value> = log.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let step = lines.iter().find(|l| l["kind"] == "step").unwrap();
+    assert!(step["collision"].as_f64().unwrap() > 0.0, "{step}");
+    let val = lines.iter().find(|l| l["kind"] == "val").unwrap();
+    for k in ["inside_pct", "baseline_inside_pct"] {
+        assert!((0.0..=100.0).contains(&val[k].as_f64().unwrap()), "{val}");
+    }
+    let negative = phase(&d.join("negative"), &["--steps", "1", "--collision=-1"]);
+    refused(&negative, &["--collision must be 0 or a positive"]);
     let zero = phase(&d.join("zero"), &["--steps", "1", "--adam-epsilon", "0"]);
     refused(&zero, &["--adam-epsilon must be a positive"]);
     let empty = phase(&d.join("empty"), &["--steps", "1", "--skip-motions", "walk6"]);

@@ -1,5 +1,5 @@
-//! Losses of the UV-image cVAE: masked L2 on the UV image and the KL term (DESIGN.md §2). The 3D
-//! terms (L2 3D, body collision, edge and normal losses) need the mesh and live with training.
+//! Losses of the UV-image cVAE: masked L2 on the UV image, the KL term and the body collision term
+//! (DESIGN.md §2). The other 3D terms (L2 3D, edge and normal losses) need the mesh.
 
 use burn::prelude::*;
 
@@ -24,6 +24,22 @@ pub fn kl_divergence(posterior: &Posterior) -> Tensor<1> {
     term.sum().mul_scalar(0.5 / b as f32)
 }
 
+/// The paper's body collision term, per atlas pixel in canonical space: the garment point `x` and
+/// the rest body point `b` of the same pixel (the garments are registered on the body topology, so
+/// a pixel names one body point for both), the gap `d = (x − b)·n` along the body's outward
+/// normal `n`, and the mean over the pixels inside `mask` of `relu(ε − d)²` (m², the unit of the L2
+/// terms beside it; squared so that its gradient, like theirs, shrinks with the violation).
+/// `garment`, `body`, `body_normals`: `[B, 3, h, w]` (m, m, unit); `mask`: `[B, 1, h, w]`; `eps` m.
+///
+/// Why canonical: a pixel's garment and body points share one blended skinning transform, so the
+/// posed gap is that transform applied to this one; the posed check would need the transforms.
+pub fn collision(garment: Tensor<4>, body: Tensor<4>, body_normals: Tensor<4>, mask: Tensor<4>, eps: f32) -> Tensor<1> {
+    let gap = ((garment - body) * body_normals).sum_dim(1); // [B, 1, h, w] m
+    let violation = gap.neg().add_scalar(eps).clamp_min(0.0) * mask.clone(); // [B, 1, h, w] m
+    let num = violation.powi_scalar(2).sum(); // [1]
+    num / mask.sum().clamp_min(1.0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -45,6 +61,24 @@ mod tests {
         let mask = Tensor::<4>::from_data(TensorData::new(vec![1.0f32, 0.0, 1.0, 0.0], [1, 1, 2, 2]), &dev);
         let l = masked_l2(pred, target, mask).into_scalar::<f32>();
         assert!((l - 1.0).abs() < 1e-6, "{l}");
+    }
+
+    /// Four pixels on a body at z = 0 with normal +z, ε = 4 mm: a garment 10 mm outside costs
+    /// nothing, 1 mm outside (3 mm short of ε) 9e-6 m², 2 mm inside (6 mm short) 36e-6 m²; the
+    /// fourth pixel is inside too but outside the mask. Mean over the 3 masked pixels.
+    #[test]
+    fn collision_penalises_only_the_masked_pixels_within_the_margin() {
+        let dev = device();
+        let img = |v: Vec<f32>, c: usize| Tensor::<4>::from_data(TensorData::new(v, [1, c, 2, 2]), &dev);
+        let z = [0.010f32, 0.001, -0.002, -0.050];
+        let mut garment = vec![0.3f32; 8]; // x and y are anything: only the normal direction counts
+        garment.extend(z);
+        let body = img(vec![0.0; 12], 3);
+        let normals = img([vec![0.0f32; 8], vec![1.0; 4]].concat(), 3);
+        let mask = img(vec![1.0, 1.0, 1.0, 0.0], 1);
+        let got = collision(img(garment, 3), body, normals, mask, 0.004).into_scalar::<f32>();
+        let want = (0.0 + 9e-6 + 36e-6) / 3.0;
+        assert!((got - want).abs() < 1e-9, "{got} vs {want}");
     }
 
     #[test]

@@ -5,6 +5,8 @@
 //! - every level's accumulated prediction against the target at that level's resolution (the
 //!   reconstruction path: each level's encoder sees the ground truth, later levels the residual);
 //! - β · KL of every level's posterior against N(0, I);
+//! - with a collision weight, that weight times the body collision term (`loss::collision`) of the
+//!   atlas-resolution output, the garment against the rest body with the paper's margin ε;
 //! - VAE_norm: its decoded normals against the ground-truth normals, plus β · KL. It reads the
 //!   template and body code detached, so the normals' larger loss (unit vectors, not centimetre
 //!   offsets) does not steer the condition encoders the levels share.
@@ -15,8 +17,8 @@
 //!
 //! Deliberate departures from the paper's schedule, for a CPU budget of hours rather than GPU-days:
 //! the condition encoders and upscalers train jointly with the levels (end to end from the start,
-//! not pretrained as MS-SSIM autoencoders and frozen), and the 3D terms (L2 3D, collision, edge and
-//! normal losses) are not in the loss. Both are named in notes/training.md with what they would cost.
+//! not pretrained as MS-SSIM autoencoders and frozen), and of the 3D terms only the collision term is
+//! in the loss (L2 3D, edge and normal losses are not). Both are named in notes/training.md.
 
 use std::path::Path;
 
@@ -29,7 +31,7 @@ use serde::{Deserialize, Serialize};
 use crate::checkpoint::{load_pyramid, save_pyramid};
 use crate::config::{PyramidConfig, UvTarget};
 use crate::error::ModelError;
-use crate::loss::{kl_divergence, masked_l2};
+use crate::loss::{collision, kl_divergence, masked_l2};
 use crate::noise::{VAE_NORM_STREAM, gaussian};
 use crate::pyramid::{Conditions, LevelImages, Pyramid};
 
@@ -76,6 +78,16 @@ pub struct TrainConfig {
     /// The garments this run trains and validates on (names in the training set); empty: all.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub garments: Vec<String>,
+    /// Weight of the body collision term (0: off, as in runs saved without it) and its margin ε
+    /// (m; the paper's 4 mm).
+    #[serde(default)]
+    pub collision: f64,
+    #[serde(default = "default_collision_eps")]
+    pub collision_eps: f64,
+}
+
+fn default_collision_eps() -> f64 {
+    0.004
 }
 
 impl Default for TrainConfig {
@@ -96,6 +108,8 @@ impl Default for TrainConfig {
             skip_motions: Vec::new(),
             garments: Vec::new(),
             adam_epsilon: 1e-8,
+            collision: 0.0,
+            collision_eps: default_collision_eps(),
         }
     }
 }
@@ -117,6 +131,17 @@ pub struct TrainBatch {
     pub normals: Tensor<4>,
     /// Garment mask `[B, 1, H, W]`.
     pub mask: Tensor<4>,
+    /// The body at rest under each pixel, for the collision term (needed when its weight is not 0).
+    pub rest: Option<RestBody>,
+}
+
+/// The rest body of a batch's garments, pixel for pixel with the garment images.
+#[derive(Clone, Debug)]
+pub struct RestBody {
+    /// Rest body xyz (m) `[B, 3, H, W]`.
+    pub xyz: Tensor<4>,
+    /// Its outward unit normals `[B, 3, H, W]`.
+    pub normals: Tensor<4>,
 }
 
 impl TrainBatch {
@@ -149,6 +174,9 @@ pub struct StepLosses {
     pub normals_kl: f64,
     /// β this step used.
     pub beta: f64,
+    /// The body collision term before its weight (m²; 0 when off).
+    #[serde(default)]
+    pub collision: f64,
 }
 
 impl StepLosses {
@@ -307,6 +335,25 @@ impl Trainer {
         if last_res != Some(self.pyramid.atlas) {
             // The last level is below the atlas: its upscaled output is what users get.
             add(masked_l2(r.uv.clone(), batch.target.clone(), batch.mask.clone()));
+        }
+        if c.collision > 0.0 {
+            let rest = batch.rest.as_ref().ok_or_else(|| ModelError::Input {
+                name: "batch".into(),
+                message: "the collision term needs the rest body images (a training set of format v2)".into(),
+            })?;
+            let garment = match self.pyramid.target {
+                UvTarget::TemplateOffset => batch.template.clone() + r.uv.clone(),
+                UvTarget::Absolute => r.uv.clone(),
+            }; // [B, 3, H, W] canonical m
+            let col = collision(
+                garment,
+                rest.xyz.clone(),
+                rest.normals.clone(),
+                batch.mask.clone(),
+                c.collision_eps as f32,
+            );
+            losses.collision = scalar(&col);
+            add(col.mul_scalar(c.collision));
         }
         if c.vae_norm {
             let posterior =

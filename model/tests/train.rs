@@ -4,7 +4,7 @@
 
 use drape_model::burn::prelude::*;
 use drape_model::noise::SplitMix64;
-use drape_model::train::{TrainBatch, TrainConfig, Trainer};
+use drape_model::train::{RestBody, TrainBatch, TrainConfig, Trainer};
 use drape_model::{Conditions, LevelImages, PyramidConfig, SampleOptions};
 
 fn tiny() -> PyramidConfig {
@@ -50,6 +50,7 @@ fn batch(config: &PyramidConfig, b: usize, seed: u64, device: &Device) -> TrainB
         body: body * mask.clone(),
         normals: rand([b, 3, h, w], seed + 2, 1.0, device) * mask.clone(),
         mask,
+        rest: None,
     }
 }
 
@@ -68,6 +69,7 @@ fn fingerprint(t: &Trainer, b: &TrainBatch) -> Vec<f32> {
         body: b.body.clone().to_device(&dev),
         normals: b.normals.clone().to_device(&dev),
         mask: b.mask.clone().to_device(&dev),
+        rest: None,
     };
     let conds = Conditions::new(&t.pyramid, b.template.clone(), b.body.clone(), b.mask.clone());
     let mut v = to_vec(model.sample(&conds, SampleOptions::seed(3)).unwrap().uv);
@@ -105,6 +107,71 @@ fn adam_steps_on_a_fixed_batch_halve_the_loss() {
     // VAE_norm learns too (its own loss).
     assert!(last.normals < first.normals, "{} -> {}", first.normals, last.normals);
     assert_eq!(t.state.step, 101);
+}
+
+/// The collision term against the L2 term that pulls the other way: the rest body is placed 3 mm
+/// *outside* the target (along +z, the body normal), so fitting the target puts the garment 3 mm
+/// inside, 7 mm short of the 4 mm margin. Trained alike from the same weights, the run with the
+/// term ends with the sampled garment's collision cost well below the run without it.
+#[test]
+fn the_collision_term_keeps_the_garment_out_of_the_body() {
+    let device = Device::flex().autodiff();
+    let config = tiny();
+    let mut b = batch(&config, 2, 5, &device);
+    let [n, _, h, w] = b.target.dims();
+    let garment = b.template.clone() + b.target.clone();
+    let plus_z = Tensor::<4>::cat(
+        vec![
+            Tensor::zeros([n, 2, h, w], &device),
+            Tensor::ones([n, 1, h, w], &device),
+        ],
+        1,
+    );
+    b.rest = Some(RestBody {
+        xyz: garment + plus_z.clone().mul_scalar(0.003),
+        normals: plus_z,
+    });
+    let cost = |t: &Trainer| {
+        let dev = Device::flex();
+        let model = t.model.valid();
+        let (tmpl, mask) = (b.template.clone().to_device(&dev), b.mask.clone().to_device(&dev));
+        let conds = Conditions::new(&t.pyramid, tmpl.clone(), b.body.clone().to_device(&dev), mask.clone());
+        let uv = model.sample(&conds, SampleOptions::seed(1)).unwrap().uv;
+        let rest = b.rest.clone().unwrap();
+        drape_model::loss::collision(
+            tmpl + uv,
+            rest.xyz.to_device(&dev),
+            rest.normals.to_device(&dev),
+            mask,
+            0.004,
+        )
+        .into_scalar::<f32>()
+    };
+    let run = |weight: f64| {
+        let tc = TrainConfig {
+            lr: 2e-3,
+            batch: 2,
+            collision: weight,
+            ..TrainConfig::default()
+        };
+        let mut t = Trainer::new(config.clone(), tc, &device);
+        let mut last = None;
+        for _ in 0..80 {
+            last = Some(t.step(&b).unwrap());
+        }
+        (cost(&t), last.unwrap())
+    };
+    let (without, off) = run(0.0);
+    let (with, on) = run(100.0);
+    eprintln!("collision cost of the sampled garment: {without:.3e} m² without the term, {with:.3e} with it");
+    assert_eq!(off.collision, 0.0, "an off term is not computed");
+    assert!(on.collision > 0.0 && on.total.is_finite());
+    // Measured over 80 steps: 2.2e-4 m² without the term (the fit pulls the garment inside), 2.8e-5
+    // with it (8× less).
+    assert!(
+        with < without / 4.0,
+        "collision cost with the term {with:.3e}, without {without:.3e}"
+    );
 }
 
 #[test]

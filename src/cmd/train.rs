@@ -58,6 +58,13 @@ pub struct Args {
     /// Adam's ε (PyTorch's 1e-8 by default; burn's own default is 1e-5, too large for losses in m²).
     #[arg(long, default_value_t = 1e-8)]
     pub adam_epsilon: f64,
+    /// Weight of the body collision term (the paper's: garment points closer than --collision-mm to
+    /// the rest body, along its normal, cost the squared shortfall in m²); 0 leaves it out.
+    #[arg(long, default_value_t = 0.0)]
+    pub collision: f64,
+    /// The collision term's margin in mm (the paper's ε = 4 mm).
+    #[arg(long, default_value_t = 4.0)]
+    pub collision_mm: f64,
     /// Leave VAE_norm untrained (an ablation).
     #[arg(long)]
     pub no_vae_norm: bool,
@@ -85,6 +92,14 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         "--adam-epsilon must be a positive number"
     );
     anyhow::ensure!(a.lr > 0.0 && a.lr.is_finite(), "--lr must be a positive number");
+    anyhow::ensure!(
+        a.collision >= 0.0 && a.collision.is_finite(),
+        "--collision must be 0 or a positive number"
+    );
+    anyhow::ensure!(
+        a.collision_mm >= 0.0 && a.collision_mm.is_finite(),
+        "--collision-mm must be 0 or a positive number of mm"
+    );
     if let Some(e) = a.lr_end {
         anyhow::ensure!(e > 0.0 && e.is_finite(), "--lr-end must be a positive number");
     }
@@ -115,6 +130,8 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         skip_motions: a.skip_motions.clone(),
         garments: a.garments.clone(),
         adam_epsilon: a.adam_epsilon,
+        collision: a.collision,
+        collision_eps: a.collision_mm * 1e-3,
         ..TrainConfig::default()
     };
     // What the UV image holds is the data's (the run sets it too): known before an --init model is

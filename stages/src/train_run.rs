@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 use drape_model::burn::module::Module;
 use drape_model::burn::prelude::{Device, Tensor, TensorData};
 use drape_model::checkpoint::save_pyramid;
-use drape_model::train::{StepLosses, TrainBatch, TrainConfig, Trainer};
+use drape_model::train::{RestBody, StepLosses, TrainBatch, TrainConfig, Trainer};
 use drape_model::{Conditions, Pyramid, PyramidConfig, SampleOptions, loss::masked_l2};
 use drape_pipeline::CancelToken;
 use serde::{Deserialize, Serialize};
@@ -63,6 +63,12 @@ pub enum LogLine {
         /// The same for an all-zero offset image: the skinned template (offset models only).
         #[serde(default)]
         baseline_rms_mm: Option<f64>,
+        /// Share of the garment's pixels inside the rest body (in canonical space, %), and the
+        /// skinned template's (what the collision term acts on).
+        #[serde(default)]
+        inside_pct: Option<f64>,
+        #[serde(default)]
+        baseline_inside_pct: Option<f64>,
     },
 }
 
@@ -107,6 +113,10 @@ pub fn tensors(b: &FlatBatch, device: &Device) -> TrainBatch {
         body: t(&b.body, 3),
         normals: t(&b.normals, 3),
         mask: t(&b.mask, 1),
+        rest: Some(RestBody {
+            xyz: t(&b.rest_body, 3),
+            normals: t(&b.rest_normals, 3),
+        }),
     }
 }
 
@@ -119,18 +129,29 @@ pub fn validation_l2(
     picks: &[usize],
     device: &Device,
 ) -> f64 {
-    validation_pass(Some(model), config, val, picks, device)
+    validation_pass(Some(model), config, val, picks, device).l2
 }
 
-/// The masked L2 of the model's sampling path (or, with no model, of an all-zero image) on `picks`.
-fn validation_pass(
+/// What a validation pass measures.
+#[derive(Clone, Copy, Debug)]
+pub struct ValScore {
+    /// Masked L2 against the target (m²).
+    pub l2: f64,
+    /// Share of the masked pixels whose garment point lies inside the rest body (behind it along
+    /// its normal), in %.
+    pub inside_pct: f64,
+}
+
+/// The model's sampling path (or, with no model, an all-zero image) on `picks`.
+pub fn validation_pass(
     model: Option<&Pyramid>,
     config: &PyramidConfig,
     val: &TrainingSet,
     picks: &[usize],
     device: &Device,
-) -> f64 {
+) -> ValScore {
     let mut sum = 0.0;
+    let (mut inside, mut pixels) = (0.0, 0.0);
     let chunk = 4;
     for p in picks.chunks(chunk) {
         let b = tensors(&val.batch(p), device);
@@ -144,10 +165,24 @@ fn validation_pass(
             }
             None => b.target.zeros_like(),
         };
+        let garment = match config.target {
+            drape_model::config::UvTarget::TemplateOffset => b.template.clone() + uv.clone(),
+            drape_model::config::UvTarget::Absolute => uv.clone(),
+        }; // [B, 3, H, W] canonical m
+        if let Some(rest) = &b.rest {
+            let gap = ((garment - rest.xyz.clone()) * rest.normals.clone()).sum_dim(1); // [B, 1, H, W] m
+            inside += (gap.lower_elem(0.0).float() * b.mask.clone())
+                .sum()
+                .into_scalar::<f32>() as f64;
+            pixels += b.mask.clone().sum().into_scalar::<f32>() as f64;
+        }
         let l = masked_l2(uv, b.target, b.mask).into_scalar::<f32>() as f64;
         sum += l * p.len() as f64;
     }
-    sum / picks.len().max(1) as f64
+    ValScore {
+        l2: sum / picks.len().max(1) as f64,
+        inside_pct: 100.0 * inside / pixels.max(1.0),
+    }
 }
 
 fn read_log(path: &Path, before: usize) -> Result<Vec<LogLine>, String> {
@@ -310,15 +345,14 @@ pub fn train(job: TrainJob, cancel: &CancelToken, mut on_step: impl FnMut(&Progr
         (0..n).map(|i| i * v.len() / n).collect()
     });
     let inference = Device::flex();
-    let baseline_rms_mm = match (&val_set, pyramid.target) {
-        (Some(v), drape_model::config::UvTarget::TemplateOffset) => Some(
-            validation_pass(None, &pyramid, v, &val_picks, &inference)
-                .max(0.0)
-                .sqrt()
-                * 1000.0,
-        ),
+    let baseline = match (&val_set, pyramid.target) {
+        (Some(v), drape_model::config::UvTarget::TemplateOffset) => {
+            Some(validation_pass(None, &pyramid, v, &val_picks, &inference))
+        }
         _ => None,
     };
+    let baseline_rms_mm = baseline.map(|b| b.l2.max(0.0).sqrt() * 1000.0);
+    let baseline_inside_pct = baseline.map(|b| b.inside_pct);
     let mut last_val: Option<f64> = best_val.map(|v| v.sqrt() * 1000.0);
     let mut append = std::fs::OpenOptions::new()
         .append(true)
@@ -331,13 +365,16 @@ pub fn train(job: TrainJob, cancel: &CancelToken, mut on_step: impl FnMut(&Progr
             let mut val_rms = None;
             if let Some(v) = &val_set {
                 let model = trainer.model.valid().to_device(&inference);
-                let l2 = validation_l2(&model, &trainer.pyramid, v, &val_picks, &inference);
+                let score = validation_pass(Some(&model), &trainer.pyramid, v, &val_picks, &inference);
+                let l2 = score.l2;
                 let rms_mm = l2.max(0.0).sqrt() * 1000.0;
                 let line = LogLine::Val {
                     step,
                     l2,
                     rms_mm,
                     baseline_rms_mm,
+                    inside_pct: Some(score.inside_pct),
+                    baseline_inside_pct,
                 };
                 writeln!(append, "{}", serde_json::to_string(&line).expect("log serialises"))
                     .map_err(|e| io(&log_path, e))?;

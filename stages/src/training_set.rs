@@ -5,7 +5,8 @@
 //!
 //! ```text
 //! DIR/index.json               TrainingIndex: atlas size, target, validation motions, garments, items
-//! DIR/garments/NAME.img        the garment's template xyz [3, H, W] then its mask [H, W], f32 LE
+//! DIR/garments/NAME.img        the garment's template xyz [3, H, W], its mask [H, W], then the rest
+//!                              body's xyz and unit normals [3, H, W] each (the collision term), f32 LE
 //! DIR/items/ID.img             per frame: target [3, H, W] f16, normals [3, H, W] f16, body [3, H, W] f32
 //! ```
 //!
@@ -48,7 +49,9 @@ use crate::garment::{BodyAssets, GarmentSpec, LoadedGarment};
 use crate::pyramids::{at_resolution, channel_first};
 
 pub const FORMAT: &str = "drape-training-set";
-pub const VERSION: u32 = 1;
+/// v2: the garment images carry the rest body (v1 sets upgrade by running the build again: their
+/// items are kept, the garment images and the index rewritten).
+pub const VERSION: u32 = 2;
 pub const INDEX_FILE: &str = "index.json";
 
 #[derive(Debug, thiserror::Error)]
@@ -155,7 +158,8 @@ impl TrainingIndex {
             return Err(invalid(
                 &path,
                 format!(
-                    "format {} v{}, expected {FORMAT} v{VERSION}",
+                    "format {} v{}, expected {FORMAT} v{VERSION} (run `drape dataset build` with the same \
+                     --sim and --out again to upgrade it: the built items are kept)",
                     index.format, index.version
                 ),
             ));
@@ -233,6 +237,9 @@ struct GarmentEncoder {
     /// Template `[3, H, W]` and mask `[H, W]` at the target resolution.
     template: Vec<f32>,
     mask: Vec<f32>,
+    /// The rest body's xyz (m) and unit normals under each pixel, `[3, H, W]` each.
+    rest_body: Vec<f32>,
+    rest_normals: Vec<f32>,
 }
 
 impl GarmentEncoder {
@@ -249,6 +256,10 @@ impl GarmentEncoder {
         let binding = loaded.topology.topology.binding.subset(&g.vertices);
         let [h, w] = atlas_hw;
         let t = at_resolution(plan.rasterize(&flat(&g.rest), 3), h, w);
+        let rest_body = channel_first(&at_resolution(body_plan.rasterize(&flat(&body.rest), 3), h, w));
+        let normals = vertex_normals(&body.rest, &body.faces);
+        let mut rest_normals = channel_first(&at_resolution(body_plan.rasterize(&flat(&normals), 3), h, w));
+        unit_channels(&mut rest_normals, h * w);
         Ok(GarmentEncoder {
             name: template_path
                 .file_stem()
@@ -262,7 +273,20 @@ impl GarmentEncoder {
             body_rest: body.rest,
             binding,
             loaded,
+            rest_body,
+            rest_normals,
         })
+    }
+}
+
+/// Normalises a `[3, H, W]` image of vectors to unit length per pixel (the raster's blends and the
+/// downscale's box averages shorten them); zero vectors stay zero.
+fn unit_channels(img: &mut [f32], hw: usize) {
+    for p in 0..hw {
+        let n = (0..3).map(|c| img[c * hw + p].powi(2)).sum::<f32>().sqrt();
+        if n > 0.0 {
+            (0..3).for_each(|c| img[c * hw + p] /= n);
+        }
     }
 }
 
@@ -369,8 +393,9 @@ pub fn build(
         let path = job.sim.join(t);
         let ge = GarmentEncoder::new(&assets, &path, job.atlas).map_err(|m| invalid(&path, m))?;
         let image = format!("garments/{}.img", ge.name);
-        let mut bytes = Vec::with_capacity((ge.template.len() + ge.mask.len()) * 4);
-        for v in ge.template.iter().chain(&ge.mask) {
+        let parts = [&ge.template, &ge.mask, &ge.rest_body, &ge.rest_normals];
+        let mut bytes = Vec::with_capacity(parts.iter().map(|p| p.len()).sum::<usize>() * 4);
+        for v in parts.into_iter().flatten() {
             bytes.extend_from_slice(&v.to_le_bytes());
         }
         write_atomic(&job.out.join(&image), &bytes)?;
@@ -515,10 +540,20 @@ struct StoredFrame {
 /// A split of a training set, read into memory.
 pub struct TrainingSet {
     pub index: TrainingIndex,
-    /// Per garment: template `[3, H, W]` and mask `[H, W]`.
-    garments: Vec<(Vec<f32>, Vec<f32>)>,
+    /// Per garment: template `[3, H, W]`, mask `[H, W]`, rest body xyz and normals `[3, H, W]`.
+    garments: Vec<GarmentImages>,
     frames: Vec<StoredFrame>,
 }
+
+struct GarmentImages {
+    template: Vec<f32>,
+    mask: Vec<f32>,
+    rest_body: Vec<f32>,
+    rest_normals: Vec<f32>,
+}
+
+/// Floats per pixel of a garment image: template 3, mask 1, rest body 3, its normals 3.
+const GARMENT_CHANNELS: usize = 10;
 
 /// A batch of frames as flat channel-first arrays (`B` frames each).
 pub struct FlatBatch {
@@ -531,6 +566,9 @@ pub struct FlatBatch {
     pub normals: Vec<f32>,
     /// `[B, 1, H, W]`.
     pub mask: Vec<f32>,
+    /// The rest body under each pixel and its unit normals `[B, 3, H, W]` each.
+    pub rest_body: Vec<f32>,
+    pub rest_normals: Vec<f32>,
 }
 
 impl TrainingSet {
@@ -579,14 +617,20 @@ impl TrainingSet {
         for g in &index.garments {
             let path = dir.join(&g.image);
             let bytes = std::fs::read(&path).map_err(io_err(&path, "read"))?;
-            if bytes.len() != hw * 4 * 4 {
-                return Err(invalid(&path, format!("{} bytes, expected {}", bytes.len(), hw * 16)));
+            let want = hw * GARMENT_CHANNELS * 4;
+            if bytes.len() != want {
+                return Err(invalid(&path, format!("{} bytes, expected {want}", bytes.len())));
             }
             let v: Vec<f32> = bytes
                 .chunks_exact(4)
                 .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
                 .collect();
-            garments.push((v[..3 * hw].to_vec(), v[3 * hw..].to_vec()));
+            garments.push(GarmentImages {
+                template: v[..3 * hw].to_vec(),
+                mask: v[3 * hw..4 * hw].to_vec(),
+                rest_body: v[4 * hw..7 * hw].to_vec(),
+                rest_normals: v[7 * hw..].to_vec(),
+            });
         }
         let mut frames = Vec::new();
         for item in index.items.iter().filter(|i| i.split == split) {
@@ -644,15 +688,19 @@ impl TrainingSet {
             body: Vec::with_capacity(b * 3 * hw),
             normals: Vec::with_capacity(b * 3 * hw),
             mask: Vec::with_capacity(b * hw),
+            rest_body: Vec::with_capacity(b * 3 * hw),
+            rest_normals: Vec::with_capacity(b * 3 * hw),
         };
         for &i in picks {
             let f = &self.frames[i];
-            let (template, mask) = &self.garments[f.garment];
+            let g = &self.garments[f.garment];
             out.target.extend(f.half[..3 * hw].iter().map(|v| v.to_f32()));
             out.normals.extend(f.half[3 * hw..].iter().map(|v| v.to_f32()));
             out.body.extend_from_slice(&f.body);
-            out.template.extend_from_slice(template);
-            out.mask.extend_from_slice(mask);
+            out.template.extend_from_slice(&g.template);
+            out.mask.extend_from_slice(&g.mask);
+            out.rest_body.extend_from_slice(&g.rest_body);
+            out.rest_normals.extend_from_slice(&g.rest_normals);
         }
         out
     }
