@@ -8,6 +8,7 @@
 
 mod common;
 
+use drape_stages::training_set::{Split, TrainingSet};
 use std::path::Path;
 
 use common::{drape, motion, ok, read_pc2, refused, v2v_mm};
@@ -74,6 +75,46 @@ fn build_train_resume_and_evaluate_on_tiny_data() {
         // Unposing is exact up to float rounding, and float16 costs well under 0.1 mm.
         assert!(item["unpose_residual_mm"].as_f64().unwrap() < 0.01, "{item}");
         assert!(item["f16_error_mm"].as_f64().unwrap() < 0.1, "{item}");
+    }
+    // The contact planes: the simulated cloth (the target) sits outside the posed body, so behind
+    // its planes at almost no pixel (the simulator's own inside share is about 0.1 %) and mostly
+    // near its 4 mm thickness; a plane taken from the rest body instead of the posed one puts 13-26 %
+    // of the pixels behind it on real clips.
+    for split in [Split::Train, Split::Val] {
+        let set = TrainingSet::open(&data, split).unwrap();
+        let b = set.batch(&(0..set.len()).collect::<Vec<_>>());
+        let hw = b.hw[0] * b.hw[1];
+        let (mut pixels, mut reached, mut behind, mut near) = (0usize, 0usize, 0usize, 0usize);
+        for k in 0..b.batch {
+            for p in 0..hw {
+                if b.mask[k * hw + p] < 0.5 {
+                    continue;
+                }
+                pixels += 1;
+                let at = |v: &[f32], c: usize| v[(k * 3 + c) * hw + p];
+                let n2: f32 = (0..3).map(|c| at(&b.contact_normal, c).powi(2)).sum();
+                if n2 < 1e-4 {
+                    continue;
+                }
+                reached += 1;
+                let gap: f32 = (0..3)
+                    .map(|c| {
+                        (at(&b.template, c) + at(&b.target, c) - at(&b.contact_point, c)) * at(&b.contact_normal, c)
+                    })
+                    .sum();
+                behind += (gap < 0.0) as usize;
+                near += (gap < 0.006) as usize;
+            }
+        }
+        let pct = |n: usize| 100.0 * n as f64 / reached as f64;
+        println!(
+            "{split:?}: {reached} of {pixels} pixels reach the body, {:.2} % behind, {:.1} % within 6 mm",
+            pct(behind),
+            pct(near)
+        );
+        assert!(reached as f64 > 0.9 * pixels as f64, "{reached} of {pixels}");
+        assert!(pct(behind) < 1.0, "{:.2} %", pct(behind));
+        assert!(pct(near) > 5.0, "{:.1} %: no cloth near the body", pct(near));
     }
     // A second build finds every item complete.
     let again = ok(drape()

@@ -128,6 +128,24 @@ impl GarmentFrame {
             .collect()
     }
 
+    /// Posed world tangent planes [N] (a point `q` and unit normal `n` per vertex) → canonical
+    /// planes `(b, m)` such that for any canonical `x` of vertex `i`, `(x − b)·m` is exactly the
+    /// signed distance of its skinned image from the posed plane: with the posed point
+    /// `G(A(x + s + p) + t)` (`G` rigid), `b` is the unposed `q` and `m = Aᵀ Rᵀ n`, not normalised
+    /// (its length carries the blended transform's stretch). The body collision term uses it.
+    pub fn unpose_planes(&self, points: &[Vec3], normals: &[Vec3]) -> (Vec<Vec3>, Vec<Vec3>) {
+        let b = self.unpose(points);
+        let m = normals
+            .iter()
+            .enumerate()
+            .map(|(i, &n)| {
+                let n = self.global.rotation.inverse() * n;
+                (self.blended[i].matrix3.transpose() * Vec3A::from(n)).into()
+            })
+            .collect();
+        (b, m)
+    }
+
     /// Posed body-space normals [N] → canonical normals (the inverse-transpose of each blended transform,
     /// after removing the global rotation).
     pub fn unpose_normals(&self, normals: &[Vec3]) -> Vec<Vec3> {

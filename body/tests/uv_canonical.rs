@@ -67,6 +67,59 @@ fn unpose_then_skin_is_the_identity_within_a_tenth_of_a_millimetre() {
     }
 }
 
+/// The canonical tangent planes: for canonical points off the template, `(x − b)·m` equals the
+/// signed distance of the skinned point from the posed plane (computed here in world space), on a
+/// bent, shaped, translated body where the blended transforms are far from rigid.
+#[test]
+fn unposed_planes_measure_the_posed_distance_of_skinned_points() {
+    let m = garment_common::body();
+    let betas = [1.0, -0.5, 0.3];
+    let topo = Topology::body(&m);
+    let g = template::make(
+        &m,
+        &topo,
+        GarmentKind::Trousers,
+        &GarmentParams::default_for(GarmentKind::Trousers),
+        &betas,
+    )
+    .unwrap();
+    let f = GarmentFrame::new(&m, &topo.binding.subset(&g.vertices), &betas, &pose(&m));
+    let posed = f.skin(&g.rest);
+    // A plane per vertex near its posed point, with an arbitrary unit normal.
+    let q: Vec<Vec3> = posed
+        .iter()
+        .enumerate()
+        .map(|(i, p)| *p + Vec3::new(0.01, -0.02 * (i as f32).sin(), 0.005))
+        .collect();
+    let n: Vec<Vec3> = (0..posed.len())
+        .map(|i| Vec3::new((i as f32 * 0.7).cos(), 0.5, (i as f32 * 0.3).sin()).normalize())
+        .collect();
+    let (b, mm) = f.unpose_planes(&q, &n);
+    let x: Vec<Vec3> = g
+        .rest
+        .iter()
+        .enumerate()
+        .map(|(i, r)| *r + Vec3::new(0.0, 0.003, 0.02 * (i as f32 * 0.9).cos()))
+        .collect();
+    let skinned = f.skin(&x);
+    let mut worst = 0.0f32;
+    let mut stretched = 0usize;
+    for i in 0..x.len() {
+        let want = (skinned[i] - q[i]).dot(n[i]);
+        let got = (x[i] - b[i]).dot(mm[i]);
+        worst = worst.max((want - got).abs());
+        stretched += ((mm[i].length() - 1.0).abs() > 0.01) as usize;
+    }
+    println!(
+        "worst {:.5} mm over {} vertices, {stretched} with a stretched plane normal",
+        worst * 1e3,
+        x.len()
+    );
+    assert!(worst < 1e-5, "{} mm", worst * 1e3);
+    // The shaped body's blended transforms are not rotations, so the normal's length matters.
+    assert!(stretched > 0);
+}
+
 #[test]
 fn skinning_a_zero_offset_garment_matches_the_body_model() {
     let m = garment_common::body();

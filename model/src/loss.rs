@@ -24,18 +24,22 @@ pub fn kl_divergence(posterior: &Posterior) -> Tensor<1> {
     term.sum().mul_scalar(0.5 / b as f32)
 }
 
-/// The paper's body collision term, per atlas pixel in canonical space: the garment point `x` and
-/// the rest body point `b` of the same pixel (the garments are registered on the body topology, so
-/// a pixel names one body point for both), the gap `d = (x − b)·n` along the body's outward
-/// normal `n`, and the mean over the pixels inside `mask` of `relu(ε − d)²` (m², the unit of the L2
-/// terms beside it; squared so that its gradient, like theirs, shrinks with the violation).
-/// `garment`, `body`, `body_normals`: `[B, 3, h, w]` (m, m, unit); `mask`: `[B, 1, h, w]`; `eps` m.
+/// The paper's body collision term: per garment pixel, the gap `d = (x − b)·n` of the canonical
+/// garment point `x` from the pixel's body contact plane (point `b`, normal `n`: the posed body's
+/// tangent plane nearest the simulated garment, brought into the pixel's canonical frame so that
+/// `d` is the *posed* gap, `GarmentFrame::unpose_planes`), and the mean over the pixels inside
+/// `mask` of `relu(ε − d)²` (m², the unit of the L2 terms beside it; squared so that its gradient,
+/// like theirs, shrinks with the violation). A pixel whose normal is zero has no body within
+/// reach and costs nothing. `garment`, `point`: `[B, 3, h, w]` m; `normal` `[B, 3, h, w]`
+/// (about unit length); `mask` `[B, 1, h, w]`; `eps` m.
 ///
-/// Why canonical: a pixel's garment and body points share one blended skinning transform, so the
-/// posed gap is that transform applied to this one; the posed check would need the transforms.
-pub fn collision(garment: Tensor<4>, body: Tensor<4>, body_normals: Tensor<4>, mask: Tensor<4>, eps: f32) -> Tensor<1> {
-    let gap = ((garment - body) * body_normals).sum_dim(1); // [B, 1, h, w] m
-    let violation = gap.neg().add_scalar(eps).clamp_min(0.0) * mask.clone(); // [B, 1, h, w] m
+/// Why not the rest body under the same pixel: unposed, the simulated cloth lies inside the rest
+/// body at 13-26 % of its pixels (by 30-45 mm at the 1st percentile: the folds behind bent knees
+/// and hips map inside), where posed it is inside at 0.1 %; that check would fight the ground truth.
+pub fn collision(garment: Tensor<4>, point: Tensor<4>, normal: Tensor<4>, mask: Tensor<4>, eps: f32) -> Tensor<1> {
+    let reach = normal.clone().powi_scalar(2).sum_dim(1).greater_elem(1e-4).float(); // [B, 1, h, w]
+    let gap = ((garment - point) * normal).sum_dim(1); // [B, 1, h, w] m
+    let violation = gap.neg().add_scalar(eps).clamp_min(0.0) * mask.clone() * reach; // [B, 1, h, w] m
     let num = violation.powi_scalar(2).sum(); // [1]
     num / mask.sum().clamp_min(1.0)
 }
@@ -65,7 +69,8 @@ mod tests {
 
     /// Four pixels on a body at z = 0 with normal +z, ε = 4 mm: a garment 10 mm outside costs
     /// nothing, 1 mm outside (3 mm short of ε) 9e-6 m², 2 mm inside (6 mm short) 36e-6 m²; the
-    /// fourth pixel is inside too but outside the mask. Mean over the 3 masked pixels.
+    /// fourth pixel is inside too but outside the mask. Mean over the 3 masked pixels. Then the
+    /// same with the second pixel out of the body's reach (zero normal): it costs nothing.
     #[test]
     fn collision_penalises_only_the_masked_pixels_within_the_margin() {
         let dev = device();
@@ -76,8 +81,12 @@ mod tests {
         let body = img(vec![0.0; 12], 3);
         let normals = img([vec![0.0f32; 8], vec![1.0; 4]].concat(), 3);
         let mask = img(vec![1.0, 1.0, 1.0, 0.0], 1);
-        let got = collision(img(garment, 3), body, normals, mask, 0.004).into_scalar::<f32>();
+        let got = collision(img(garment.clone(), 3), body.clone(), normals, mask.clone(), 0.004).into_scalar::<f32>();
         let want = (0.0 + 9e-6 + 36e-6) / 3.0;
+        assert!((got - want).abs() < 1e-9, "{got} vs {want}");
+        let unreached = img([vec![0.0f32; 8], vec![1.0, 0.0, 1.0, 1.0]].concat(), 3);
+        let got = collision(img(garment, 3), body, unreached, mask, 0.004).into_scalar::<f32>();
+        let want = 36e-6 / 3.0;
         assert!((got - want).abs() < 1e-9, "{got} vs {want}");
     }
 

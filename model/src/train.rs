@@ -6,7 +6,8 @@
 //!   reconstruction path: each level's encoder sees the ground truth, later levels the residual);
 //! - β · KL of every level's posterior against N(0, I);
 //! - with a collision weight, that weight times the body collision term (`loss::collision`) of the
-//!   atlas-resolution output, the garment against the rest body with the paper's margin ε;
+//!   atlas-resolution output, the garment against each pixel's body contact plane with the
+//!   paper's margin ε;
 //! - VAE_norm: its decoded normals against the ground-truth normals, plus β · KL. It reads the
 //!   template and body code detached, so the normals' larger loss (unit vectors, not centimetre
 //!   offsets) does not steer the condition encoders the levels share.
@@ -131,17 +132,18 @@ pub struct TrainBatch {
     pub normals: Tensor<4>,
     /// Garment mask `[B, 1, H, W]`.
     pub mask: Tensor<4>,
-    /// The body at rest under each pixel, for the collision term (needed when its weight is not 0).
-    pub rest: Option<RestBody>,
+    /// The body contact planes, for the collision term (needed when its weight is not 0).
+    pub contact: Option<BodyContact>,
 }
 
-/// The rest body of a batch's garments, pixel for pixel with the garment images.
+/// Per pixel, the body's tangent plane nearest the simulated garment, in the pixel's canonical
+/// frame (see `loss::collision`).
 #[derive(Clone, Debug)]
-pub struct RestBody {
-    /// Rest body xyz (m) `[B, 3, H, W]`.
-    pub xyz: Tensor<4>,
-    /// Its outward unit normals `[B, 3, H, W]`.
-    pub normals: Tensor<4>,
+pub struct BodyContact {
+    /// The plane's point, canonical m `[B, 3, H, W]`.
+    pub point: Tensor<4>,
+    /// Its normal `[B, 3, H, W]` (about unit; zero where no body is within reach).
+    pub normal: Tensor<4>,
 }
 
 impl TrainBatch {
@@ -337,9 +339,9 @@ impl Trainer {
             add(masked_l2(r.uv.clone(), batch.target.clone(), batch.mask.clone()));
         }
         if c.collision > 0.0 {
-            let rest = batch.rest.as_ref().ok_or_else(|| ModelError::Input {
+            let contact = batch.contact.as_ref().ok_or_else(|| ModelError::Input {
                 name: "batch".into(),
-                message: "the collision term needs the rest body images (a training set of format v2)".into(),
+                message: "the collision term needs the body contact images (a training set of format v3)".into(),
             })?;
             let garment = match self.pyramid.target {
                 UvTarget::TemplateOffset => batch.template.clone() + r.uv.clone(),
@@ -347,8 +349,8 @@ impl Trainer {
             }; // [B, 3, H, W] canonical m
             let col = collision(
                 garment,
-                rest.xyz.clone(),
-                rest.normals.clone(),
+                contact.point.clone(),
+                contact.normal.clone(),
                 batch.mask.clone(),
                 c.collision_eps as f32,
             );

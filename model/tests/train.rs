@@ -4,7 +4,7 @@
 
 use drape_model::burn::prelude::*;
 use drape_model::noise::SplitMix64;
-use drape_model::train::{RestBody, TrainBatch, TrainConfig, Trainer};
+use drape_model::train::{BodyContact, TrainBatch, TrainConfig, Trainer};
 use drape_model::{Conditions, LevelImages, PyramidConfig, SampleOptions};
 
 fn tiny() -> PyramidConfig {
@@ -50,7 +50,7 @@ fn batch(config: &PyramidConfig, b: usize, seed: u64, device: &Device) -> TrainB
         body: body * mask.clone(),
         normals: rand([b, 3, h, w], seed + 2, 1.0, device) * mask.clone(),
         mask,
-        rest: None,
+        contact: None,
     }
 }
 
@@ -69,7 +69,7 @@ fn fingerprint(t: &Trainer, b: &TrainBatch) -> Vec<f32> {
         body: b.body.clone().to_device(&dev),
         normals: b.normals.clone().to_device(&dev),
         mask: b.mask.clone().to_device(&dev),
-        rest: None,
+        contact: None,
     };
     let conds = Conditions::new(&t.pyramid, b.template.clone(), b.body.clone(), b.mask.clone());
     let mut v = to_vec(model.sample(&conds, SampleOptions::seed(3)).unwrap().uv);
@@ -109,7 +109,7 @@ fn adam_steps_on_a_fixed_batch_halve_the_loss() {
     assert_eq!(t.state.step, 101);
 }
 
-/// The collision term against the L2 term that pulls the other way: the rest body is placed 3 mm
+/// The collision term against the L2 term that pulls the other way: the contact plane is put 3 mm
 /// *outside* the target (along +z, the body normal), so fitting the target puts the garment 3 mm
 /// inside, 7 mm short of the 4 mm margin. Trained alike from the same weights, the run with the
 /// term ends with the sampled garment's collision cost well below the run without it.
@@ -127,9 +127,9 @@ fn the_collision_term_keeps_the_garment_out_of_the_body() {
         ],
         1,
     );
-    b.rest = Some(RestBody {
-        xyz: garment + plus_z.clone().mul_scalar(0.003),
-        normals: plus_z,
+    b.contact = Some(BodyContact {
+        point: garment + plus_z.clone().mul_scalar(0.003),
+        normal: plus_z,
     });
     let cost = |t: &Trainer| {
         let dev = Device::flex();
@@ -137,11 +137,11 @@ fn the_collision_term_keeps_the_garment_out_of_the_body() {
         let (tmpl, mask) = (b.template.clone().to_device(&dev), b.mask.clone().to_device(&dev));
         let conds = Conditions::new(&t.pyramid, tmpl.clone(), b.body.clone().to_device(&dev), mask.clone());
         let uv = model.sample(&conds, SampleOptions::seed(1)).unwrap().uv;
-        let rest = b.rest.clone().unwrap();
+        let c = b.contact.clone().unwrap();
         drape_model::loss::collision(
             tmpl + uv,
-            rest.xyz.to_device(&dev),
-            rest.normals.to_device(&dev),
+            c.point.to_device(&dev),
+            c.normal.to_device(&dev),
             mask,
             0.004,
         )

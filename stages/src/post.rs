@@ -21,6 +21,19 @@ pub struct PostProcess {
 /// Garment vertices inside a closed body mesh, found by the closest body point and the sign against the
 /// interpolated body normal there: `(index, closest point, outward unit normal)`.
 pub fn inside_vertices(garment: &[Vec3], body: &[Vec3], faces: &[[u32; 3]]) -> Vec<(usize, Vec3, Vec3)> {
+    closest_body_points(garment, body, faces)
+        .into_iter()
+        .enumerate()
+        .filter_map(|(i, c)| {
+            let (q, n) = c?;
+            ((garment[i] - q).dot(n) < 0.0).then_some((i, q, n))
+        })
+        .collect()
+}
+
+/// Per garment vertex, the closest point of the body mesh within [`SEARCH_RADIUS_M`] and the
+/// interpolated outward unit normal there (`None`: no body surface that near).
+pub fn closest_body_points(garment: &[Vec3], body: &[Vec3], faces: &[[u32; 3]]) -> Vec<Option<(Vec3, Vec3)>> {
     let normals = vertex_normals(body, faces); // [V] unit
     // Only the body faces near the garment can be its closest (a t-shirt needs the torso and arms).
     let (lo, hi) = garment
@@ -43,13 +56,12 @@ pub fn inside_vertices(garment: &[Vec3], body: &[Vec3], faces: &[[u32; 3]]) -> V
     let grid = TriangleGrid::new(body, faces, SEARCH_RADIUS_M);
     garment
         .iter()
-        .enumerate()
-        .filter_map(|(i, &p)| {
+        .map(|&p| {
             let (f, w, _) = grid.closest(p, SEARCH_RADIUS_M)?;
             let [a, b, c] = faces[f as usize].map(|k| k as usize);
             let q = body[a] * w[0] + body[b] * w[1] + body[c] * w[2];
             let n = (normals[a] * w[0] + normals[b] * w[1] + normals[c] * w[2]).normalize_or_zero();
-            ((p - q).dot(n) < 0.0).then_some((i, q, n))
+            Some((q, n))
         })
         .collect()
 }

@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 use drape_model::burn::module::Module;
 use drape_model::burn::prelude::{Device, Tensor, TensorData};
 use drape_model::checkpoint::save_pyramid;
-use drape_model::train::{RestBody, StepLosses, TrainBatch, TrainConfig, Trainer};
+use drape_model::train::{BodyContact, StepLosses, TrainBatch, TrainConfig, Trainer};
 use drape_model::{Conditions, Pyramid, PyramidConfig, SampleOptions, loss::masked_l2};
 use drape_pipeline::CancelToken;
 use serde::{Deserialize, Serialize};
@@ -63,7 +63,7 @@ pub enum LogLine {
         /// The same for an all-zero offset image: the skinned template (offset models only).
         #[serde(default)]
         baseline_rms_mm: Option<f64>,
-        /// Share of the garment's pixels inside the rest body (in canonical space, %), and the
+        /// Share of the garment's pixels inside the body (behind their contact planes, %), and the
         /// skinned template's (what the collision term acts on).
         #[serde(default)]
         inside_pct: Option<f64>,
@@ -113,9 +113,9 @@ pub fn tensors(b: &FlatBatch, device: &Device) -> TrainBatch {
         body: t(&b.body, 3),
         normals: t(&b.normals, 3),
         mask: t(&b.mask, 1),
-        rest: Some(RestBody {
-            xyz: t(&b.rest_body, 3),
-            normals: t(&b.rest_normals, 3),
+        contact: Some(BodyContact {
+            point: t(&b.contact_point, 3),
+            normal: t(&b.contact_normal, 3),
         }),
     }
 }
@@ -137,8 +137,8 @@ pub fn validation_l2(
 pub struct ValScore {
     /// Masked L2 against the target (m²).
     pub l2: f64,
-    /// Share of the masked pixels whose garment point lies inside the rest body (behind it along
-    /// its normal), in %.
+    /// Share of the masked pixels whose garment point lies behind its body contact plane (inside
+    /// the posed body), in %.
     pub inside_pct: f64,
 }
 
@@ -169,11 +169,11 @@ pub fn validation_pass(
             drape_model::config::UvTarget::TemplateOffset => b.template.clone() + uv.clone(),
             drape_model::config::UvTarget::Absolute => uv.clone(),
         }; // [B, 3, H, W] canonical m
-        if let Some(rest) = &b.rest {
-            let gap = ((garment - rest.xyz.clone()) * rest.normals.clone()).sum_dim(1); // [B, 1, H, W] m
-            inside += (gap.lower_elem(0.0).float() * b.mask.clone())
-                .sum()
-                .into_scalar::<f32>() as f64;
+        if let Some(c) = &b.contact {
+            let reach = c.normal.clone().powi_scalar(2).sum_dim(1).greater_elem(1e-4).float(); // [B, 1, H, W]
+            let gap = ((garment - c.point.clone()) * c.normal.clone()).sum_dim(1); // [B, 1, H, W] m
+            let behind = gap.lower_elem(0.0).float() * reach * b.mask.clone();
+            inside += behind.sum().into_scalar::<f32>() as f64;
             pixels += b.mask.clone().sum().into_scalar::<f32>() as f64;
         }
         let l = masked_l2(uv, b.target, b.mask).into_scalar::<f32>() as f64;

@@ -5,9 +5,9 @@
 //!
 //! ```text
 //! DIR/index.json               TrainingIndex: atlas size, target, validation motions, garments, items
-//! DIR/garments/NAME.img        the garment's template xyz [3, H, W], its mask [H, W], then the rest
-//!                              body's xyz and unit normals [3, H, W] each (the collision term), f32 LE
-//! DIR/items/ID.img             per frame: target [3, H, W] f16, normals [3, H, W] f16, body [3, H, W] f32
+//! DIR/garments/NAME.img        the garment's template xyz [3, H, W] then its mask [H, W], f32 LE
+//! DIR/items/ID.img             per frame: target, normals, contact offset, contact normal [3, H, W]
+//!                              each f16, then body [3, H, W] f32
 //! ```
 //!
 //! Per frame (DESIGN.md §2): the simulated garment (world space) has the global orientation removed
@@ -49,9 +49,9 @@ use crate::garment::{BodyAssets, GarmentSpec, LoadedGarment};
 use crate::pyramids::{at_resolution, channel_first};
 
 pub const FORMAT: &str = "drape-training-set";
-/// v2: the garment images carry the rest body (v1 sets upgrade by running the build again: their
-/// items are kept, the garment images and the index rewritten).
-pub const VERSION: u32 = 2;
+/// v3: every frame carries its body contact planes (the collision term's); sets of v1 and v2 must
+/// be built anew.
+pub const VERSION: u32 = 3;
 pub const INDEX_FILE: &str = "index.json";
 
 #[derive(Debug, thiserror::Error)]
@@ -158,8 +158,8 @@ impl TrainingIndex {
             return Err(invalid(
                 &path,
                 format!(
-                    "format {} v{}, expected {FORMAT} v{VERSION} (run `drape dataset build` with the same \
-                     --sim and --out again to upgrade it: the built items are kept)",
+                    "format {} v{}, expected {FORMAT} v{VERSION} (build it anew with `drape dataset build` \
+                     into an empty --out)",
                     index.format, index.version
                 ),
             ));
@@ -190,9 +190,11 @@ pub enum BuildOutcome {
     Skipped(TrainingItem),
 }
 
-/// Per-frame floats of an item file: 3 + 3 channels of f16, 3 of f32.
+/// Channels of f16 per frame (target, normals, contact offset, contact normal), then 3 of f32.
+const HALF_CHANNELS: usize = 12;
+
 fn frame_bytes(hw: usize) -> usize {
-    hw * (6 * 2 + 3 * 4)
+    hw * (HALF_CHANNELS * 2 + 3 * 4)
 }
 
 fn motion_stem(motion: &str) -> String {
@@ -237,9 +239,6 @@ struct GarmentEncoder {
     /// Template `[3, H, W]` and mask `[H, W]` at the target resolution.
     template: Vec<f32>,
     mask: Vec<f32>,
-    /// The rest body's xyz (m) and unit normals under each pixel, `[3, H, W]` each.
-    rest_body: Vec<f32>,
-    rest_normals: Vec<f32>,
 }
 
 impl GarmentEncoder {
@@ -256,10 +255,6 @@ impl GarmentEncoder {
         let binding = loaded.topology.topology.binding.subset(&g.vertices);
         let [h, w] = atlas_hw;
         let t = at_resolution(plan.rasterize(&flat(&g.rest), 3), h, w);
-        let rest_body = channel_first(&at_resolution(body_plan.rasterize(&flat(&body.rest), 3), h, w));
-        let normals = vertex_normals(&body.rest, &body.faces);
-        let mut rest_normals = channel_first(&at_resolution(body_plan.rasterize(&flat(&normals), 3), h, w));
-        unit_channels(&mut rest_normals, h * w);
         Ok(GarmentEncoder {
             name: template_path
                 .file_stem()
@@ -273,20 +268,7 @@ impl GarmentEncoder {
             body_rest: body.rest,
             binding,
             loaded,
-            rest_body,
-            rest_normals,
         })
-    }
-}
-
-/// Normalises a `[3, H, W]` image of vectors to unit length per pixel (the raster's blends and the
-/// downscale's box averages shorten them); zero vectors stay zero.
-fn unit_channels(img: &mut [f32], hw: usize) {
-    for p in 0..hw {
-        let n = (0..3).map(|c| img[c * hw + p].powi(2)).sum::<f32>().sqrt();
-        if n > 0.0 {
-            (0..3).for_each(|c| img[c * hw + p] /= n);
-        }
     }
 }
 
@@ -294,11 +276,18 @@ fn flat(v: &[Vec3]) -> Vec<f32> {
     v.iter().flat_map(|p| p.to_array()).collect()
 }
 
-/// The images of one frame: target offsets, normals (both `[3, H, W]`) and the body `[3, H, W]`,
-/// with the largest unpose residual (m). The same functions as the encode stage of `drape run`.
+/// The images of one frame: target offsets, normals, the body contact planes and the body (each
+/// `[3, H, W]`), with the largest unpose residual (m). The same functions as the encode stage of
+/// `drape run`.
 pub struct FrameImages {
     pub target: Vec<f32>,
     pub normals: Vec<f32>,
+    /// Per pixel, the posed body's tangent plane nearest the simulated garment, in the pixel's
+    /// canonical frame (`GarmentFrame::unpose_planes`): its point as an offset from the template
+    /// (m) and its normal (`(x − template − offset)·normal` is the posed gap of a canonical `x`;
+    /// zero normal: no body within reach). What the collision term measures against.
+    pub contact_offset: Vec<f32>,
+    pub contact_normal: Vec<f32>,
     pub body: Vec<f32>,
     pub residual: f32,
 }
@@ -322,15 +311,45 @@ fn encode_frame(
         .fold(0.0f32, f32::max);
     let offsets: Vec<Vec3> = canonical.iter().zip(&g.rest).map(|(c, r)| *c - *r).collect();
     let normals = vertex_normals(&canonical, &g.faces);
+    let (contact_offset, contact_normal) = contact_planes(model, &frame, pose, posed, &g.rest);
     let bframe = GarmentFrame::new(model, &ge.body_binding, &[], pose);
     let body = bframe.skin_canonical(&ge.body_rest); // [Vb] metres, canonical posed space
     let img = |plan: &RasterPlan, v: &[Vec3]| channel_first(&at_resolution(plan.rasterize(&flat(v), 3), h, w));
     FrameImages {
         target: img(&ge.plan, &offsets),
         normals: img(&ge.plan, &normals),
+        contact_offset: img(&ge.plan, &contact_offset),
+        contact_normal: img(&ge.plan, &contact_normal),
         body: img(&ge.body_plan, &body),
         residual,
     }
+}
+
+/// Per garment vertex, the posed body's closest point and normal to the simulated vertex, brought
+/// into the vertex's canonical frame: (point − rest vertex, plane normal); a vertex with no body
+/// surface within reach gets a zero normal (no constraint) and a zero offset.
+fn contact_planes(
+    model: &BodyModel,
+    frame: &GarmentFrame,
+    pose: &BodyPose,
+    posed: &[Vec3],
+    rest: &[Vec3],
+) -> (Vec<Vec3>, Vec<Vec3>) {
+    let body = model.pose(&[], pose).vertices; // [Vb] world m
+    let closest = crate::post::closest_body_points(posed, &body, &model.faces);
+    let (q, n): (Vec<Vec3>, Vec<Vec3>) = closest
+        .iter()
+        .zip(posed)
+        .map(|(c, &p)| c.unwrap_or((p, Vec3::ZERO)))
+        .unzip();
+    let (b, m) = frame.unpose_planes(&q, &n);
+    let found = |i: usize| closest[i].is_some();
+    (
+        (0..b.len())
+            .map(|i| if found(i) { b[i] - rest[i] } else { Vec3::ZERO })
+            .collect(),
+        (0..m.len()).map(|i| if found(i) { m[i] } else { Vec3::ZERO }).collect(),
+    )
 }
 
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainingSetError> {
@@ -393,9 +412,8 @@ pub fn build(
         let path = job.sim.join(t);
         let ge = GarmentEncoder::new(&assets, &path, job.atlas).map_err(|m| invalid(&path, m))?;
         let image = format!("garments/{}.img", ge.name);
-        let parts = [&ge.template, &ge.mask, &ge.rest_body, &ge.rest_normals];
-        let mut bytes = Vec::with_capacity(parts.iter().map(|p| p.len()).sum::<usize>() * 4);
-        for v in parts.into_iter().flatten() {
+        let mut bytes = Vec::with_capacity((ge.template.len() + ge.mask.len()) * 4);
+        for v in ge.template.iter().chain(&ge.mask) {
             bytes.extend_from_slice(&v.to_le_bytes());
         }
         write_atomic(&job.out.join(&image), &bytes)?;
@@ -460,8 +478,9 @@ pub fn build(
                 f16_err = f16_err.max((hv.to_f32() - v).abs());
                 bytes.extend_from_slice(&hv.to_le_bytes());
             }
-            // Unit normals: float16's step below 1 is 2⁻¹¹, an angle of 0.03°.
-            for v in &fi.normals {
+            // Unit normals: float16's step below 1 is 2⁻¹¹, an angle of 0.03°; the contact offsets
+            // are centimetres like the target's, the contact normals about unit.
+            for v in fi.normals.iter().chain(&fi.contact_offset).chain(&fi.contact_normal) {
                 bytes.extend_from_slice(&f16::from_f32(*v).to_le_bytes());
             }
             for v in &fi.body {
@@ -528,10 +547,10 @@ pub fn build(
     Ok(index)
 }
 
-/// One frame in memory: offsets and normals as float16, the body as float32.
+/// One frame in memory: offsets, normals and contact planes as float16, the body as float32.
 struct StoredFrame {
     garment: usize,
-    /// `[6, H, W]`: target then normals.
+    /// `[12, H, W]`: target, normals, contact offset, contact normal.
     half: Vec<f16>,
     /// `[3, H, W]`.
     body: Vec<f32>,
@@ -540,7 +559,7 @@ struct StoredFrame {
 /// A split of a training set, read into memory.
 pub struct TrainingSet {
     pub index: TrainingIndex,
-    /// Per garment: template `[3, H, W]`, mask `[H, W]`, rest body xyz and normals `[3, H, W]`.
+    /// Per garment: template `[3, H, W]` and mask `[H, W]`.
     garments: Vec<GarmentImages>,
     frames: Vec<StoredFrame>,
 }
@@ -548,12 +567,10 @@ pub struct TrainingSet {
 struct GarmentImages {
     template: Vec<f32>,
     mask: Vec<f32>,
-    rest_body: Vec<f32>,
-    rest_normals: Vec<f32>,
 }
 
-/// Floats per pixel of a garment image: template 3, mask 1, rest body 3, its normals 3.
-const GARMENT_CHANNELS: usize = 10;
+/// Floats per pixel of a garment image: template 3, mask 1.
+const GARMENT_CHANNELS: usize = 4;
 
 /// A batch of frames as flat channel-first arrays (`B` frames each).
 pub struct FlatBatch {
@@ -566,9 +583,10 @@ pub struct FlatBatch {
     pub normals: Vec<f32>,
     /// `[B, 1, H, W]`.
     pub mask: Vec<f32>,
-    /// The rest body under each pixel and its unit normals `[B, 3, H, W]` each.
-    pub rest_body: Vec<f32>,
-    pub rest_normals: Vec<f32>,
+    /// The body contact planes of each pixel (point, absolute in canonical m, and normal;
+    /// `FrameImages::contact_offset`) `[B, 3, H, W]` each.
+    pub contact_point: Vec<f32>,
+    pub contact_normal: Vec<f32>,
 }
 
 impl TrainingSet {
@@ -627,9 +645,7 @@ impl TrainingSet {
                 .collect();
             garments.push(GarmentImages {
                 template: v[..3 * hw].to_vec(),
-                mask: v[3 * hw..4 * hw].to_vec(),
-                rest_body: v[4 * hw..7 * hw].to_vec(),
-                rest_normals: v[7 * hw..].to_vec(),
+                mask: v[3 * hw..].to_vec(),
             });
         }
         let mut frames = Vec::new();
@@ -644,7 +660,7 @@ impl TrainingSet {
                 ));
             }
             for fr in bytes.chunks_exact(fb) {
-                let (a, b) = fr.split_at(6 * hw * 2);
+                let (a, b) = fr.split_at(HALF_CHANNELS * hw * 2);
                 let half: Vec<f16> = a.chunks_exact(2).map(|x| f16::from_le_bytes([x[0], x[1]])).collect();
                 let body: Vec<f32> = b
                     .chunks_exact(4)
@@ -688,19 +704,21 @@ impl TrainingSet {
             body: Vec::with_capacity(b * 3 * hw),
             normals: Vec::with_capacity(b * 3 * hw),
             mask: Vec::with_capacity(b * hw),
-            rest_body: Vec::with_capacity(b * 3 * hw),
-            rest_normals: Vec::with_capacity(b * 3 * hw),
+            contact_point: Vec::with_capacity(b * 3 * hw),
+            contact_normal: Vec::with_capacity(b * 3 * hw),
         };
         for &i in picks {
             let f = &self.frames[i];
             let g = &self.garments[f.garment];
             out.target.extend(f.half[..3 * hw].iter().map(|v| v.to_f32()));
-            out.normals.extend(f.half[3 * hw..].iter().map(|v| v.to_f32()));
+            out.normals.extend(f.half[3 * hw..6 * hw].iter().map(|v| v.to_f32()));
+            let offset = &f.half[6 * hw..9 * hw];
+            out.contact_point
+                .extend(offset.iter().zip(&g.template).map(|(o, t)| o.to_f32() + t));
+            out.contact_normal.extend(f.half[9 * hw..].iter().map(|v| v.to_f32()));
             out.body.extend_from_slice(&f.body);
             out.template.extend_from_slice(&g.template);
             out.mask.extend_from_slice(&g.mask);
-            out.rest_body.extend_from_slice(&g.rest_body);
-            out.rest_normals.extend_from_slice(&g.rest_normals);
         }
         out
     }
