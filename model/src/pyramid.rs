@@ -215,6 +215,14 @@ pub struct Reconstruction {
 }
 
 impl Pyramid {
+    /// Replaces every learned upscaler by the deterministic push-pull fill (the upscaler lever:
+    /// the upscalers are most of the paper config's sampling FLOPs and only fill the background).
+    pub fn use_fill_upscaling(&mut self) {
+        for l in &mut self.levels {
+            l.upscaler = None;
+        }
+    }
+
     /// The seeded latents of every level and of VAE_norm for a batch of `batch`.
     pub fn seeded_latents(&self, batch: usize, seed: u64, latent_hw: [usize; 2], device: &Device) -> Latents {
         let [lh, lw] = latent_hw;
@@ -379,12 +387,13 @@ impl Pyramid {
         Ok(Reconstruction { levels, uv })
     }
 
-    /// Level `i`'s upscaler fills the background, then bilinear ×2 and the next mask.
+    /// Level `i`'s upscaler fills the background (a level without one: the deterministic
+    /// push-pull fill), then bilinear ×2 and the next mask.
     fn upscale(&self, i: usize, x: Tensor<4>, mask: Tensor<4>, next_mask: Tensor<4>) -> Tensor<4> {
         let [_, _, h, w] = next_mask.dims();
         let filled = match &self.levels[i].upscaler {
             Some(up) => up.fill(x, mask), // [B, 3, h/2, w/2]
-            None => x,
+            None => crate::upscaler::push_pull_fill(x, mask),
         };
         resize_to(filled, [h, w]) * next_mask // [B, 3, h, w]
     }

@@ -62,6 +62,30 @@ impl Upscaler {
     }
 }
 
+/// The deterministic alternative to a learned upscaler's fill (issue 15's upscaler lever): a
+/// push-pull fill of the background of `img` `[B, C, h, w]` outside `mask` `[B, 1, h, w]` — the
+/// masked image and mask box-averaged by 2 down to an odd or unit size (where the masked mean
+/// fills everything), each coarser fill brought back up bilinearly into the holes of the finer.
+/// Garment pixels are kept exactly; a background pixel takes the garment values nearest it, blended
+/// smoothly, so the bilinear ×2 that follows sees no step at the mask's edge.
+pub fn push_pull_fill(img: Tensor<4>, mask: Tensor<4>) -> Tensor<4> {
+    let [b, c, h, w] = img.dims();
+    let coarse = if h >= 2 && w >= 2 && h % 2 == 0 && w % 2 == 0 {
+        let size = [h / 2, w / 2];
+        let sum = crate::pyramid::downscale_mean(img.clone() * mask.clone(), size); // [B, C, h/2, w/2]
+        let cover = crate::pyramid::downscale_mean(mask.clone(), size); // [B, 1, h/2, w/2]
+        let coarse_mask = cover.clone().greater_elem(0.0).float();
+        let mean = sum / cover.clamp_min(1e-12); // masked mean of each 2×2 block
+        resize_to(push_pull_fill(mean, coarse_mask), [h, w]) // [B, C, h, w]
+    } else {
+        let num = (img.clone() * mask.clone()).sum_dim(3).sum_dim(2); // [B, C, 1, 1]
+        let den = mask.clone().sum_dim(3).sum_dim(2).clamp_min(1e-12); // [B, 1, 1, 1]
+        (num / den).expand([b, c, h, w])
+    };
+    let background = mask.ones_like() - mask.clone();
+    img * mask + coarse * background // [B, C, h, w]
+}
+
 /// Bilinear resize (half-pixel centres, as torchvision's `Resize`) of `[B, C, h, w]` to `[H, W]`.
 pub fn resize_to(x: Tensor<4>, size: [usize; 2]) -> Tensor<4> {
     if x.dims()[2..] == size {
@@ -77,6 +101,37 @@ pub fn resize_to(x: Tensor<4>, size: [usize; 2]) -> Tensor<4> {
 mod tests {
     use super::*;
     use crate::test_util::{device, rand_tensor, to_vec};
+
+    /// Push-pull on a 8×4 image whose garment pixels hold a constant per channel: every pixel
+    /// ends with that constant (the fill is an average of garment values); garment pixels are
+    /// kept bit for bit when they vary; an empty mask leaves zeros, not NaN.
+    #[test]
+    fn push_pull_fills_with_the_garment_values() {
+        let dev = device();
+        let mut m = vec![0.0f32; 32];
+        for p in [5usize, 6, 9, 21, 22, 26] {
+            m[p] = 1.0;
+        }
+        let mask = Tensor::<4>::from_data(TensorData::new(m.clone(), [1, 1, 8, 4]), &dev);
+        let consts = [0.25f32, -1.5, 3.0];
+        let v: Vec<f32> = (0..96)
+            .map(|i| if m[i % 32] == 1.0 { consts[i / 32] } else { 99.0 })
+            .collect();
+        let img = Tensor::<4>::from_data(TensorData::new(v, [1, 3, 8, 4]), &dev);
+        let out = to_vec(push_pull_fill(img, mask.clone()));
+        for (i, o) in out.iter().enumerate() {
+            assert!((o - consts[i / 32]).abs() < 1e-5, "pixel {i}: {o}");
+        }
+        let img = rand_tensor([1, 3, 8, 4], 4, &dev);
+        let (inp, out) = (to_vec(img.clone()), to_vec(push_pull_fill(img, mask.clone())));
+        for i in 0..96 {
+            if m[i % 32] == 1.0 {
+                assert_eq!(out[i], inp[i]);
+            }
+        }
+        let empty = push_pull_fill(rand_tensor([1, 3, 8, 4], 5, &dev), mask.zeros_like());
+        assert!(to_vec(empty).iter().all(|x| *x == 0.0));
+    }
 
     #[test]
     fn fill_keeps_garment_pixels() {

@@ -53,7 +53,8 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
             todo.len()
         );
     }
-    let (models, warning) = choose_models(s.baseline, s.model.as_deref(), &s.device).map_err(anyhow::Error::msg)?;
+    let (models, warning) =
+        choose_models(s.baseline, s.model.as_deref(), &s.device, false).map_err(anyhow::Error::msg)?;
     if let (Some(w), false) = (warning, ctx.quiet) {
         eprintln!("warning: {w}");
     }

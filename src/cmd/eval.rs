@@ -15,6 +15,9 @@ pub struct Args {
     /// A trained model folder (one checkpoint, or body/ and skirt/); default the shipped weights.
     #[arg(long, conflicts_with = "baseline")]
     pub model: Option<PathBuf>,
+    /// How each level's prediction is brought to the next resolution.
+    #[arg(long, value_enum, default_value_t = super::Upscale::Learned)]
+    pub upscale: super::Upscale,
     /// Measure the baseline (the template skinned with the body) instead.
     #[arg(long)]
     pub baseline: bool,
@@ -48,7 +51,13 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     if let Some(l) = a.levels {
         anyhow::ensure!(l >= 1, "--levels must be at least 1");
     }
-    let (model, warning) = choose_models(a.baseline, a.model.as_deref(), &a.device).map_err(anyhow::Error::msg)?;
+    let (model, warning) = choose_models(
+        a.baseline,
+        a.model.as_deref(),
+        &a.device,
+        a.upscale == super::Upscale::Fill,
+    )
+    .map_err(anyhow::Error::msg)?;
     anyhow::ensure!(
         model.is_some() || a.baseline,
         "{}; give --model DIR or --baseline",

@@ -25,6 +25,17 @@ pub struct Ctx {
     pub cancel: CancelToken,
 }
 
+/// How a model brings each level's prediction up to the next resolution.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Upscale {
+    /// The trained upscalers (the paper's).
+    #[default]
+    Learned,
+    /// A deterministic push-pull fill of the background, then the same bilinear resize: no
+    /// network, for the cost of a few box averages.
+    Fill,
+}
+
 /// Arguments of a subcommand that is not built yet: accept anything, so that `drape X --help` and
 /// `drape X ...` both reach `not_built` and say so instead of failing on a parse error.
 #[derive(clap::Args, Debug)]

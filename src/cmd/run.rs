@@ -63,6 +63,9 @@ pub struct ModeArgs {
     /// Where the network runs: cpu, or gpu (a build with `--features drape-model/wgpu`).
     #[arg(long, default_value = "cpu")]
     pub device: String,
+    /// How each level's prediction is brought to the next resolution.
+    #[arg(long, value_enum, default_value_t = super::Upscale::Learned)]
+    pub upscale: super::Upscale,
     /// Body shape coefficients (default: the mean shape).
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub betas: Vec<f32>,
@@ -107,8 +110,13 @@ impl ModeArgs {
         if let Some(l) = self.levels {
             anyhow::ensure!(l >= 1, "--levels must be at least 1");
         }
-        let (models, warning) =
-            choose_models(self.baseline, self.model.as_deref(), &self.device).map_err(anyhow::Error::msg)?;
+        let (models, warning) = choose_models(
+            self.baseline,
+            self.model.as_deref(),
+            &self.device,
+            self.upscale == super::Upscale::Fill,
+        )
+        .map_err(anyhow::Error::msg)?;
         if let (Some(w), false) = (warning, ctx.quiet) {
             eprintln!("warning: {w}");
         }

@@ -93,6 +93,14 @@ impl ModelSet {
         })
     }
 
+    /// Every model's learned upscalers replaced by the deterministic push-pull fill
+    /// (`--upscale fill`; `Pyramid::use_fill_upscaling`).
+    pub fn use_fill_upscaling(&mut self) {
+        for (p, _) in self.body.iter_mut().chain(self.skirt.iter_mut()) {
+            p.use_fill_upscaling();
+        }
+    }
+
     /// One line on the model used for `kind`: its folder, config and, from its card, training and
     /// validation figures.
     pub fn describe(&self, kind: TopologyKind) -> String {
@@ -161,11 +169,21 @@ pub fn backend_named(device: &str) -> Result<BackendKind, String> {
 
 /// The models a run drapes with: none for the baseline, the given folder, or the shipped weights in
 /// [`DEFAULT_MODEL_DIR`] — and where none ship, the baseline with a warning (the second value).
+/// `fill_upscaling`: the models' learned upscalers replaced by the push-pull fill.
 pub fn choose_models(
     baseline: bool,
     model: Option<&Path>,
     device: &str,
+    fill_upscaling: bool,
 ) -> Result<(Option<std::sync::Arc<ModelSet>>, Option<String>), String> {
+    let open = |dir: &Path, backend| {
+        ModelSet::open(dir, backend).map(|mut m| {
+            if fill_upscaling {
+                m.use_fill_upscaling();
+            }
+            m
+        })
+    };
     let backend = backend_named(device)?;
     if baseline {
         return Ok((None, None));
@@ -173,7 +191,7 @@ pub fn choose_models(
     let dir = match model {
         Some(d) => d.to_path_buf(),
         None if Path::new(DEFAULT_MODEL_DIR).is_dir() => {
-            let mut set = ModelSet::open(Path::new(DEFAULT_MODEL_DIR), backend)?;
+            let mut set = open(Path::new(DEFAULT_MODEL_DIR), backend)?;
             set.baseline_when_missing = true;
             let missing: Vec<&str> = [(TopologyKind::Body, "non-skirt"), (TopologyKind::Skirt, "skirt")]
                 .into_iter()
@@ -197,7 +215,7 @@ pub fn choose_models(
             ));
         }
     };
-    Ok((Some(std::sync::Arc::new(ModelSet::open(&dir, backend)?)), None))
+    Ok((Some(std::sync::Arc::new(open(&dir, backend)?)), None))
 }
 
 /// What a sequence keeps for model mode: computed once, shared by every frame.
