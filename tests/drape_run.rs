@@ -89,9 +89,16 @@ fn baseline_caches_agree_validate_and_match_an_independent_skinning() {
             &d.join("walk.glb"),
             &"--body-pc2",
             &d.join("walk.body.pc2"),
+            // DeepMimic's walk stores a frame time of 0.0333 s: 30 fps exactly, not 30.03.
+            &"--expect-fps",
+            &"30",
         ],
     );
     assert!(report.contains("\"usd_validation_errors\": 0"), "{report}");
+    // Velocities were checked against the PC2's points on both meshes (the script fails otherwise).
+    for k in ["usd_garment_velocity_max_error", "usd_body_velocity_max_error"] {
+        assert!(report.contains(k), "{report}");
+    }
     validator("gltf_check.cjs", &[&d.join("walk.glb")]);
 
     // The garment is the template skinned with the body, to float precision of two code paths.

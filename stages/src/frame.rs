@@ -39,6 +39,7 @@ pub struct ModelState {
 }
 
 /// A draped frame as the sinks see it.
+#[derive(Clone)]
 pub struct DrapedFrame {
     pub seq: Arc<Sequence>,
     pub motion_frame: usize,

@@ -204,7 +204,7 @@ impl Sequence {
         };
         Ok(Sequence {
             id,
-            fps: motion.fps as f64,
+            fps: drape_formats::motion::standard_rate(motion.fps as f64),
             motion,
             retargeter,
             frames,

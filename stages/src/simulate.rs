@@ -236,7 +236,7 @@ pub fn simulate_graph(job: SimulateJob) -> Result<(Graph, impl FnOnce() -> Simul
     let facing = retarget.pose(&motion, frames.start).rotations[0];
     let meta = |meshes| CacheMeta {
         root_name: "Drape".into(),
-        fps: motion.fps as f64,
+        fps: drape_formats::motion::standard_rate(motion.fps as f64),
         start_frame: frames.start as i64,
         meshes,
     };
@@ -263,7 +263,12 @@ pub fn simulate_graph(job: SimulateJob) -> Result<(Graph, impl FnOnce() -> Simul
     }
 
     let total = frames.len() as u64;
-    let (source_motion, mut next, end, fps) = (motion.clone(), frames.start, frames.end, motion.fps as f64);
+    let (source_motion, mut next, end, fps) = (
+        motion.clone(),
+        frames.start,
+        frames.end,
+        drape_formats::motion::standard_rate(motion.fps as f64),
+    );
     let source = source_fn(Some(total), move || {
         if next >= end {
             return Ok(None);

@@ -7,7 +7,9 @@ Reads the PC2 with numpy (the published POINTCACHE2 layout), opens the USD stage
 and runs every registered UsdValidation validator (0 errors), and evaluates the GLB's morph-target
 animation with our own accessor parser (gltf_readback.py). The garment's points must agree at every
 frame: USD and PC2 bit-exact, GLB within float32 rounding of base + target. With --body-pc2 the USD
-and GLB body mesh are checked the same way. Prints a JSON report; exit status 1 on any mismatch.
+and GLB body mesh are checked the same way. Every USD mesh's `velocities` must equal the central
+difference of the PC2's points times the stage's timeCodesPerSecond (one-sided at the first and last
+frame), and its framesPerSecond must equal timeCodesPerSecond (and --expect-fps when given). Prints a JSON report; exit status 1 on any mismatch.
 """
 import argparse
 import json
@@ -51,6 +53,31 @@ def usd_points(path, prim_path, frames, fails):
             return None, stage
         out.append(np.array(v, dtype="<f4"))
     return np.stack(out), stage
+
+
+def usd_velocities(stage, prim_path, points, fails):
+    """Largest difference (m/s) between the mesh's velocities and the difference of `points`."""
+    from pxr import UsdGeom
+
+    attr = UsdGeom.Mesh.Get(stage, prim_path).GetVelocitiesAttr()
+    fps = stage.GetTimeCodesPerSecond()
+    start = stage.GetStartTimeCode()
+    p = points.astype(np.float64)
+    n = len(p)
+    worst = 0.0
+    for f in range(n):
+        v = attr.Get(start + f)
+        if v is None:
+            fails.append(f"USD {prim_path}: no velocities at time {start + f}")
+            return None
+        lo, hi = max(f - 1, 0), min(f + 1, n - 1)
+        want = (p[hi] - p[lo]) * fps / max(hi - lo, 1)
+        got = np.array(v, dtype=np.float64)
+        err = np.abs(got - want).max()
+        if err > 1e-5 + 1e-6 * np.abs(want).max():
+            fails.append(f"USD {prim_path}: velocities at frame {f} differ from the points' difference by {err} m/s")
+        worst = max(worst, float(err))
+    return worst
 
 
 def usd_validate(stage, fails):
@@ -167,6 +194,7 @@ def main():
     ap.add_argument("--glb")
     ap.add_argument("--body-pc2")
     ap.add_argument("--fps", type=float, default=None)
+    ap.add_argument("--expect-fps", type=float, default=None)
     a = ap.parse_args()
     fails = []
     report = {}
@@ -183,7 +211,15 @@ def main():
             got, stage = usd_points(a.usd, f"/Drape/{name}", a.frames, fails)
             if got is not None and not np.array_equal(got, want):
                 fails.append(f"USD {name}: points differ from the PC2, max {np.abs(got - want).max()}")
+            if stage is not None and got is not None:
+                report[f"usd_{name}_velocity_max_error"] = usd_velocities(stage, f"/Drape/{name}", want, fails)
         if stage is not None:
+            tcps, fps_meta = stage.GetTimeCodesPerSecond(), stage.GetFramesPerSecond()
+            report["usd_frames_per_second"] = fps_meta
+            if tcps != fps_meta:
+                fails.append(f"USD: timeCodesPerSecond {tcps} but framesPerSecond {fps_meta}")
+            if a.expect_fps is not None and tcps != a.expect_fps:
+                fails.append(f"USD: {tcps} frames per second, expected {a.expect_fps}")
             report["usd_validation_errors"] = usd_validate(stage, fails)
             report["usd_fps"] = stage.GetTimeCodesPerSecond()
             fps = fps or stage.GetTimeCodesPerSecond()

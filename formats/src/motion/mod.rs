@@ -347,6 +347,38 @@ impl MotionError {
     }
 }
 
+/// The frame rates video and DCC tools use: whole rates and the NTSC ones (24000/1001, ...).
+const STANDARD_RATES: [f64; 15] = [
+    24000.0 / 1001.0,
+    24.0,
+    25.0,
+    30000.0 / 1001.0,
+    30.0,
+    48.0,
+    50.0,
+    60000.0 / 1001.0,
+    60.0,
+    72.0,
+    90.0,
+    96.0,
+    100.0,
+    120.0,
+    240.0,
+];
+
+/// A motion's rate as the caches should state it: the nearest standard rate when within 0.5 % (a
+/// frame time stored rounded, as DeepMimic's 0.0333 s, reads as 30.03 fps: it means 30), else the
+/// rate as given.
+pub fn standard_rate(fps: f64) -> f64 {
+    STANDARD_RATES
+        .iter()
+        .copied()
+        .map(|r| (r, (fps - r).abs() / r))
+        .filter(|&(_, d)| d < 0.005)
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map_or(fps, |(r, _)| r)
+}
+
 /// Read any supported motion file, choosing the reader by extension (and content for `.txt`/`.json`).
 pub fn read_motion(path: &Path) -> Result<Motion, MotionError> {
     let ext = path
@@ -384,6 +416,18 @@ pub fn quat_from_axis_angle(v: Vec3) -> Quat {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rounded_frame_times_read_as_the_standard_rate() {
+        // DeepMimic's 0.0333 s and 0.016667 s, an NTSC rate stored to 5 digits, and rates near none.
+        assert_eq!(standard_rate((1.0f32 / 0.0333) as f64), 30.0);
+        assert_eq!(standard_rate((1.0f32 / 0.016667) as f64), 60.0);
+        assert_eq!(standard_rate(1.0 / 0.033367), 30000.0 / 1001.0);
+        assert_eq!(standard_rate(23.976), 24000.0 / 1001.0);
+        assert_eq!(standard_rate(25.0), 25.0);
+        assert_eq!(standard_rate(33.0), 33.0);
+        assert_eq!(standard_rate(12.5), 12.5);
+    }
 
     fn two_joint() -> Skeleton {
         Skeleton {

@@ -2,6 +2,13 @@
 //! optionally as value-clip chunks), glTF binary (.glb: the garment as morph targets, the body as a
 //! skinned mesh animated by its joints) and PC2 (one mesh per file: with the body, the body goes to
 //! `NAME.body.pc2` beside). Garment first, then the body.
+//!
+//! USD meshes carry `velocities` (m/s, what renderers use for motion blur): the central difference
+//! of the neighbouring frames' points times the frame rate, one-sided at the first and last frame
+//! (zero for a one-frame sequence). So each frame is written when the next one arrives: the sink
+//! holds one frame back, and the last writes both. Value-clip chunks get the same velocities as one
+//! layer would (the difference reaches across chunk boundaries). glTF has no velocity attribute and
+//! PC2 stores positions only.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -23,6 +30,34 @@ struct Cache {
     garment: bool,
     /// The body as a mesh of points each frame (USD, PC2; GLB when it cannot be skinned).
     body_points: bool,
+    /// The format stores velocities (USD).
+    velocities: bool,
+}
+
+/// The garment's and the body's velocities of one frame, `[N][3]` and `[V][3]` m/s.
+struct Velocities {
+    garment: Vec<[f32; 3]>,
+    body: Vec<[f32; 3]>,
+}
+
+/// Per point `(next − previous) · fps / 2`, or the one-sided difference where a neighbour is
+/// missing (zero with neither). `[N][3]` metres in, metres per second out.
+pub fn point_velocities(
+    previous: Option<&[[f32; 3]]>,
+    current: &[[f32; 3]],
+    next: Option<&[[f32; 3]]>,
+    fps: f64,
+) -> Vec<[f32; 3]> {
+    let (a, b, scale) = match (previous, next) {
+        (Some(p), Some(n)) => (p, n, fps / 2.0),
+        (Some(p), None) => (p, current, fps),
+        (None, Some(n)) => (current, n, fps),
+        (None, None) => return vec![[0.0; 3]; current.len()],
+    };
+    a.iter()
+        .zip(b)
+        .map(|(a, b)| std::array::from_fn(|k| ((b[k] as f64 - a[k] as f64) * scale) as f32))
+        .collect()
 }
 
 enum Writer {
@@ -36,6 +71,10 @@ pub struct CacheSink {
     pub clip_frames: Option<usize>,
     pub completion: Arc<Completion>,
     open: Option<(u64, Vec<Cache>)>,
+    /// The frame not written yet (its velocities need the next), and the points of the one before
+    /// it (garment, body).
+    held: Option<DrapedFrame>,
+    before: Option<(Vec<[f32; 3]>, Vec<[f32; 3]>)>,
 }
 
 /// The body as a glTF skinned mesh: bind pose = the shaped rest body, one glTF joint per body joint
@@ -119,6 +158,8 @@ impl CacheSink {
             clip_frames,
             completion,
             open: None,
+            held: None,
+            before: None,
         }
     }
 
@@ -136,6 +177,10 @@ impl CacheSink {
             has_normals: false,
             has_velocities: false,
         };
+        let moving = |m: &MeshDesc| MeshDesc {
+            has_velocities: true,
+            ..m.clone()
+        };
         let meta = |meshes: Vec<MeshDesc>| CacheMeta {
             root_name: "Drape".into(),
             fps: seq.fps,
@@ -147,14 +192,15 @@ impl CacheSink {
             for out in &seq.spec.outputs {
                 match output_kind(out) {
                     Some("usdc" | "usda" | "usd") => {
-                        let mut meshes = vec![garment.clone()];
+                        let mut meshes = vec![moving(&garment)];
                         if seq.with_body {
-                            meshes.push(body.clone());
+                            meshes.push(moving(&body));
                         }
                         caches.push(Cache {
                             writer: Writer::Any(create_writer(out, &meta(meshes), self.clip_frames)?),
                             garment: true,
                             body_points: seq.with_body,
+                            velocities: true,
                         });
                     }
                     Some("glb") => {
@@ -181,6 +227,7 @@ impl CacheSink {
                             },
                             garment: true,
                             body_points: points,
+                            velocities: false,
                         });
                     }
                     Some("pc2") => {
@@ -188,6 +235,7 @@ impl CacheSink {
                             writer: Writer::Any(create_writer(out, &meta(vec![garment.clone()]), None)?),
                             garment: true,
                             body_points: false,
+                            velocities: false,
                         });
                         if seq.with_body {
                             let bp = out.with_extension("body.pc2");
@@ -195,6 +243,7 @@ impl CacheSink {
                                 writer: Writer::Any(create_writer(&bp, &meta(vec![body.clone()]), None)?),
                                 garment: false,
                                 body_points: true,
+                                velocities: false,
                             });
                         }
                     }
@@ -214,17 +263,20 @@ impl CacheSink {
 }
 
 impl Cache {
-    fn write(&mut self, f: &DrapedFrame) -> Result<(), String> {
+    fn write(&mut self, f: &DrapedFrame, v: &Velocities) -> Result<(), String> {
         let mut frames = Vec::with_capacity(2);
         if self.garment {
             frames.push(MeshFrame {
                 points: &f.garment,
                 normals: Some(&f.normals),
-                velocities: None,
+                velocities: self.velocities.then_some(&v.garment[..]),
             });
         }
         if self.body_points {
-            frames.push(MeshFrame::points(&f.body));
+            frames.push(MeshFrame {
+                velocities: self.velocities.then_some(&v.body[..]),
+                ..MeshFrame::points(&f.body)
+            });
         }
         let r = match &mut self.writer {
             Writer::Any(w) => w.write_frame(&frames),
@@ -262,11 +314,34 @@ impl Sink for CacheSink {
             self.abort();
             self.open = Some((seq.id, self.open_caches(seq).map_err(fail)?));
         }
+        // The held frame's velocities need this one; this one's, the next (or, if last, none).
+        if let Some(h) = self.held.take() {
+            let fail = |e: String| StageError::new(format!("{}: frame {}: {e}", seq.name(), h.motion_frame));
+            let before = self.before.as_ref();
+            let v = Velocities {
+                garment: point_velocities(before.map(|b| &b.0[..]), &h.garment, Some(&f.garment), seq.fps),
+                body: point_velocities(before.map(|b| &b.1[..]), &h.body, Some(&f.body), seq.fps),
+            };
+            let (_, caches) = self.open.as_mut().expect("opened above");
+            for c in caches.iter_mut() {
+                c.write(&h, &v).map_err(fail)?;
+            }
+            self.before = Some((h.garment, h.body));
+        }
+        if !meta.last {
+            self.held = Some(f.clone());
+            return Ok(());
+        }
+        let before = self.before.take();
+        let v = Velocities {
+            garment: point_velocities(before.as_ref().map(|b| &b.0[..]), &f.garment, None, seq.fps),
+            body: point_velocities(before.as_ref().map(|b| &b.1[..]), &f.body, None, seq.fps),
+        };
         let (_, caches) = self.open.as_mut().expect("opened above");
         for c in caches.iter_mut() {
-            c.write(f).map_err(fail)?;
+            c.write(f, &v).map_err(fail)?;
         }
-        if meta.last {
+        {
             let (_, caches) = self.open.take().expect("open");
             let mut files = Vec::new();
             let mut error = None;
@@ -289,6 +364,8 @@ impl Sink for CacheSink {
     }
 
     fn abort(&mut self) {
+        self.held = None;
+        self.before = None;
         if let Some((_, caches)) = self.open.take() {
             caches.into_iter().for_each(|c| c.abort());
         }
