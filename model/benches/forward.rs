@@ -8,7 +8,9 @@
 //! Options: `--configs paper,small`, `--batches 1,4`, `--backends flex,ndarray[,wgpu]`, `--iters N`,
 //! `--torch PYTHON` (omit to skip PyTorch), `--threads N` (PyTorch's; set RAYON_NUM_THREADS for burn),
 //! `--train-steps N` (time N Adam steps of the reconstruction path of each config at batch 4 on the
-//! flex autodiff device, 0 to skip; default 2, small config only unless `--train-paper`).
+//! flex autodiff device, 0 to skip; default 2, small config only unless `--train-paper`), `--upscale fill` (the
+//! push-pull fill in place of every learned upscaler: the upscaler lever; the parts table
+//! names it `level i fill`).
 
 use std::collections::BTreeMap;
 use std::process::Command;
@@ -18,7 +20,7 @@ use drape_model::burn::optim::{AdamConfig, GradientsParams};
 use drape_model::burn::prelude::*;
 use drape_model::burn::tensor::Distribution;
 use drape_model::loss::{kl_divergence, masked_l2};
-use drape_model::upscaler::resize_to;
+use drape_model::upscaler::{push_pull_fill, resize_to};
 use drape_model::{BackendKind, Conditions, LevelImages, Pyramid, PyramidConfig, SampleOptions};
 
 struct Opts {
@@ -30,6 +32,8 @@ struct Opts {
     threads: usize,
     train_steps: usize,
     train_paper: bool,
+    /// `--upscale fill`: time the push-pull fill in place of the learned upscalers.
+    fill: bool,
 }
 
 fn parse() -> Opts {
@@ -45,6 +49,7 @@ fn parse() -> Opts {
             .unwrap_or(2),
         train_steps: 2,
         train_paper: false,
+        fill: false,
     };
     if cfg!(feature = "wgpu") {
         o.backends.push(BackendKind::Wgpu);
@@ -61,6 +66,7 @@ fn parse() -> Opts {
             "--torch" => o.torch = Some(v),
             "--threads" => o.threads = v.parse().expect("threads"),
             "--train-steps" => o.train_steps = v.parse().expect("train steps"),
+            "--upscale" => o.fill = v == "fill",
             "--train-paper" => {
                 o.train_paper = true;
                 i += 1;
@@ -145,6 +151,10 @@ fn timed_sample(model: &Pyramid, conds: &Conditions, seed: u64, parts: &mut BTre
             Some(up) => time(&format!("level {i} upscaler"), &mut || {
                 let [_, _, nh, nw] = next_mask.dims();
                 resize_to(up.fill(acc.clone(), mask.clone()), [nh, nw]) * next_mask.clone()
+            }),
+            None if acc.dims()[2..] != next_mask.dims()[2..] => time(&format!("level {i} fill"), &mut || {
+                let [_, _, nh, nw] = next_mask.dims();
+                resize_to(push_pull_fill(acc.clone(), mask.clone()), [nh, nw]) * next_mask.clone()
             }),
             None => acc,
         });
@@ -261,7 +271,10 @@ fn main() {
                         continue;
                     }
                 };
-                let model = config.init(&device);
+                let mut model = config.init(&device);
+                if o.fill {
+                    model.use_fill_upscaling();
+                }
                 let conds = conditions(&config, batch, &device);
                 // Warm-up (and check that the public path runs).
                 let _ = model.sample(&conds, SampleOptions::seed(0)).expect("sample");
