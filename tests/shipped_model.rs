@@ -6,6 +6,14 @@
 
 mod common;
 use common::{drape, motion, ok, read_pc2, repo, v2v_mm};
+use drape_stages::body::default_body::default_body;
+use drape_stages::post::inside_vertices;
+use glam::Vec3;
+
+/// The largest share of garment vertices inside the body before the push-out (%, mean over the
+/// frames) a shipped model may leave on a validation motion: above what was measured when it
+/// shipped (notes/training.md), below the 3.4-5.4 % of the model trained without the collision term.
+const INSIDE_BAR_PCT: f64 = 3.0;
 
 /// Validation motions of the shipped model (its card.json names them) × garments: each one the
 /// card lists must beat the template live; each one it does not list must drape the baseline, saying
@@ -77,7 +85,7 @@ fn the_shipped_model_beats_the_skinned_template_on_validation_motions() {
             .arg(&sim));
         let model = dir.path().join(format!("{m}_{g}_model.pc2"));
         let run = ok(drape()
-            .args(["run", "--garment", g, "--no-push-out", "--motion"])
+            .args(["run", "--garment", g, "--no-push-out", "--with-body", "--motion"])
             .arg(motion(m))
             .arg("--out")
             .arg(&model));
@@ -111,6 +119,25 @@ fn the_shipped_model_beats_the_skinned_template_on_validation_motions() {
         assert!(
             vm < 0.9 * vb,
             "{m} {g}: the shipped model's V2V {vm:.2} mm is not below 0.9 × the skinned template's {vb:.2} mm"
+        );
+        // Trained with the collision term, the model leaves few vertices inside the posed body before
+        // the push-out (the body's faces and the `--with-body` cache: the body as it was draped on).
+        let faces = default_body().unwrap().faces;
+        let (drapes, bodies) = (read_pc2(&model), read_pc2(&model.with_extension("body.pc2")));
+        let inside: f64 = drapes
+            .iter()
+            .zip(&bodies)
+            .map(|(d, b)| {
+                let v = |x: &Vec<[f32; 3]>| x.iter().map(|p| Vec3::from_array(*p)).collect::<Vec<_>>();
+                inside_vertices(&v(d), &v(b), &faces).len() as f64 / d.len() as f64
+            })
+            .sum::<f64>()
+            / drapes.len() as f64
+            * 100.0;
+        eprintln!("{m} {g}: {inside:.2} % of the model's vertices inside the body before the push-out");
+        assert!(
+            inside < INSIDE_BAR_PCT,
+            "{m} {g}: {inside:.2} % of the vertices inside the body (bar {INSIDE_BAR_PCT} %)"
         );
     }
 }

@@ -34,8 +34,9 @@ struct Cache {
     velocities: bool,
 }
 
-/// The garment's and the body's velocities of one frame, `[N][3]` and `[V][3]` m/s.
-struct Velocities {
+/// Per-point vectors of one frame for the garment `[N][3]` and the body `[V][3]`: points (m) or
+/// velocities (m/s).
+struct MeshPoints {
     garment: Vec<[f32; 3]>,
     body: Vec<[f32; 3]>,
 }
@@ -74,7 +75,7 @@ pub struct CacheSink {
     /// The frame not written yet (its velocities need the next), and the points of the one before
     /// it (garment, body).
     held: Option<DrapedFrame>,
-    before: Option<(Vec<[f32; 3]>, Vec<[f32; 3]>)>,
+    before: Option<MeshPoints>,
 }
 
 /// The body as a glTF skinned mesh: bind pose = the shaped rest body, one glTF joint per body joint
@@ -263,7 +264,7 @@ impl CacheSink {
 }
 
 impl Cache {
-    fn write(&mut self, f: &DrapedFrame, v: &Velocities) -> Result<(), String> {
+    fn write(&mut self, f: &DrapedFrame, v: &MeshPoints) -> Result<(), String> {
         let mut frames = Vec::with_capacity(2);
         if self.garment {
             frames.push(MeshFrame {
@@ -318,24 +319,27 @@ impl Sink for CacheSink {
         if let Some(h) = self.held.take() {
             let fail = |e: String| StageError::new(format!("{}: frame {}: {e}", seq.name(), h.motion_frame));
             let before = self.before.as_ref();
-            let v = Velocities {
-                garment: point_velocities(before.map(|b| &b.0[..]), &h.garment, Some(&f.garment), seq.fps),
-                body: point_velocities(before.map(|b| &b.1[..]), &h.body, Some(&f.body), seq.fps),
+            let v = MeshPoints {
+                garment: point_velocities(before.map(|b| &b.garment[..]), &h.garment, Some(&f.garment), seq.fps),
+                body: point_velocities(before.map(|b| &b.body[..]), &h.body, Some(&f.body), seq.fps),
             };
             let (_, caches) = self.open.as_mut().expect("opened above");
             for c in caches.iter_mut() {
                 c.write(&h, &v).map_err(fail)?;
             }
-            self.before = Some((h.garment, h.body));
+            self.before = Some(MeshPoints {
+                garment: h.garment,
+                body: h.body,
+            });
         }
         if !meta.last {
             self.held = Some(f.clone());
             return Ok(());
         }
         let before = self.before.take();
-        let v = Velocities {
-            garment: point_velocities(before.as_ref().map(|b| &b.0[..]), &f.garment, None, seq.fps),
-            body: point_velocities(before.as_ref().map(|b| &b.1[..]), &f.body, None, seq.fps),
+        let v = MeshPoints {
+            garment: point_velocities(before.as_ref().map(|b| &b.garment[..]), &f.garment, None, seq.fps),
+            body: point_velocities(before.as_ref().map(|b| &b.body[..]), &f.body, None, seq.fps),
         };
         let (_, caches) = self.open.as_mut().expect("opened above");
         for c in caches.iter_mut() {
