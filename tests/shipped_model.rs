@@ -11,9 +11,14 @@ use drape_stages::post::inside_vertices;
 use glam::Vec3;
 
 /// The largest share of garment vertices inside the body before the push-out (%, mean over the
-/// frames) a shipped model may leave on a validation motion: above what was measured when it
-/// shipped (notes/training.md), below the 3.4-5.4 % of the model trained without the collision term.
-const INSIDE_BAR_PCT: f64 = 3.0;
+/// frames) a shipped model may leave on a validation motion: above the 0.76-0.78 % measured when it
+/// shipped (notes/training.md), below the 3.1-5.4 % of the same model trained without the collision
+/// term (and the skinned template's 1.0 % on these motions overall).
+const INSIDE_BAR_PCT: f64 = 1.5;
+
+/// The largest V2V a shipped model may have, as a share of the skinned template's: measured 0.60 ×
+/// (punch trousers) and 0.66 × (walk shorts) when it shipped.
+const V2V_BAR: f64 = 0.8;
 
 /// Validation motions of the shipped model (its card.json names them) × garments: each one the
 /// card lists must beat the template live; each one it does not list must drape the baseline, saying
@@ -115,10 +120,9 @@ fn the_shipped_model_beats_the_skinned_template_on_validation_motions() {
             vm / vb
         );
         assert!(vb > 5.0, "{m} {g}: the simulation is the template ({vb:.2} mm)");
-        // The margin is below what was measured when the model shipped (notes/training.md).
         assert!(
-            vm < 0.9 * vb,
-            "{m} {g}: the shipped model's V2V {vm:.2} mm is not below 0.9 × the skinned template's {vb:.2} mm"
+            vm < V2V_BAR * vb,
+            "{m} {g}: the shipped model's V2V {vm:.2} mm is not below {V2V_BAR} × the skinned template's {vb:.2} mm"
         );
         // Trained with the collision term, the model leaves few vertices inside the posed body before
         // the push-out (the body's faces and the `--with-body` cache: the body as it was draped on).
