@@ -24,6 +24,13 @@ pub fn kl_divergence(posterior: &Posterior) -> Tensor<1> {
     term.sum().mul_scalar(0.5 / b as f32)
 }
 
+/// Each pixel's gap `(x − b)·n` from its body contact plane `[B, 1, h, w]` (m), and 1 where a
+/// body was within reach (a non-zero normal), else 0 `[B, 1, h, w]`. Inputs as [`collision`]'s.
+pub fn contact_gap(garment: Tensor<4>, point: Tensor<4>, normal: Tensor<4>) -> (Tensor<4>, Tensor<4>) {
+    let reach = normal.clone().powi_scalar(2).sum_dim(1).greater_elem(1e-4).float();
+    ((((garment - point) * normal).sum_dim(1)), reach)
+}
+
 /// The paper's body collision term: per garment pixel, the gap `d = (x − b)·n` of the canonical
 /// garment point `x` from the pixel's body contact plane (point `b`, normal `n`: the posed body's
 /// tangent plane nearest the simulated garment, brought into the pixel's canonical frame so that
@@ -37,8 +44,7 @@ pub fn kl_divergence(posterior: &Posterior) -> Tensor<1> {
 /// body at 13-26 % of its pixels (by 30-45 mm at the 1st percentile: the folds behind bent knees
 /// and hips map inside), where posed it is inside at 0.1 %; that check would fight the ground truth.
 pub fn collision(garment: Tensor<4>, point: Tensor<4>, normal: Tensor<4>, mask: Tensor<4>, eps: f32) -> Tensor<1> {
-    let reach = normal.clone().powi_scalar(2).sum_dim(1).greater_elem(1e-4).float(); // [B, 1, h, w]
-    let gap = ((garment - point) * normal).sum_dim(1); // [B, 1, h, w] m
+    let (gap, reach) = contact_gap(garment, point, normal);
     let violation = gap.neg().add_scalar(eps).clamp_min(0.0) * mask.clone() * reach; // [B, 1, h, w] m
     let num = violation.powi_scalar(2).sum(); // [1]
     num / mask.sum().clamp_min(1.0)

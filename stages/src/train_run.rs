@@ -170,8 +170,7 @@ pub fn validation_pass(
             drape_model::config::UvTarget::Absolute => uv.clone(),
         }; // [B, 3, H, W] canonical m
         if let Some(c) = &b.contact {
-            let reach = c.normal.clone().powi_scalar(2).sum_dim(1).greater_elem(1e-4).float(); // [B, 1, H, W]
-            let gap = ((garment - c.point.clone()) * c.normal.clone()).sum_dim(1); // [B, 1, H, W] m
+            let (gap, reach) = drape_model::loss::contact_gap(garment, c.point.clone(), c.normal.clone()); // [B, 1, H, W]
             let behind = gap.lower_elem(0.0).float() * reach * b.mask.clone();
             inside += behind.sum().into_scalar::<f32>() as f64;
             pixels += b.mask.clone().sum().into_scalar::<f32>() as f64;
