@@ -6,6 +6,7 @@
 //! k4 s4 then LayerNorm; later stages: LayerNorm then transposed conv k2 s2). The last encoder stage
 //! has `out = null` (no downsampling).
 
+use burn::prelude::Tensor;
 use serde::{Deserialize, Serialize};
 
 use crate::error::ModelError;
@@ -169,6 +170,15 @@ pub enum UvTarget {
 impl UvTarget {
     pub fn is_absolute(&self) -> bool {
         *self == UvTarget::Absolute
+    }
+
+    /// The canonical garment image `[B, 3, H, W]` (m) a UV image `uv` of this kind stands for, given
+    /// the template image `template` `[B, 3, H, W]`.
+    pub fn garment(&self, uv: Tensor<4>, template: Tensor<4>) -> Tensor<4> {
+        match self {
+            UvTarget::Absolute => uv,
+            UvTarget::TemplateOffset => template + uv,
+        }
     }
 }
 

@@ -343,10 +343,7 @@ impl Trainer {
                 name: "batch".into(),
                 message: "the collision term needs the body contact images (a training set of format v3)".into(),
             })?;
-            let garment = match self.pyramid.target {
-                UvTarget::TemplateOffset => batch.template.clone() + r.uv.clone(),
-                UvTarget::Absolute => r.uv.clone(),
-            }; // [B, 3, H, W] canonical m
+            let garment = self.pyramid.target.garment(r.uv.clone(), batch.template.clone()); // [B, 3, H, W] m
             let col = collision(
                 garment,
                 contact.point.clone(),

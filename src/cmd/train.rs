@@ -58,8 +58,9 @@ pub struct Args {
     /// Adam's ε (PyTorch's 1e-8 by default; burn's own default is 1e-5, too large for losses in m²).
     #[arg(long, default_value_t = 1e-8)]
     pub adam_epsilon: f64,
-    /// Weight of the body collision term (the paper's: garment points closer than --collision-mm to
-    /// the rest body, along its normal, cost the squared shortfall in m²); 0 leaves it out.
+    /// Weight of the body collision term (the paper's: garment points whose posed gap to the body,
+    /// along the normal of the body's tangent plane nearest the simulated cloth, is below
+    /// --collision-mm cost the squared shortfall in m²); 0 leaves it out.
     #[arg(long, default_value_t = 0.0)]
     pub collision: f64,
     /// The collision term's margin in mm (the paper's ε = 4 mm).

@@ -165,10 +165,7 @@ pub fn validation_pass(
             }
             None => b.target.zeros_like(),
         };
-        let garment = match config.target {
-            drape_model::config::UvTarget::TemplateOffset => b.template.clone() + uv.clone(),
-            drape_model::config::UvTarget::Absolute => uv.clone(),
-        }; // [B, 3, H, W] canonical m
+        let garment = config.target.garment(uv.clone(), b.template.clone()); // [B, 3, H, W] canonical m
         if let Some(c) = &b.contact {
             let (gap, reach) = drape_model::loss::contact_gap(garment, c.point.clone(), c.normal.clone()); // [B, 1, H, W]
             let behind = gap.lower_elem(0.0).float() * reach * b.mask.clone();

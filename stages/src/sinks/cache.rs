@@ -305,6 +305,37 @@ impl Cache {
     }
 }
 
+impl CacheSink {
+    /// Writes `f` to every open cache; with `moving`, its velocities from the frame before it
+    /// (`self.before`) and `next` (one-sided where either is missing).
+    fn write_to_caches(&mut self, f: &DrapedFrame, next: Option<&DrapedFrame>, moving: bool) -> Result<(), StageError> {
+        let seq = &f.seq;
+        let fail = |e: String| StageError::new(format!("{}: frame {}: {e}", seq.name(), f.motion_frame));
+        let before = self.before.as_ref();
+        let v = if moving {
+            MeshPoints {
+                garment: point_velocities(
+                    before.map(|b| &b.garment[..]),
+                    &f.garment,
+                    next.map(|n| &n.garment[..]),
+                    seq.fps,
+                ),
+                body: point_velocities(before.map(|b| &b.body[..]), &f.body, next.map(|n| &n.body[..]), seq.fps),
+            }
+        } else {
+            MeshPoints {
+                garment: Vec::new(),
+                body: Vec::new(),
+            }
+        };
+        let (_, caches) = self.open.as_mut().expect("open");
+        for c in caches.iter_mut() {
+            c.write(f, &v).map_err(fail)?;
+        }
+        Ok(())
+    }
+}
+
 impl Sink for CacheSink {
     type In = DrapedFrame;
 
@@ -315,55 +346,42 @@ impl Sink for CacheSink {
             self.abort();
             self.open = Some((seq.id, self.open_caches(seq).map_err(fail)?));
         }
-        // The held frame's velocities need this one; this one's, the next (or, if last, none).
+        // Only caches that store velocities need a frame held back until the next arrives.
+        let (_, caches) = self.open.as_ref().expect("opened above");
+        let moving = caches.iter().any(|c| c.velocities);
         if let Some(h) = self.held.take() {
-            let fail = |e: String| StageError::new(format!("{}: frame {}: {e}", seq.name(), h.motion_frame));
-            let before = self.before.as_ref();
-            let v = MeshPoints {
-                garment: point_velocities(before.map(|b| &b.garment[..]), &h.garment, Some(&f.garment), seq.fps),
-                body: point_velocities(before.map(|b| &b.body[..]), &h.body, Some(&f.body), seq.fps),
-            };
-            let (_, caches) = self.open.as_mut().expect("opened above");
-            for c in caches.iter_mut() {
-                c.write(&h, &v).map_err(fail)?;
-            }
+            self.write_to_caches(&h, Some(f), moving)?;
             self.before = Some(MeshPoints {
                 garment: h.garment,
                 body: h.body,
             });
         }
-        if !meta.last {
+        if moving && !meta.last {
             self.held = Some(f.clone());
             return Ok(());
         }
-        let before = self.before.take();
-        let v = MeshPoints {
-            garment: point_velocities(before.as_ref().map(|b| &b.garment[..]), &f.garment, None, seq.fps),
-            body: point_velocities(before.as_ref().map(|b| &b.body[..]), &f.body, None, seq.fps),
-        };
-        let (_, caches) = self.open.as_mut().expect("opened above");
-        for c in caches.iter_mut() {
-            c.write(f, &v).map_err(fail)?;
+        self.write_to_caches(f, None, moving)?;
+        if !meta.last {
+            return Ok(());
         }
-        {
-            let (_, caches) = self.open.take().expect("open");
-            let mut files = Vec::new();
-            let mut error = None;
-            for c in caches {
-                if error.is_some() {
-                    c.abort();
-                    continue;
-                }
-                match c.finish() {
-                    Ok(fs) => files.extend(fs),
-                    Err(e) => error = Some(e),
-                }
+        self.before = None;
+        let (_, caches) = self.open.take().expect("open");
+        let mut files = Vec::new();
+        let mut error = None;
+        for c in caches {
+            if error.is_some() {
+                c.abort();
+                continue;
             }
-            if let Some(e) = error {
-                return Err(StageError::new(format!("{}: {e}", seq.name())));
+            match c.finish() {
+                Ok(fs) => files.extend(fs),
+                Err(e) => error = Some(e),
             }
-            self.completion.report(seq, files, None)?;
         }
+        if let Some(e) = error {
+            return Err(StageError::new(format!("{}: {e}", seq.name())));
+        }
+        self.completion.report(seq, files, None)?;
         Ok(())
     }
 
