@@ -88,7 +88,14 @@ fn main() -> ExitCode {
             let cancelled = err
                 .downcast_ref::<PipelineError>()
                 .is_some_and(|e| matches!(e, PipelineError::Cancelled));
-            ExitCode::from(if cancelled { 130 } else { 1 })
+            let quality = err.downcast_ref::<cmd::QualityFailed>().is_some();
+            ExitCode::from(if cancelled {
+                130
+            } else if quality {
+                3
+            } else {
+                1
+            })
         }
     }
 }

@@ -36,6 +36,19 @@ pub enum Upscale {
     Fill,
 }
 
+/// A run whose outputs are complete but whose quality report failed a threshold: the exit status is 3,
+/// apart from errors (1) and Ctrl-C (130), so a farm step can tell a bad shot from a broken run.
+#[derive(Debug)]
+pub struct QualityFailed(pub String);
+
+impl std::fmt::Display for QualityFailed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for QualityFailed {}
+
 /// Arguments of a subcommand that is not built yet: accept anything, so that `drape X --help` and
 /// `drape X ...` both reach `not_built` and say so instead of failing on a parse error.
 #[derive(clap::Args, Debug)]

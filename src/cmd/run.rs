@@ -8,7 +8,9 @@ use drape_stages::body::default_body::load_body;
 use drape_stages::drape::{self, GraphOptions};
 use drape_stages::garment::{BodyAssets, GarmentSpec};
 use drape_stages::pyramids::choose_models;
+use drape_stages::report::{self, Thresholds};
 use drape_stages::sequence::{FrameRange, RunOptions, SequenceSpec};
+use drape_stages::sim::dataset::write_json_atomic;
 use drape_stages::summary;
 
 use super::Ctx;
@@ -46,6 +48,109 @@ pub struct Args {
     pub with_body: bool,
     #[command(flatten)]
     pub output: OutputArgs,
+    #[command(flatten)]
+    pub report: ReportArgs,
+}
+
+/// The quality report and the thresholds of its verdict.
+#[derive(clap::Args, Debug)]
+pub struct ReportArgs {
+    /// Write a quality report (JSON): per shot and frame the share of garment vertices inside the body
+    /// before and after the push-out, edge strain against the template and the garment's acceleration
+    /// beside the body's; per shot means, maxima and a verdict. A failed verdict exits with status 3
+    /// (the caches are still written).
+    #[arg(long, value_name = "FILE.json")]
+    pub report: Option<PathBuf>,
+    /// Verdict: most garment vertices inside the body after the push-out in any frame, % ("off": no check).
+    #[arg(long, value_name = "PCT|off", value_parser = limit)]
+    pub max_inside_pct: Option<Limit>,
+    /// Verdict: most mean edge strain against the template over the shot, %.
+    #[arg(long, value_name = "PCT|off", value_parser = limit)]
+    pub max_mean_strain_pct: Option<Limit>,
+    /// Verdict: most strain of any edge in any frame, % (default off: the built-in templates' smallest
+    /// edges are a few mm, and their strain spikes even in the simulation).
+    #[arg(long, value_name = "PCT|off", value_parser = limit)]
+    pub max_edge_strain_pct: Option<Limit>,
+    /// Verdict: most jitter (the garment's mean vertex acceleration minus the body's), m/s².
+    #[arg(long, value_name = "M/S²|off", value_parser = limit)]
+    pub max_jitter: Option<Limit>,
+}
+
+/// A threshold given on the command line: a number >= 0, or `off`.
+#[derive(Clone, Copy, Debug)]
+pub struct Limit(Option<f64>);
+
+fn limit(s: &str) -> Result<Limit, String> {
+    if s == "off" {
+        return Ok(Limit(None));
+    }
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(Limit(Some(v))),
+        _ => Err(format!("`{s}` is not a number >= 0 or `off`")),
+    }
+}
+
+impl ReportArgs {
+    pub fn thresholds(&self) -> Thresholds {
+        let d = Thresholds::default();
+        let pick = |given: Option<Limit>, default: Option<f64>| given.map_or(default, |l| l.0);
+        Thresholds {
+            max_inside_percent: pick(self.max_inside_pct, d.max_inside_percent),
+            max_mean_strain_percent: pick(self.max_mean_strain_pct, d.max_mean_strain_percent),
+            max_edge_strain_percent: pick(self.max_edge_strain_pct, d.max_edge_strain_percent),
+            max_jitter: pick(self.max_jitter, d.max_jitter),
+        }
+    }
+
+    /// The report path checked before any work: a .json file in an existing folder, not one of the
+    /// outputs.
+    pub fn check(&self, outputs: &[PathBuf]) -> anyhow::Result<()> {
+        let Some(p) = &self.report else { return Ok(()) };
+        anyhow::ensure!(
+            p.extension().is_some_and(|e| e.eq_ignore_ascii_case("json")),
+            "--report {}: the quality report is JSON; name it FILE.json",
+            p.display()
+        );
+        let parent = p
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        anyhow::ensure!(
+            parent.is_dir(),
+            "--report {}: the folder {} does not exist",
+            p.display(),
+            parent.display()
+        );
+        anyhow::ensure!(
+            !outputs.iter().any(|o| o == p),
+            "--report {}: the same path is also an --out",
+            p.display()
+        );
+        Ok(())
+    }
+
+    /// Write the report of the completed shots; a failed verdict is a [`super::QualityFailed`] error.
+    pub fn write(&self, done: &[drape_stages::sinks::CompletedSequence], quiet: bool) -> anyhow::Result<()> {
+        let Some(path) = &self.report else { return Ok(()) };
+        let r = report::report(done, &self.thresholds());
+        write_json_atomic(path, &r)?;
+        if !quiet {
+            println!(
+                "quality report {}: {}",
+                path.display(),
+                if r.pass { "pass" } else { "FAIL" }
+            );
+        }
+        if !r.pass {
+            return Err(super::QualityFailed(format!(
+                "quality verdict failed ({}; report in {})",
+                r.failures().join("; "),
+                path.display()
+            ))
+            .into());
+        }
+        Ok(())
+    }
 }
 
 /// How the garment is draped: the network (and how much of it), or the skinned template.
@@ -150,6 +255,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         None => FrameRange::default(),
     };
     anyhow::ensure!(a.samples >= 1, "--samples must be at least 1");
+    a.report.check(&a.out)?;
     let opts = a.mode.run_options(a.body.as_deref(), a.with_body, ctx)?;
     anyhow::ensure!(
         a.samples == 1 || opts.model.is_some(),
@@ -179,7 +285,11 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         })
         .collect();
     let mode = if opts.model.is_some() { "model" } else { "baseline" };
-    let run = drape::build(specs, opts, &a.output.graph_options()?, None)?;
+    let graph_options = GraphOptions {
+        recount_inside: a.report.report.is_some(),
+        ..a.output.graph_options()?
+    };
+    let run = drape::build(specs, opts, &graph_options, None)?;
     let report = run_graph(run.graph, ctx, "draping")?;
     let log = run.log.lock().expect("run log");
     if let Some(e) = log.failed.first() {
@@ -204,5 +314,5 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
             report.wall.as_secs_f64()
         );
     }
-    Ok(())
+    a.report.write(&run.completion.completed(), ctx.quiet)
 }

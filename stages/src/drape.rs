@@ -37,6 +37,8 @@ pub struct GraphOptions {
     pub preview_frames: usize,
     /// Push garment vertices inside the body out to this distance (m); `None`: leave them.
     pub push_out: Option<f32>,
+    /// Count the garment vertices inside the body after the push-out too (for a quality report).
+    pub recount_inside: bool,
 }
 
 impl Default for GraphOptions {
@@ -47,6 +49,7 @@ impl Default for GraphOptions {
             clip_frames: None,
             preview_frames: 8,
             push_out: Some(0.004),
+            recount_inside: false,
         }
     }
 }
@@ -116,13 +119,14 @@ pub fn build(
         }
     }
     let m = model.clone();
-    let push_out = g.push_out;
+    let (push_out, recount) = (g.push_out, g.recount_inside);
     let graph = b
         .transform(Spec::new("skin").workers(1).capacity(cap), move |_| ReconstructSkin {
             models: worker_models(&m),
         })
         .transform(Spec::new("post").workers(w).capacity(cap), move |_| PostProcess {
             push_out,
+            recount,
         })
         .sink(
             SinkSpec::new("cache").capacity(cap),

@@ -7,7 +7,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use drape_body::garment::mesh::vertex_normals;
+use drape_body::garment::mesh::{unique_edges, vertex_normals};
 use drape_formats::cache::read_pc2;
 use drape_pipeline::{CancelToken, RunReport};
 use drape_sim::dataset::{self, DatasetIndex};
@@ -121,17 +121,6 @@ fn area(v: &[Vec3], faces: &[[u32; 3]]) -> f64 {
         .sum()
 }
 
-fn edges(faces: &[[u32; 3]]) -> Vec<(u32, u32)> {
-    let mut e: Vec<(u32, u32)> = faces
-        .iter()
-        .flat_map(|f| [(f[0], f[1]), (f[1], f[2]), (f[2], f[0])])
-        .map(|(a, b)| (a.min(b), a.max(b)))
-        .collect();
-    e.sort_unstable();
-    e.dedup();
-    e
-}
-
 /// Mean over `a` of the distance to the nearest point of `b`.
 fn one_sided(a: &[Vec3], b: &[Vec3]) -> f64 {
     a.iter()
@@ -172,7 +161,7 @@ pub fn measure(
     fps: f64,
 ) -> Measures {
     let n = pred.len().min(sim.len());
-    let es = edges(faces);
+    let es = unique_edges(faces);
     let template_area = area(template, faces);
     let mut m = Measures {
         frames: n,

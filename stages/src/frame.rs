@@ -55,4 +55,7 @@ pub struct DrapedFrame {
     pub inside: usize,
     /// Garment vertices the push-out moved.
     pub pushed: usize,
+    /// Garment vertices still inside the body after the push-out (`None`: not counted; a second query,
+    /// done only when a quality report asks for it).
+    pub inside_after: Option<usize>,
 }

@@ -26,6 +26,7 @@ pub mod pose_body;
 pub mod post;
 pub mod pyramids;
 pub mod read_motion;
+pub mod report;
 pub mod sequence;
 pub mod simulate;
 pub mod sinks;

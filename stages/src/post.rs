@@ -16,6 +16,9 @@ const SEARCH_RADIUS_M: f32 = 0.05;
 pub struct PostProcess {
     /// Push inside vertices out to this distance from the surface, metres; `None` leaves them.
     pub push_out: Option<f32>,
+    /// Count the vertices still inside after the push-out (a pushed vertex can land inside another
+    /// limb): a second closest-point query per frame, so only when a quality report wants it.
+    pub recount: bool,
 }
 
 /// Garment vertices inside a closed body mesh, found by the closest body point and the sign against the
@@ -82,6 +85,12 @@ impl Transform for PostProcess {
             }
             f.pushed = inside.len();
             f.garment = g.iter().map(|p| p.to_array()).collect();
+        }
+        if self.recount {
+            f.inside_after = Some(match self.push_out {
+                Some(_) => inside_vertices(&g, &body, &f.seq.assets.model.faces).len(),
+                None => f.inside,
+            });
         }
         f.normals = vertex_normals(&g, &f.seq.garment.faces)
             .iter()

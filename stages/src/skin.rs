@@ -84,6 +84,7 @@ impl Transform for ReconstructSkin {
             body: f.body.iter().map(|p| p.to_array()).collect(),
             inside: 0,
             pushed: 0,
+            inside_after: None,
         })
     }
 }

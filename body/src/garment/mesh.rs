@@ -20,6 +20,18 @@ pub fn vertex_normals(vertices: &[Vec3], faces: &[[u32; 3]]) -> Vec<Vec3> {
     n.iter().map(|v| v.normalize_or_zero()).collect()
 }
 
+/// The faces' undirected edges `(a, b)` with `a < b`, each once, sorted.
+pub fn unique_edges(faces: &[[u32; 3]]) -> Vec<(u32, u32)> {
+    let mut e: Vec<(u32, u32)> = faces
+        .iter()
+        .flat_map(|f| [(f[0], f[1]), (f[1], f[2]), (f[2], f[0])])
+        .map(|(a, b)| (a.min(b), a.max(b)))
+        .collect();
+    e.sort_unstable();
+    e.dedup();
+    e
+}
+
 /// Connected components of the faces' vertices: [V] component id (`u32::MAX` for unused vertices) and the
 /// number of components.
 pub fn components(num_vertices: usize, faces: &[[u32; 3]]) -> (Vec<u32>, usize) {

@@ -1,9 +1,11 @@
-//! The run's numbers per sequence: collisions with the body, and temporal coherence — the frame-to-frame
-//! jitter, the mean garment vertex acceleration minus the body's (m/s²). With the latents fixed per
-//! sequence a network drape moves like the body; fresh noise per frame would add tens of m/s².
+//! The run's numbers per sequence: collisions with the body, edge strain against the template, and
+//! temporal coherence — the frame-to-frame jitter, the mean garment vertex acceleration minus the body's
+//! (m/s²). With the latents fixed per sequence a network drape moves like the body; fresh noise per frame
+//! would add tens of m/s². The same figures per frame feed the quality report (`crate::report`).
 
 use std::sync::Arc;
 
+use drape_body::garment::mesh::unique_edges;
 use drape_pipeline::{FrameMeta, Sink, StageError};
 
 use crate::frame::DrapedFrame;
@@ -21,6 +23,36 @@ pub struct SequenceMetrics {
     pub garment_acceleration: f64,
     /// The same over the body's vertices, m/s².
     pub body_acceleration: f64,
+    /// Mean over frames of the share inside the body after the push-out, % (`None`: not measured).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inside_after_percent: Option<f64>,
+    /// Mean over frames of the mean edge strain |l − l₀| / l₀ against the (shaped) template, %.
+    #[serde(default)]
+    pub mean_strain_percent: f64,
+    /// The largest edge strain of any edge in any frame, %.
+    #[serde(default)]
+    pub max_strain_percent: f64,
+    /// The figures of every frame, in order (kept out of manifests: the report file carries them).
+    #[serde(skip)]
+    pub per_frame: Vec<FrameQuality>,
+}
+
+/// One frame's quality figures.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FrameQuality {
+    /// The motion's frame number.
+    pub frame: usize,
+    /// Garment vertices inside the body before the push-out, %.
+    pub inside_percent: f64,
+    /// The same after the push-out, % (`None`: not measured).
+    pub inside_after_percent: Option<f64>,
+    /// Mean and largest edge strain against the template, %.
+    pub mean_strain_percent: f64,
+    pub max_strain_percent: f64,
+    /// Mean |p(t+1) − 2p(t) + p(t−1)| · fps² of the garment's and the body's vertices, m/s² (`None` on
+    /// the first and last frame, which have no central difference).
+    pub garment_acceleration: Option<f64>,
+    pub body_acceleration: Option<f64>,
 }
 
 impl SequenceMetrics {
@@ -44,6 +76,18 @@ fn mean_second_difference(a: &[[f32; 3]], b: &[[f32; 3]], c: &[[f32; 3]]) -> f64
         / n
 }
 
+/// Edge strain |l − l₀| / l₀ of `points` over `edges` with rest lengths `rest`: (mean, max), fractions.
+fn edge_strain(points: &[[f32; 3]], edges: &[(u32, u32)], rest: &[f32]) -> (f64, f64) {
+    let (mut sum, mut max) = (0.0f64, 0.0f64);
+    for (&(a, b), &l0) in edges.iter().zip(rest) {
+        let l = glam::Vec3::from(points[a as usize]).distance(glam::Vec3::from(points[b as usize]));
+        let s = ((l - l0).abs() / l0.max(1e-9)) as f64;
+        sum += s;
+        max = max.max(s);
+    }
+    (sum / edges.len().max(1) as f64, max)
+}
+
 /// A frame's garment and body points.
 type Points = (Vec<[f32; 3]>, Vec<[f32; 3]>);
 
@@ -55,6 +99,11 @@ struct Running {
     history: Vec<Points>,
     acc_sum: (f64, f64),
     acc_frames: usize,
+    /// The garment's edges and their rest lengths on the shaped template, m.
+    edges: Vec<(u32, u32)>,
+    rest: Vec<f32>,
+    strain_sum: f64,
+    inside_after_sum: Option<f64>,
 }
 
 pub struct MetricsSink {
@@ -76,6 +125,16 @@ impl Sink for MetricsSink {
 
     fn write(&mut self, meta: &FrameMeta, f: &DrapedFrame) -> Result<(), StageError> {
         if self.running.as_ref().is_none_or(|r| r.id != f.seq.id) {
+            let seq = &f.seq;
+            let edges = unique_edges(&seq.garment.faces);
+            let shape = seq.binding.shape_offsets(&seq.betas); // [N] m
+            let rest: Vec<f32> = edges
+                .iter()
+                .map(|&(a, b)| {
+                    let p = |i: u32| seq.garment.rest[i as usize] + shape.get(i as usize).copied().unwrap_or_default();
+                    p(a).distance(p(b))
+                })
+                .collect();
             self.running = Some(Running {
                 id: f.seq.id,
                 m: SequenceMetrics {
@@ -86,25 +145,59 @@ impl Sink for MetricsSink {
                 history: Vec::with_capacity(3),
                 acc_sum: (0.0, 0.0),
                 acc_frames: 0,
+                edges,
+                rest,
+                strain_sum: 0.0,
+                inside_after_sum: None,
             });
         }
         let r = self.running.as_mut().expect("set above");
+        let nv = f.garment.len().max(1) as f64;
         r.m.frames += 1;
-        r.inside_sum += 100.0 * f.inside as f64 / f.garment.len().max(1) as f64;
+        let inside = 100.0 * f.inside as f64 / nv;
+        r.inside_sum += inside;
         r.m.pushed += f.pushed as u64;
+        let inside_after = f.inside_after.map(|n| 100.0 * n as f64 / nv);
+        if let Some(a) = inside_after {
+            *r.inside_after_sum.get_or_insert(0.0) += a;
+        }
+        let (mean_strain, max_strain) = edge_strain(&f.garment, &r.edges, &r.rest);
+        r.strain_sum += mean_strain;
+        r.m.max_strain_percent = r.m.max_strain_percent.max(100.0 * max_strain);
         if r.history.len() == 2 {
             let fps2 = f.seq.fps * f.seq.fps;
             let (g0, b0) = &r.history[0];
             let (g1, b1) = &r.history[1];
-            r.acc_sum.0 += mean_second_difference(g0, g1, &f.garment) * fps2;
-            r.acc_sum.1 += mean_second_difference(b0, b1, &f.body) * fps2;
+            let (ga, ba) = (
+                mean_second_difference(g0, g1, &f.garment) * fps2,
+                mean_second_difference(b0, b1, &f.body) * fps2,
+            );
+            r.acc_sum.0 += ga;
+            r.acc_sum.1 += ba;
             r.acc_frames += 1;
             r.history.remove(0);
+            // The difference is centred on the previous frame.
+            if let Some(prev) = r.m.per_frame.last_mut() {
+                prev.garment_acceleration = Some(ga);
+                prev.body_acceleration = Some(ba);
+            }
         }
         r.history.push((f.garment.clone(), f.body.clone()));
+        r.m.per_frame.push(FrameQuality {
+            frame: f.motion_frame,
+            inside_percent: inside,
+            inside_after_percent: inside_after,
+            mean_strain_percent: 100.0 * mean_strain,
+            max_strain_percent: 100.0 * max_strain,
+            garment_acceleration: None,
+            body_acceleration: None,
+        });
         if meta.last {
             let mut r = self.running.take().expect("running");
-            r.m.inside_percent = r.inside_sum / r.m.frames as f64;
+            let frames = r.m.frames as f64;
+            r.m.inside_percent = r.inside_sum / frames;
+            r.m.inside_after_percent = r.inside_after_sum.map(|s| s / frames);
+            r.m.mean_strain_percent = 100.0 * r.strain_sum / frames;
             let n = r.acc_frames.max(1) as f64;
             r.m.garment_acceleration = r.acc_sum.0 / n;
             r.m.body_acceleration = r.acc_sum.1 / n;
