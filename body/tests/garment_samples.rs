@@ -10,7 +10,7 @@ use std::path::Path;
 use drape_body::garment::skirt::skirt_topology;
 use drape_body::garment::template::{self, GarmentParams, KINDS};
 use drape_body::garment::{Topology, TopologyKind, file};
-use drape_body::uv::{RasterPlan, UvAtlas};
+use drape_body::uv::{RasterPlan, UvAtlas, texture};
 use drape_formats::image::{FloatImage, write_png};
 
 #[test]
@@ -37,7 +37,9 @@ fn regenerate_samples() {
         };
         let p = GarmentParams::default_for(kind);
         let g = template::make(&m, topo, kind, &p, &[]).unwrap();
-        file::write(&root.join("samples/garments"), &g, topo, Some(&p), &[]).unwrap();
+        // The texturing layout `drape garment make` writes too (the front and back pieces of the atlas).
+        let uv = texture::atlas_layout(a, &g.vertices, &g.faces, &g.topology_faces, Some(&g.rest));
+        file::write(&root.join("samples/garments"), &g, topo, Some(&p), &[], Some(&uv)).unwrap();
         let vals: Vec<f32> = g.rest.iter().flat_map(|p| p.to_array()).collect();
         let img = RasterPlan::new(a, &g, 512, 256).rasterize(&vals, 3);
         let fi = FloatImage {

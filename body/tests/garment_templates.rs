@@ -138,7 +138,7 @@ fn garment_files_round_trip() {
         let p = GarmentParams::default_for(kind);
         let g = template::make(&m, topo, kind, &p, &[]).unwrap();
         let betas = [0.5, 0.25];
-        let obj = file::write(dir.path(), &g, topo, Some(&p), &betas).unwrap();
+        let obj = file::write(dir.path(), &g, topo, Some(&p), &betas, None).unwrap();
         let back = file::read(&obj, topo).unwrap();
         assert_eq!(
             (back.vertices.clone(), back.faces.clone(), back.topology_faces.clone()),

@@ -90,6 +90,8 @@ fn make(a: MakeArgs, ctx: &Ctx) -> anyhow::Result<()> {
     };
     let body = Topology::body(&model);
     let mut skirt = None;
+    // The atlases, for each garment's texturing layout (written into the OBJ as `vt`).
+    let assets = drape_stages::garment::BodyAssets::new(model.clone());
     for kind in kinds {
         let topo = match kind.topology() {
             TopologyKind::Body => &body,
@@ -102,7 +104,7 @@ fn make(a: MakeArgs, ctx: &Ctx) -> anyhow::Result<()> {
         p.neckline = a.neckline.unwrap_or(p.neckline);
         p.looseness = a.looseness.unwrap_or(p.looseness);
         let g = template::make(&model, topo, kind, &p, &a.betas)?;
-        let path = file::write(&a.out, &g, topo, Some(&p), &a.betas)?;
+        let path = file::write(&a.out, &g, topo, Some(&p), &a.betas, assets.garment_uv(&g).as_ref())?;
         if !ctx.quiet {
             println!(
                 "wrote {} ({} vertices, {} faces, {} topology)",
@@ -118,7 +120,8 @@ fn make(a: MakeArgs, ctx: &Ctx) -> anyhow::Result<()> {
 
 fn register_cmd(a: RegisterArgs, ctx: &Ctx) -> anyhow::Result<()> {
     let model = load_body(a.body.as_deref())?;
-    let (verts, faces) = mesh::read_obj(&a.obj)?;
+    let obj = mesh::read_obj_mesh(&a.obj)?;
+    let (verts, faces) = (&obj.vertices, &obj.faces);
     let name = a.name.clone().unwrap_or_else(|| {
         a.obj
             .file_stem()
@@ -127,15 +130,20 @@ fn register_cmd(a: RegisterArgs, ctx: &Ctx) -> anyhow::Result<()> {
     let joints = model.joints(&[]);
     let l = garment::parts::Landmarks::new(&model, &joints)?;
     let crotch = garment::crotch_height(&model);
-    let skirt_like = garment::is_skirt_like(&verts, &faces, crotch, l.ankle[0].y.max(l.ankle[1].y));
+    let skirt_like = garment::is_skirt_like(verts, faces, crotch, l.ankle[0].y.max(l.ankle[1].y));
     let topo = if skirt_like {
         garment::skirt::skirt_topology(&model)?
     } else {
         Topology::body(&model)
     };
-    let r = register::register(&name, &verts, &faces, &topo, &register::RegisterOptions::default())
+    let r = register::register(&name, verts, faces, &topo, &register::RegisterOptions::default())
         .with_context(|| format!("registering {}", a.obj.display()))?;
-    let path = file::write(&a.out, &r.garment, &topo, None, &[])?;
+    // The mesh's own UVs, carried onto the registered surface (`drape run` keeps them from the OBJ).
+    let uv = obj
+        .uv
+        .as_ref()
+        .map(|u| drape_stages::body::uv::texture::transfer(verts, faces, u, &r.garment.rest, &r.garment.faces));
+    let path = file::write(&a.out, &r.garment, &topo, None, &[], uv.as_ref())?;
     if !ctx.quiet {
         println!(
             "registered {} on the {} topology (the {} model): {} vertices; error mean {:.2} mm, max {:.2} mm; {:.1}% of its vertices within 20 mm",

@@ -6,10 +6,11 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, OnceLock};
 
 use drape_body::BodyModel;
+use drape_body::garment::mesh::CornerUv;
 use drape_body::garment::{
     self, Garment, GarmentKind, GarmentParams, Topology, TopologyKind, file, mesh, parts::Landmarks, register, template,
 };
-use drape_body::uv::UvAtlas;
+use drape_body::uv::{UvAtlas, texture};
 
 /// Why a garment could not be put on the body; every variant names the garment.
 #[derive(Debug, thiserror::Error)]
@@ -114,6 +115,7 @@ pub struct BodyAssets {
     pub model: BodyModel,
     body: OnceLock<Result<Arc<TopologyAtlas>, String>>,
     skirt: OnceLock<Result<Arc<TopologyAtlas>, String>>,
+    body_uv: OnceLock<Option<CornerUv>>,
 }
 
 impl BodyAssets {
@@ -122,7 +124,45 @@ impl BodyAssets {
             model,
             body: OnceLock::new(),
             skirt: OnceLock::new(),
+            body_uv: OnceLock::new(),
         }
+    }
+
+    /// The body mesh's texture coordinates: its atlas's front and back pieces packed into the unit
+    /// square (`None` where the atlas cannot be made for this body).
+    pub fn body_uv(&self) -> Option<&CornerUv> {
+        self.body_uv
+            .get_or_init(|| {
+                let topo = self.topology(TopologyKind::Body).ok()?;
+                let atlas = topo.atlas(&self.model).ok()?;
+                let n = topo.topology.rest.len() as u32;
+                let f = topo.topology.faces.len() as u32;
+                Some(texture::atlas_layout(
+                    atlas,
+                    &(0..n).collect::<Vec<_>>(),
+                    &topo.topology.faces,
+                    &(0..f).collect::<Vec<_>>(),
+                    Some(&topo.topology.rest),
+                ))
+            })
+            .as_ref()
+    }
+
+    /// The texturing layout of a garment without UVs of its own (a built-in one, a mesh without
+    /// `vt`): its front and back pieces of its topology's atlas (`None` where no atlas can be made).
+    pub fn garment_uv(&self, g: &Garment) -> Option<CornerUv> {
+        self.atlas_uv(&*self.topology(g.topology).ok()?, g)
+    }
+
+    fn atlas_uv(&self, topo: &TopologyAtlas, g: &Garment) -> Option<CornerUv> {
+        let atlas = topo.atlas(&self.model).ok()?;
+        Some(texture::atlas_layout(
+            atlas,
+            &g.vertices,
+            &g.faces,
+            &g.topology_faces,
+            Some(&g.rest),
+        ))
     }
 
     /// The topology of `kind` (with its atlas, made when first asked for).
@@ -160,6 +200,7 @@ impl BodyAssets {
                 )
                 .map_err(|e| make(e.to_string()))?;
                 Ok(LoadedGarment {
+                    uv: self.atlas_uv(&topo, &g),
                     garment: g,
                     topology: topo,
                     registration: None,
@@ -182,19 +223,27 @@ impl BodyAssets {
             let m = file::read_mask(path).map_err(|e| load(e.to_string()))?;
             let topo = self.topology(m.topology).map_err(load)?;
             let g = file::read(path, &topo.topology).map_err(|e| load(e.to_string()))?;
+            // Its own UVs where the OBJ has them for every face (`garment register` keeps a raw
+            // mesh's), else the atlas layout.
+            let own = mesh::read_obj_mesh(path)
+                .map_err(|e| load(e.to_string()))?
+                .uv
+                .filter(|u| u.indices.len() == 3 * g.faces.len());
             return Ok(LoadedGarment {
+                uv: own.or_else(|| self.atlas_uv(&topo, &g)),
                 garment: g,
                 topology: topo,
                 registration: None,
             });
         }
         // A raw OBJ: register it on the topology its shape asks for (the skirt rule of the paper).
-        let (verts, faces) = mesh::read_obj(path).map_err(|e| load(e.to_string()))?;
+        let obj = mesh::read_obj_mesh(path).map_err(|e| load(e.to_string()))?;
+        let (verts, faces) = (&obj.vertices, &obj.faces);
         let joints = self.model.joints(&[]);
         let l = Landmarks::new(&self.model, &joints).map_err(|e| load(e.to_string()))?;
         let skirt_like = garment::is_skirt_like(
-            &verts,
-            &faces,
+            verts,
+            faces,
             garment::crotch_height(&self.model),
             l.ankle[0].y.max(l.ankle[1].y),
         );
@@ -207,13 +256,19 @@ impl BodyAssets {
         let name = GarmentSpec::Obj(path.into()).name();
         let r = register::register(
             &name,
-            &verts,
-            &faces,
+            verts,
+            faces,
             &topo.topology,
             &register::RegisterOptions::default(),
         )
         .map_err(|e| load(e.to_string()))?;
+        let uv = match &obj.uv {
+            // The mesh's own layout, carried onto the registered surface.
+            Some(u) => Some(texture::transfer(verts, faces, u, &r.garment.rest, &r.garment.faces)),
+            None => self.atlas_uv(&topo, &r.garment),
+        };
         Ok(LoadedGarment {
+            uv,
             garment: r.garment,
             topology: topo,
             registration: Some((r.error_mean, r.error_max)),
@@ -227,6 +282,9 @@ pub struct LoadedGarment {
     pub topology: Arc<TopologyAtlas>,
     /// Mean and max registration error in metres, for an OBJ registered on load.
     pub registration: Option<(f32, f32)>,
+    /// Texture coordinates per face corner (the OBJ's own, carried through registration, or the atlas
+    /// layout); `None` only where no atlas can be made.
+    pub uv: Option<CornerUv>,
 }
 
 #[cfg(test)]

@@ -6,6 +6,7 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use drape_body::garment::mesh::CornerUv;
 use drape_body::garment::{Garment, SkinBinding, TopologyKind};
 use drape_body::retarget::Retargeter;
 use drape_formats::motion::{Motion, read_motion};
@@ -124,6 +125,8 @@ pub struct Sequence {
     pub betas: Vec<f32>,
     /// Mean and max registration error (m) when the garment was a raw OBJ registered on load.
     pub registration: Option<(f32, f32)>,
+    /// The garment's texture coordinates per face corner, for the caches.
+    pub garment_uv: Option<CornerUv>,
     /// Model mode: the per-sequence condition images and latents; `None` in baseline mode.
     pub model: Option<SequenceModel>,
     /// Add the posed body to the caches as a second mesh.
@@ -190,6 +193,7 @@ impl Sequence {
             garment,
             topology,
             registration,
+            uv: garment_uv,
         } = opts.assets.garment(&spec.garment).map_err(|e| fail(e.to_string()))?;
         for out in &spec.outputs {
             check_output(out).map_err(fail)?;
@@ -214,6 +218,7 @@ impl Sequence {
             binding,
             betas: opts.betas.clone(),
             registration,
+            garment_uv,
             model: seq_model,
             with_body: opts.with_body,
             spec,

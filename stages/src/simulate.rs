@@ -453,7 +453,7 @@ pub fn run_dataset(
     let mut garments = Vec::new();
     for spec in &job.garments {
         let lg = load_garment(&job.model, spec)?;
-        let path = file::write(&garments_dir, &lg.garment, &lg.topology, None, &[])?;
+        let path = file::write(&garments_dir, &lg.garment, &lg.topology, None, &[], None)?;
         let rel = path
             .strip_prefix(&job.out)
             .map_or_else(|_| path.clone(), Path::to_path_buf);

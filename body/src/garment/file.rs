@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-use crate::garment::mesh::{ObjError, read_obj};
+use crate::garment::mesh::{CornerUv, ObjError, read_obj};
 use crate::garment::{Garment, GarmentKind, GarmentParams, Topology, TopologyKind};
 
 pub const FORMAT: &str = "drape-garment";
@@ -61,13 +61,15 @@ pub fn mask_path(obj: &Path) -> PathBuf {
     obj.with_extension("garment.json")
 }
 
-/// Write `DIR/NAME.obj` and `DIR/NAME.garment.json` with the garment shaped by `betas`.
+/// Write `DIR/NAME.obj` and `DIR/NAME.garment.json` with the garment shaped by `betas`; `uv` (per face
+/// corner) goes into the OBJ as `vt` and `f v/vt`.
 pub fn write(
     dir: &Path,
     g: &Garment,
     topo: &Topology,
     params: Option<&GarmentParams>,
     betas: &[f32],
+    uv: Option<&CornerUv>,
 ) -> Result<PathBuf, GarmentFileError> {
     std::fs::create_dir_all(dir).map_err(|source| GarmentFileError::Write {
         path: dir.to_path_buf(),
@@ -82,7 +84,18 @@ pub fn write(
         g.num_vertices(),
         mask_path(&obj).file_name().unwrap_or_default().to_string_lossy()
     );
-    crate::obj::write_obj(&obj, &verts, &g.faces, &note).map_err(|source| GarmentFileError::Write {
+    let written = match uv.filter(|u| u.indices.len() == 3 * g.faces.len()) {
+        Some(u) => {
+            let tmp = obj.with_extension("obj.tmp");
+            std::fs::write(
+                &tmp,
+                crate::obj::to_obj_uv(&verts, &g.faces, &u.values, &u.indices, &note),
+            )
+            .and_then(|_| std::fs::rename(&tmp, &obj))
+        }
+        None => crate::obj::write_obj(&obj, &verts, &g.faces, &note),
+    };
+    written.map_err(|source| GarmentFileError::Write {
         path: obj.clone(),
         source,
     })?;

@@ -125,22 +125,61 @@ pub enum ObjError {
     },
 }
 
+/// Texture coordinates per face corner, as an OBJ's `vt` and `f v/vt` give them (seams are corners of
+/// one vertex with different UVs). Convention of OBJ and USD `st`: origin bottom left, v up.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CornerUv {
+    /// [T] the distinct UVs.
+    pub values: Vec<glam::Vec2>,
+    /// [3F] index into `values` of every face corner, face by face.
+    pub indices: Vec<u32>,
+}
+
+/// An OBJ's triangles and, where every face corner has one, its texture coordinates.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ObjMesh {
+    /// [V] vertices, metres as stored.
+    pub vertices: Vec<Vec3>,
+    /// [F] triangles (polygons fanned).
+    pub faces: Vec<[u32; 3]>,
+    /// `None` when the file has no `vt` or some face corner lacks one.
+    pub uv: Option<CornerUv>,
+}
+
 /// Read an OBJ's vertices (metres as stored) and faces (polygons fanned into triangles).
 pub fn read_obj(path: &Path) -> Result<(Vec<Vec3>, Vec<[u32; 3]>), ObjError> {
+    let m = read_obj_mesh(path)?;
+    Ok((m.vertices, m.faces))
+}
+
+/// [`read_obj`] with the texture coordinates.
+pub fn read_obj_mesh(path: &Path) -> Result<ObjMesh, ObjError> {
     let text = std::fs::read_to_string(path).map_err(|source| ObjError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    parse_obj(path, &text)
+    parse_obj_mesh(path, &text)
 }
 
 pub fn parse_obj(path: &Path, text: &str) -> Result<(Vec<Vec3>, Vec<[u32; 3]>), ObjError> {
+    let m = parse_obj_mesh(path, text)?;
+    Ok((m.vertices, m.faces))
+}
+
+pub fn parse_obj_mesh(path: &Path, text: &str) -> Result<ObjMesh, ObjError> {
     let err = |line: usize, message: String| ObjError::Parse {
         path: path.to_path_buf(),
         line,
         message,
     };
+    // OBJ indices are 1-based; negative ones count back from the last element read.
+    let resolve = |i: i64, n: usize| -> Option<u32> {
+        let idx = if i < 0 { n as i64 + i } else { i - 1 };
+        (idx >= 0 && idx < n as i64).then_some(idx as u32)
+    };
     let (mut v, mut f) = (Vec::new(), Vec::new());
+    let (mut vt, mut ft) = (Vec::new(), Vec::new());
+    let mut all_corners_have_uv = true;
     for (ln, line) in text.lines().enumerate() {
         let mut it = line.split_whitespace();
         match it.next() {
@@ -151,35 +190,67 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<(Vec<Vec3>, Vec<[u32; 3]>), 
                 }
                 v.push(Vec3::new(c[0], c[1], c[2]));
             }
+            Some("vt") => {
+                let c: Vec<f32> = it.take(2).filter_map(|s| s.parse().ok()).collect();
+                if c.len() != 2 || !c.iter().all(|x| x.is_finite()) {
+                    return Err(err(ln + 1, "a texture coordinate needs two finite numbers".into()));
+                }
+                vt.push(glam::Vec2::new(c[0], c[1]));
+            }
             Some("f") => {
                 let mut poly = Vec::new();
+                let mut tpoly = Vec::new();
                 for s in it {
-                    let i: i64 = s
-                        .split('/')
+                    let mut parts = s.split('/');
+                    let i: i64 = parts
                         .next()
                         .and_then(|x| x.parse().ok())
                         .ok_or_else(|| err(ln + 1, format!("bad face index `{s}`")))?;
-                    // OBJ indices are 1-based; negative ones count back from the last vertex read.
-                    let idx = if i < 0 { v.len() as i64 + i } else { i - 1 };
-                    if idx < 0 || idx >= v.len() as i64 {
-                        return Err(err(
+                    let idx = resolve(i, v.len()).ok_or_else(|| {
+                        err(
                             ln + 1,
                             format!("face index {i} refers to no vertex ({} read so far)", v.len()),
-                        ));
+                        )
+                    })?;
+                    poly.push(idx);
+                    match parts.next().filter(|t| !t.is_empty()) {
+                        Some(t) => {
+                            let ti: i64 = t
+                                .parse()
+                                .map_err(|_| err(ln + 1, format!("bad texture index in `{s}`")))?;
+                            let tidx = resolve(ti, vt.len()).ok_or_else(|| {
+                                err(
+                                    ln + 1,
+                                    format!("texture index {ti} refers to no `vt` ({} read so far)", vt.len()),
+                                )
+                            })?;
+                            tpoly.push(tidx);
+                        }
+                        None => all_corners_have_uv = false,
                     }
-                    poly.push(idx as u32);
                 }
                 if poly.len() < 3 {
                     return Err(err(ln + 1, "a face needs at least three vertices".into()));
                 }
                 for k in 1..poly.len() - 1 {
                     f.push([poly[0], poly[k], poly[k + 1]]);
+                    if tpoly.len() == poly.len() {
+                        ft.extend([tpoly[0], tpoly[k], tpoly[k + 1]]);
+                    }
                 }
             }
             _ => {}
         }
     }
-    Ok((v, f))
+    let uv = (all_corners_have_uv && !vt.is_empty() && ft.len() == 3 * f.len()).then_some(CornerUv {
+        values: vt,
+        indices: ft,
+    });
+    Ok(ObjMesh {
+        vertices: v,
+        faces: f,
+        uv,
+    })
 }
 
 #[cfg(test)]
@@ -222,9 +293,26 @@ mod tests {
     #[test]
     fn obj_parsing_and_errors() {
         let p = Path::new("g.obj");
-        let (v, f) = parse_obj(p, "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1/1 2/2 3/3 -1\n").unwrap();
+        let (v, f) = parse_obj(p, "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 -1\n").unwrap();
         assert_eq!((v.len(), f), (4, vec![[0, 1, 2], [0, 2, 3]]));
         let e = parse_obj(p, "v 0 0 0\nf 1 2 3\n").unwrap_err().to_string();
         assert!(e.contains("g.obj: line 2") && e.contains("refers to no vertex"), "{e}");
+    }
+
+    #[test]
+    fn obj_texture_coordinates_follow_the_fanned_corners() {
+        let p = Path::new("g.obj");
+        let text = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvt 0.5 0.5\n\
+                    f 1/1 2/2 3/3 4/-1\n";
+        let m = parse_obj_mesh(p, text).unwrap();
+        let uv = m.uv.unwrap();
+        // The quad fans into (1 2 3) and (1 3 4); corner 4 uses the last vt (negative index).
+        assert_eq!(uv.indices, vec![0, 1, 2, 0, 2, 4]);
+        assert_eq!(uv.values[4], glam::Vec2::splat(0.5));
+        // One corner without a UV: no UV set at all (a half-textured mesh is not a layout).
+        let m = parse_obj_mesh(p, "v 0 0 0\nv 1 0 0\nv 1 1 0\nvt 0 0\nf 1/1 2/1 3\n").unwrap();
+        assert_eq!(m.uv, None);
+        let e = parse_obj_mesh(p, "v 0 0 0\nv 1 0 0\nv 1 1 0\nvt 0 0\nf 1/1 2/2 3/1\n").unwrap_err();
+        assert!(e.to_string().contains("texture index 2 refers to no `vt`"), "{e}");
     }
 }

@@ -17,6 +17,7 @@ pub mod preview;
 pub mod raster;
 pub mod reconstruct;
 pub mod resample;
+pub mod texture;
 
 pub use atlas::{AtlasError, AtlasMetrics, UvAtlas};
 pub use raster::RasterPlan;

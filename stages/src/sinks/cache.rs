@@ -14,9 +14,10 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use drape_body::BodyModel;
+use drape_body::garment::mesh::{CornerUv, vertex_normals};
 use drape_formats::cache::{
     AnimatedMeshWriter, CacheMeta, GltfCacheDesc, GltfCacheWriter, MeshDesc, MeshFrame, MeshTopology, Skeleton,
-    SkinnedMeshDesc, Trs, create_writer,
+    SkinnedMeshDesc, Trs, UvSet, create_writer,
 };
 use drape_pipeline::{FrameMeta, Sink, StageError};
 
@@ -167,15 +168,22 @@ impl CacheSink {
     fn open_caches(&self, seq: &Sequence) -> Result<Vec<Cache>, String> {
         let garment = MeshDesc {
             name: "garment".into(),
-            topology: MeshTopology::triangles(seq.garment.num_vertices(), &seq.garment.faces),
+            topology: MeshTopology {
+                uvs: seq.garment_uv.as_ref().map(uv_set),
+                ..MeshTopology::triangles(seq.garment.num_vertices(), &seq.garment.faces)
+            },
             has_normals: true,
             has_velocities: false,
         };
         let model = &seq.assets.model;
+        let body_uvs = seq.assets.body_uv().map(uv_set);
         let body = MeshDesc {
             name: "body".into(),
-            topology: MeshTopology::triangles(model.num_vertices(), &model.faces),
-            has_normals: false,
+            topology: MeshTopology {
+                uvs: body_uvs.clone(),
+                ..MeshTopology::triangles(model.num_vertices(), &model.faces)
+            },
+            has_normals: true,
             has_velocities: false,
         };
         let moving = |m: &MeshDesc| MeshDesc {
@@ -206,7 +214,10 @@ impl CacheSink {
                     }
                     Some("glb") => {
                         let skinned = if seq.with_body {
-                            gltf_body(model, &seq.betas)
+                            gltf_body(model, &seq.betas).map(|mut b| {
+                                b.topology.uvs = body_uvs.clone();
+                                b
+                            })
                         } else {
                             None
                         };
@@ -263,8 +274,17 @@ impl CacheSink {
     }
 }
 
+/// Per-corner UVs in the cache writers' form (v up, as USD's `st`; the glTF writer flips it).
+fn uv_set(u: &CornerUv) -> UvSet {
+    UvSet::FaceVarying {
+        values: u.values.iter().map(|v| v.to_array()).collect(),
+        indices: u.indices.clone(),
+    }
+}
+
 impl Cache {
-    fn write(&mut self, f: &DrapedFrame, v: &MeshPoints) -> Result<(), String> {
+    /// `body_normals`: [V] unit normals of the posed body, where a cache holds its points.
+    fn write(&mut self, f: &DrapedFrame, v: &MeshPoints, body_normals: &[[f32; 3]]) -> Result<(), String> {
         let mut frames = Vec::with_capacity(2);
         if self.garment {
             frames.push(MeshFrame {
@@ -275,6 +295,7 @@ impl Cache {
         }
         if self.body_points {
             frames.push(MeshFrame {
+                normals: Some(body_normals),
                 velocities: self.velocities.then_some(&v.body[..]),
                 ..MeshFrame::points(&f.body)
             });
@@ -329,8 +350,17 @@ impl CacheSink {
             }
         };
         let (_, caches) = self.open.as_mut().expect("open");
+        let body_normals: Vec<[f32; 3]> = if caches.iter().any(|c| c.body_points) {
+            let body: Vec<glam::Vec3> = f.body.iter().map(|&p| p.into()).collect();
+            vertex_normals(&body, &seq.assets.model.faces)
+                .iter()
+                .map(|n| n.to_array())
+                .collect()
+        } else {
+            Vec::new()
+        };
         for c in caches.iter_mut() {
-            c.write(f, &v).map_err(fail)?;
+            c.write(f, &v, &body_normals).map_err(fail)?;
         }
         Ok(())
     }

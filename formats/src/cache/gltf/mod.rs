@@ -13,9 +13,9 @@
 //! grows by a few accessor records per frame (a GLB must list them all), which is why GLB is meant for
 //! previews and short clips, and USD with value clips for long sequences.
 //!
-//! Khronos glTF-Validator 2.0.0-dev.3.10 (tests/cache_gltf.rs): 0 errors, 0 warnings; it reports one
-//! information-level UNUSED_OBJECT per mesh with UVs, because no material samples TEXCOORD_0. The UVs
-//! are kept on purpose: pipelines assign their own materials.
+//! Khronos glTF-Validator 2.0.0-dev.3.10 (tests/cache_gltf.rs): 0 errors, 0 warnings. Meshes with UVs
+//! get one shared material, a small embedded UV checker texture that samples TEXCOORD_0 (so the
+//! layout shows in a viewer and no UV set is unused); pipelines assign their own materials.
 
 mod glb;
 
@@ -31,6 +31,28 @@ use super::error::{CacheError, CacheResult};
 use super::mesh::CacheMeta;
 use super::mesh::{AnimatedMeshWriter, MeshDesc, MeshFrame, MeshTopology, UvSet, check_identifier, validate_frames};
 use glb::{ARRAY_BUFFER, BinSpool, ELEMENT_ARRAY_BUFFER, FLOAT, UNSIGNED_INT, UNSIGNED_SHORT, min_max};
+
+/// A 64 × 64 PNG of 8 × 8 squares in two greys with a red and a green edge (u and v grow toward
+/// them), so a viewer shows the UV layout's scale, stretch and orientation.
+fn checker_png() -> Result<Vec<u8>, String> {
+    const N: u32 = 64;
+    let img = image::RgbImage::from_fn(N, N, |x, y| {
+        // Row 0 of a PNG is the top, which glTF's v = 0 samples.
+        if y >= N - 2 {
+            image::Rgb([200, 60, 60])
+        } else if x >= N - 2 {
+            image::Rgb([60, 170, 60])
+        } else if ((x / 8) + (y / 8)) % 2 == 0 {
+            image::Rgb([225, 225, 225])
+        } else {
+            image::Rgb([150, 150, 160])
+        }
+    });
+    let mut out = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut out, image::ImageFormat::Png)
+        .map_err(|e| e.to_string())?;
+    Ok(out.into_inner())
+}
 
 /// Most frames a morph-target GLB takes: the weights matrix is frames² elements.
 pub const MAX_MORPH_FRAMES: usize = 65_535;
@@ -514,7 +536,41 @@ impl GltfCacheWriter {
         if !skins.is_empty() {
             doc["skins"] = json!(skins);
         }
+        self.uv_material(&mut doc)?;
         self.bin.finish(doc)
+    }
+
+    /// Give every primitive with TEXCOORD_0 a material that samples it: a small UV checker texture
+    /// (embedded PNG), so a viewer shows the layout and the UVs are in use (the validator's
+    /// UNUSED_OBJECT otherwise); pipelines replace it with their own materials.
+    fn uv_material(&mut self, doc: &mut Value) -> CacheResult<()> {
+        let Some(meshes) = doc["meshes"].as_array_mut() else {
+            return Ok(());
+        };
+        let textured: Vec<&mut Value> = meshes
+            .iter_mut()
+            .flat_map(|m| m["primitives"].as_array_mut().into_iter().flatten())
+            .filter(|p| p["attributes"].get("TEXCOORD_0").is_some())
+            .collect();
+        if textured.is_empty() {
+            return Ok(());
+        }
+        for p in textured {
+            p["material"] = json!(0);
+        }
+        let png = checker_png().map_err(|e| CacheError::invalid(&self.path, "uv checker", e))?;
+        let view = self.bin.view(&png, None)?;
+        doc["images"] = json!([{"name": "uv_checker", "bufferView": view, "mimeType": "image/png"}]);
+        // 10497 REPEAT, 9729 LINEAR, 9987 LINEAR_MIPMAP_LINEAR.
+        doc["samplers"] = json!([{"magFilter": 9729, "minFilter": 9987, "wrapS": 10497, "wrapT": 10497}]);
+        doc["textures"] = json!([{"sampler": 0, "source": 0}]);
+        doc["materials"] = json!([{
+            "name": "uv_checker",
+            "pbrMetallicRoughness": {"baseColorTexture": {"index": 0, "texCoord": 0},
+                                     "metallicFactor": 0.0, "roughnessFactor": 1.0},
+            "doubleSided": true
+        }]);
+        Ok(())
     }
 
     /// STEP weights for `nf` targets over `nf` keyframes: row f is the unit vector e_f.
