@@ -192,3 +192,101 @@ fn the_default_run_says_what_drapes_the_shorts() {
     }
     assert_eq!(read_pc2(&dir.path().join("s.pc2")).unwrap().frames.len(), 3);
 }
+
+/// `--fps`: the motion resampled to a new rate over the same time span (every second frame at 60 fps
+/// is a frame of the 30 fps run, the ones between lie between their neighbours), or with `--retime` its
+/// frames kept and played at the new rate; the USD states the rate (usd-core) and its velocities follow.
+#[test]
+fn fps_resamples_or_retimes_the_motion() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let run = |name: &str, extra: &[&str]| {
+        ok(drape()
+            .args([
+                "--quiet",
+                "run",
+                "--baseline",
+                "--garment",
+                "shorts",
+                "--with-body",
+                "--no-push-out",
+            ])
+            .arg("--motion")
+            .arg(motion("walk"))
+            .args(extra)
+            .arg("--out")
+            .arg(d.join(format!("{name}.pc2")))
+            .arg("--out")
+            .arg(d.join(format!("{name}.usda"))));
+        (
+            read_pc2(&d.join(format!("{name}.pc2"))).unwrap().frames,
+            read_pc2(&d.join(format!("{name}.body.pc2"))).unwrap().frames,
+        )
+    };
+    let (g30, b30) = run("a", &["--frames", "0..10"]);
+    let (g60, b60) = run("b", &["--fps", "60", "--frames", "0..19"]);
+    let (g24, _) = run("c", &["--fps", "24", "--retime", "--frames", "0..10"]);
+    assert_eq!((g30.len(), g60.len(), g24.len()), (10, 19, 10));
+    let dist = |a: &[[f32; 3]], b: &[[f32; 3]]| {
+        a.iter()
+            .zip(b)
+            .map(|(p, q)| (glam::Vec3::from(*p) - glam::Vec3::from(*q)).length())
+            .fold(0.0f32, f32::max)
+    };
+    for i in 0..10 {
+        assert!(
+            dist(&b60[2 * i], &b30[i]) < 1e-5,
+            "60 fps frame {} is 30 fps frame {i}",
+            2 * i
+        );
+        assert!(dist(&g60[2 * i], &g30[i]) < 1e-5);
+        assert_eq!(g24[i], g30[i], "retimed frames are the motion's own");
+    }
+    for i in 0..9 {
+        // A frame halfway lies between its neighbours: nearer each than they are to each other.
+        let (m, a, b) = (&b60[2 * i + 1], &b30[i], &b30[i + 1]);
+        let span = dist(a, b);
+        assert!(
+            span > 1e-3 && dist(m, a) < 0.6 * span && dist(m, b) < 0.6 * span,
+            "frame {}",
+            2 * i + 1
+        );
+    }
+    for (name, frames, fps) in [("b", 19, "60"), ("c", 10, "24")] {
+        validator(
+            "drape_outputs_check.py",
+            &[
+                &d.join(format!("{name}.pc2")),
+                &frames.to_string(),
+                &"--usd",
+                &d.join(format!("{name}.usda")),
+                &"--body-pc2",
+                &d.join(format!("{name}.body.pc2")),
+                &"--expect-fps",
+                &fps,
+            ],
+        );
+    }
+    // The layer says where it came from (customLayerData, the motion as an absolute path).
+    let usda = std::fs::read_to_string(d.join("b.usda")).unwrap();
+    let want = format!(
+        "string motion = \"{}\"",
+        motion("walk").canonicalize().unwrap().display()
+    );
+    assert!(
+        usda.contains("dictionary drape = {") && usda.contains(&want),
+        "no provenance in the layer"
+    );
+    assert!(usda.contains("string draped_with = \"baseline\""));
+    // A rate that is no rate fails before any work.
+    let out = drape()
+        .args(["run", "--baseline", "--garment", "shorts", "--fps", "0", "--out"])
+        .arg(d.join("z.pc2"))
+        .arg("--motion")
+        .arg(motion("walk"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--fps"));
+    assert!(!d.join("z.pc2").exists());
+}

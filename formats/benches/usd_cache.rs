@@ -78,6 +78,7 @@ fn frame(d: &Data, f: usize, p: &mut Vec<[f32; 3]>, n: &mut Vec<[f32; 3]>) {
 fn drape(path: &Path, d: &Data, frames: usize, clip_frames: Option<usize>) -> (f64, u64) {
     let meta = CacheMeta {
         root_name: "Root".into(),
+        provenance: vec![],
         fps: 30.0,
         start_frame: 0,
         meshes: vec![MeshDesc {

@@ -20,6 +20,7 @@ const ACCEPTED_WARNINGS: &[&str] = &[];
 fn garment_meta() -> CacheMeta {
     CacheMeta {
         root_name: "Drape".into(),
+        provenance: vec![],
         fps: 30.0,
         start_frame: 0,
         meshes: vec![MeshDesc {

@@ -13,6 +13,7 @@ use drape_formats::cache::{CacheMeta, MeshDesc, MeshFrame, create_writer, read_p
 fn meta() -> CacheMeta {
     CacheMeta {
         root_name: "Drape".into(),
+        provenance: vec![],
         fps: 25.0,
         start_frame: 12,
         meshes: vec![MeshDesc {

@@ -9,7 +9,7 @@ use drape_stages::drape::{self, GraphOptions};
 use drape_stages::garment::{BodyAssets, GarmentSpec};
 use drape_stages::pyramids::choose_models;
 use drape_stages::report::{self, Thresholds};
-use drape_stages::sequence::{FrameRange, RunOptions, SequenceSpec};
+use drape_stages::sequence::{FrameRange, RateChange, RunOptions, SequenceSpec};
 use drape_stages::sim::dataset::write_json_atomic;
 use drape_stages::summary;
 
@@ -40,9 +40,16 @@ pub struct Args {
     /// Write K different drapes (seeds S, S+1, ...) as NAME_s0.EXT, NAME_s1.EXT, ...
     #[arg(long, default_value_t = 1)]
     pub samples: usize,
-    /// Frames `A..B` of the motion (end exclusive); default all.
+    /// Frames `A..B` of the motion (end exclusive, counted at --fps where given); default all.
     #[arg(long)]
     pub frames: Option<String>,
+    /// Write the caches at this frame rate: the motion resampled to it over the same time span
+    /// (slerp of the joint rotations), e.g. 60 fps capture for a 24 fps shot.
+    #[arg(long, value_name = "FPS")]
+    pub fps: Option<f64>,
+    /// With --fps: keep the motion's frames and play them at that rate instead (slow or fast motion).
+    #[arg(long, requires = "fps")]
+    pub retime: bool,
     /// Add the posed body to the caches as a second mesh.
     #[arg(long)]
     pub with_body: bool,
@@ -256,6 +263,10 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     };
     anyhow::ensure!(a.samples >= 1, "--samples must be at least 1");
     a.report.check(&a.out)?;
+    let rate = a.fps.map(|fps| RateChange { fps, retime: a.retime });
+    if let Some(r) = &rate {
+        r.check().map_err(anyhow::Error::msg).context("--fps")?;
+    }
     let opts = a.mode.run_options(a.body.as_deref(), a.with_body, ctx)?;
     anyhow::ensure!(
         a.samples == 1 || opts.model.is_some(),
@@ -277,6 +288,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
             garment: garment.clone(),
             frames,
             seed: a.seed + k as u64,
+            rate,
             outputs: if a.samples == 1 {
                 a.out.clone()
             } else {

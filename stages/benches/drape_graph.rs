@@ -58,6 +58,7 @@ fn run(
         frames: frames.map(|f| FrameRange::parse(f).unwrap()).unwrap_or_default(),
         seed: 1,
         outputs,
+        rate: None,
     };
     let g = GraphOptions {
         clip_frames: Some(250),

@@ -29,7 +29,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::garment::GarmentSpec;
-use crate::sequence::{FrameRange, OUTPUT_EXTENSIONS, SequenceSpec};
+use crate::sequence::{FrameRange, OUTPUT_EXTENSIONS, RateChange, SequenceSpec};
 use crate::sinks::completion::CompletedSequence;
 use crate::sinks::metrics::SequenceMetrics;
 
@@ -91,6 +91,12 @@ pub struct JobMotion {
     pub path: PathBuf,
     #[serde(default)]
     pub frames: FrameRange,
+    /// Write the caches at this rate: the motion resampled to it (or, with `retime`, its frames
+    /// played at it); absent: the motion's own rate.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fps: Option<f64>,
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub retime: bool,
     #[serde(default)]
     pub name: Option<String>,
 }
@@ -189,6 +195,21 @@ impl Job {
         let mut items = Vec::new();
         let mut names = BTreeSet::new();
         for m in &spec.motions {
+            let rate = match (m.fps, m.retime) {
+                (Some(fps), retime) => {
+                    let r = RateChange { fps, retime };
+                    r.check()
+                        .map_err(|e| field("fps", format!("{}: {e}", m.path.display())))?;
+                    Some(r)
+                }
+                (None, true) => {
+                    return Err(field(
+                        "retime",
+                        format!("{}: give the `fps` to retime to", m.path.display()),
+                    ));
+                }
+                (None, false) => None,
+            };
             let mname = m.name.clone().unwrap_or_else(|| {
                 m.path
                     .file_stem()
@@ -213,6 +234,7 @@ impl Job {
                         garment: g.clone(),
                         frames: m.frames,
                         seed: spec.seed + k as u64,
+                        rate,
                     });
                 }
             }

@@ -268,6 +268,7 @@ pub fn evaluate(
             },
             seed: job.seed,
             outputs: vec![out.clone()],
+            rate: None,
         });
         plan.push((it, rec.clone(), out));
     }

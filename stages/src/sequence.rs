@@ -84,6 +84,39 @@ pub struct SequenceSpec {
     pub seed: u64,
     /// Output files; the extension picks the writer (.usdc .usda .usd .glb .pc2 .obj .png).
     pub outputs: Vec<PathBuf>,
+    /// Another frame rate for the caches than the motion's (absent: the motion's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate: Option<RateChange>,
+}
+
+/// A new frame rate: the motion resampled to it over the same time span, or (`retime`) its frames
+/// kept and played at it (faster or slower).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RateChange {
+    /// Frames per second, > 0.
+    pub fps: f64,
+    #[serde(default)]
+    pub retime: bool,
+}
+
+impl RateChange {
+    pub fn check(&self) -> Result<(), String> {
+        if self.fps.is_finite() && self.fps > 0.0 && self.fps <= 1000.0 {
+            Ok(())
+        } else {
+            Err(format!("frame rate {} is not in (0, 1000] frames per second", self.fps))
+        }
+    }
+
+    /// The motion at this rate.
+    pub fn apply(&self, mut m: Motion) -> Motion {
+        if self.retime {
+            m.fps = self.fps as f32;
+            m
+        } else {
+            drape_formats::motion::resample(&m, self.fps)
+        }
+    }
 }
 
 mod garment_spec_serde {
@@ -162,6 +195,14 @@ impl Sequence {
         let motion = match motion {
             Some(m) => m,
             None => read_motion(&spec.motion).map_err(|e| fail(e.to_string()))?,
+        };
+        // `frames` counts frames at the new rate.
+        let motion = match &spec.rate {
+            Some(r) => {
+                r.check().map_err(|e| fail(format!("{}: {e}", spec.motion.display())))?;
+                r.apply(motion)
+            }
+            None => motion,
         };
         let frames = spec
             .frames

@@ -236,6 +236,7 @@ pub fn simulate_graph(job: SimulateJob) -> Result<(Graph, impl FnOnce() -> Simul
     let facing = retarget.pose(&motion, frames.start).rotations[0];
     let meta = |meshes| CacheMeta {
         root_name: "Drape".into(),
+        provenance: vec![],
         fps: drape_formats::motion::standard_rate(motion.fps as f64),
         start_frame: frames.start as i64,
         meshes,

@@ -95,6 +95,7 @@ fn staged(dir: &Path, out: &Path, frames: &str, levels: Option<usize>) -> Vec<Ve
         frames: FrameRange::parse(frames).unwrap(),
         seed: SEED,
         outputs: vec![out.to_path_buf()],
+        rate: None,
     };
     let g = GraphOptions {
         push_out: None,

@@ -112,6 +112,27 @@ def glb_points(path, name, frames, fps, fails):
     return np.stack(out)
 
 
+def glb_vertex_points(path, name, stage, fails):
+    """The point each glTF vertex of mesh `name` stands for, where UV seams split points: corner c of the
+    glTF triangles is glTF vertex indices[c] and the USD mesh's point faceVertexIndices[c]."""
+    from pxr import UsdGeom
+    doc, bin_ = load(path)
+    node = next(n for n in doc["nodes"] if n.get("name") == name and "mesh" in n)
+    prim = doc["meshes"][node["mesh"]]["primitives"][0]
+    idx = accessor(doc, bin_, prim["indices"])[:, 0]
+    fvi = np.array(UsdGeom.Mesh(stage.GetPrimAtPath(f"/Drape/{name}")).GetFaceVertexIndicesAttr().Get())
+    if len(fvi) != len(idx):
+        fails.append(f"GLB {name}: {len(idx)} corners, the USD mesh {len(fvi)}")
+        return None
+    n = int(idx.max()) + 1
+    point = np.full(n, -1)
+    point[idx] = fvi
+    if (point < 0).any() or not np.array_equal(point[idx], fvi):
+        fails.append(f"GLB {name}: a glTF vertex stands for two points")
+        return None
+    return point
+
+
 def quat_matrix(q):
     x, y, z, w = q
     return np.array([
@@ -235,6 +256,14 @@ def main():
                 got = glb_points(a.glb, name, a.frames, fps, fails)
             if got is None:
                 continue
+            if got.shape[1] != want.shape[1]:
+                # Split at UV seams: compare each glTF vertex with the point it stands for.
+                point = glb_vertex_points(a.glb, name, stage, fails) if a.usd else None
+                if point is None:
+                    fails.append(f"GLB {name}: {got.shape[1]} vertices for {want.shape[1]} points")
+                    continue
+                want = want[:, point]
+                report[f"glb_{name}_split_vertices"] = int(got.shape[1])
             report[f"glb_{name}"] = "skinned" if skinned else "morph targets"
             err = float(np.abs(got - want).max())
             report[f"glb_{name}_max_error"] = err

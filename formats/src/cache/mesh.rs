@@ -139,6 +139,9 @@ pub struct CacheMeta {
     pub start_frame: i64,
     /// Garment first, then optionally the body; each `write_frame` carries one `MeshFrame` per entry.
     pub meshes: Vec<MeshDesc>,
+    /// Where the cache came from (`source` motion, `garment`, `generator`, ...): USD layer
+    /// `customLayerData["drape"]`, glTF `asset.extras.drape`; PC2 has no place for it.
+    pub provenance: Vec<(String, String)>,
 }
 
 impl CacheMeta {

@@ -10,6 +10,7 @@
 //! let dir = tempfile::tempdir().unwrap();
 //! let meta = CacheMeta {
 //!     root_name: "Drape".into(),
+//!     provenance: vec![],
 //!     fps: 30.0,
 //!     start_frame: 0,
 //!     meshes: vec![MeshDesc {

@@ -195,6 +195,7 @@ mod tests {
     fn meta(n: usize) -> CacheMeta {
         CacheMeta {
             root_name: "Root".into(),
+            provenance: vec![],
             fps: 30.0,
             start_frame: 5,
             meshes: vec![MeshDesc {

@@ -379,6 +379,54 @@ pub fn standard_rate(fps: f64) -> f64 {
         .map_or(fps, |(r, _)| r)
 }
 
+/// `m` sampled at `fps` over the same time span: frame i is time i / fps; root and joint translations
+/// interpolate linearly, rotations by slerp between the two source frames around it. The last frame
+/// is the last whole step within the span (a 2 s clip at 30 fps has 61 frames, at 24 fps 49).
+pub fn resample(m: &Motion, fps: f64) -> Motion {
+    // The rate the file means (DeepMimic's 0.0333 s is 30 fps): else 30 → 60 would drift a frame.
+    let src = standard_rate(m.fps as f64);
+    let n = m.frames();
+    let j = m.joints();
+    let span = n.saturating_sub(1) as f64 / src; // seconds
+    let out_n = if n == 0 {
+        0
+    } else {
+        (span * fps + 1e-6).floor() as usize + 1
+    };
+    // Source frame pair and weight of output frame i.
+    let at = |i: usize| -> (usize, usize, f32) {
+        let s = i as f64 / fps * src;
+        let f0 = (s.floor() as usize).min(n - 1);
+        let f1 = (f0 + 1).min(n - 1);
+        (f0, f1, (s - f0 as f64).clamp(0.0, 1.0) as f32)
+    };
+    let mut root = Vec::with_capacity(out_n);
+    let mut rot = Vec::with_capacity(out_n * j);
+    let mut tr = m.translations.as_ref().map(|_| Vec::with_capacity(out_n * j));
+    for i in 0..out_n {
+        let (a, b, w) = at(i);
+        root.push(m.root_translation[a].lerp(m.root_translation[b], w));
+        for k in 0..j {
+            rot.push(m.rotations[a * j + k].slerp(m.rotations[b * j + k], w).normalize());
+        }
+        if let (Some(out), Some(t)) = (tr.as_mut(), m.translations.as_ref()) {
+            for k in 0..j {
+                out.push(t[a * j + k].lerp(t[b * j + k], w));
+            }
+        }
+    }
+    Motion {
+        source: m.source.clone(),
+        fps: fps as f32,
+        skeleton: m.skeleton.clone(),
+        root_translation: root,
+        rotations: rot,
+        translations: tr,
+        betas: m.betas.clone(),
+        gender: m.gender,
+    }
+}
+
 /// Read any supported motion file, choosing the reader by extension (and content for `.txt`/`.json`).
 pub fn read_motion(path: &Path) -> Result<Motion, MotionError> {
     let ext = path
@@ -450,6 +498,45 @@ mod tests {
             None,
         );
         assert!((g[1].1 - Vec3::new(0.0, 0.0, 0.0)).length() < 1e-6, "{:?}", g[1].1);
+    }
+
+    #[test]
+    fn resampling_follows_linear_and_constant_speed_motion() {
+        // 31 frames at 30 fps (1 s): the root moves at 0.6 m/s along x, joint b turns 90°/s about Z.
+        let n = 31;
+        let m = Motion {
+            source: "x.bvh".into(),
+            fps: 30.0,
+            skeleton: two_joint(),
+            root_translation: (0..n).map(|f| Vec3::new(0.6 * f as f32 / 30.0, 0.9, 0.0)).collect(),
+            rotations: (0..n)
+                .flat_map(|f| {
+                    [
+                        Quat::IDENTITY,
+                        Quat::from_rotation_z(std::f32::consts::FRAC_PI_2 * f as f32 / 30.0),
+                    ]
+                })
+                .collect(),
+            translations: None,
+            betas: None,
+            gender: None,
+        };
+        for fps in [24.0, 60.0, 25.0] {
+            let r = resample(&m, fps);
+            assert_eq!(r.fps as f64, fps);
+            assert_eq!(r.frames(), fps as usize + 1, "1 s at {fps} fps");
+            for i in 0..r.frames() {
+                let t = i as f32 / fps as f32;
+                assert!((r.root_translation[i].x - 0.6 * t).abs() < 1e-5, "{fps} fps frame {i}");
+                let want = Quat::from_rotation_z(std::f32::consts::FRAC_PI_2 * t);
+                // Compared by what they do to a vector (a quaternion's angle_between is acos-limited).
+                let e = (r.rotations[2 * i + 1] * Vec3::X - want * Vec3::X).length();
+                assert!(e < 1e-5, "{fps} fps frame {i}: {e}");
+            }
+        }
+        // The same rate is the same motion.
+        let same = resample(&m, 30.0);
+        assert_eq!(same.root_translation, m.root_translation);
     }
 
     #[test]

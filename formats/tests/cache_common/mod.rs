@@ -155,6 +155,7 @@ pub fn two_mesh_meta(start_frame: i64, fps: f64) -> CacheMeta {
     ));
     CacheMeta {
         root_name: "Drape".into(),
+        provenance: vec![],
         fps,
         start_frame,
         meshes: vec![

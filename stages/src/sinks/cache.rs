@@ -190,11 +190,31 @@ impl CacheSink {
             has_velocities: true,
             ..m.clone()
         };
+        let provenance = vec![
+            (
+                "generator".to_string(),
+                concat!("drape ", env!("CARGO_PKG_VERSION")).to_string(),
+            ),
+            ("sequence".to_string(), seq.name().to_string()),
+            (
+                "motion".to_string(),
+                std::fs::canonicalize(&seq.spec.motion)
+                    .unwrap_or_else(|_| seq.spec.motion.clone())
+                    .display()
+                    .to_string(),
+            ),
+            ("garment".to_string(), seq.spec.garment.to_string()),
+            (
+                "draped_with".to_string(),
+                if seq.model.is_some() { "model" } else { "baseline" }.to_string(),
+            ),
+        ];
         let meta = |meshes: Vec<MeshDesc>| CacheMeta {
             root_name: "Drape".into(),
             fps: seq.fps,
             start_frame: seq.frames.start as i64,
             meshes,
+            provenance: provenance.clone(),
         };
         let mut caches: Vec<Cache> = Vec::new();
         let result = (|| {

@@ -536,6 +536,11 @@ impl GltfCacheWriter {
         if !skins.is_empty() {
             doc["skins"] = json!(skins);
         }
+        if !meta.provenance.is_empty() {
+            let p: serde_json::Map<String, Value> =
+                meta.provenance.iter().map(|(k, v)| (k.clone(), json!(v))).collect();
+            doc["asset"]["extras"]["drape"] = Value::Object(p);
+        }
         self.uv_material(&mut doc)?;
         self.bin.finish(doc)
     }

@@ -242,7 +242,20 @@ impl UsdCacheWriter {
 
     /// Stage metadata; `range` is the (start, end) time code span of the layer.
     fn layer_metadata(&self, range: (f64, f64)) -> Vec<(String, Value)> {
-        vec![
+        let mut m = Vec::new();
+        if !self.meta.provenance.is_empty() {
+            let entries = self
+                .meta
+                .provenance
+                .iter()
+                .map(|(k, v)| (k.clone(), Value::String(v.clone())))
+                .collect();
+            m.push((
+                "customLayerData".into(),
+                Value::Dictionary(vec![("drape".into(), Value::Dictionary(entries))]),
+            ));
+        }
+        m.extend([
             ("defaultPrim".into(), Value::Token(self.meta.root_name.clone())),
             ("endTimeCode".into(), Value::Double(range.1)),
             ("framesPerSecond".into(), Value::Double(self.meta.fps)),
@@ -250,7 +263,8 @@ impl UsdCacheWriter {
             ("startTimeCode".into(), Value::Double(range.0)),
             ("timeCodesPerSecond".into(), Value::Double(self.meta.fps)),
             ("upAxis".into(), Value::Token("Y".into())),
-        ]
+        ]);
+        m
     }
 
     /// The prim tree. `sampled`: attach stream indices to the animated attributes; `topology`: author the
