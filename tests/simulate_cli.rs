@@ -2,6 +2,8 @@
 //! formats reader, a second reader written here from the published layout), the index is complete and
 //! resumable, failures are listed and fail the run, and nothing partial is left behind.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -198,27 +200,59 @@ fn simulate_draws_a_preview_sheet_of_the_draped_frames() {
 #[test]
 fn simulate_writes_usd_with_the_body() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("kick.usda");
-    let run = drape()
-        .args([
-            "simulate",
-            "--garment",
-            "shorts",
-            "--frames",
-            "0..3",
-            "--with-body",
-            "-q",
-        ])
-        .arg("--motion")
-        .arg(motion("kick"))
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    let text = std::fs::read_to_string(&out).unwrap();
-    for want in ["def Mesh \"garment\"", "def Mesh \"body\"", "framesPerSecond"] {
+    let sim = |out: &Path| {
+        let run = drape()
+            .args([
+                "simulate",
+                "--garment",
+                "shorts",
+                "--frames",
+                "0..4",
+                "--with-body",
+                "-q",
+            ])
+            .arg("--motion")
+            .arg(motion("kick"))
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap();
+        assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    };
+    let (usd, pc2) = (dir.path().join("kick.usda"), dir.path().join("kick.pc2"));
+    sim(&usd);
+    sim(&pc2);
+    let text = std::fs::read_to_string(&usd).unwrap();
+    for want in [
+        "def Mesh \"garment\"",
+        "def Mesh \"body\"",
+        "framesPerSecond",
+        "primvars:st",
+        "string draped_with = \"simulation (cotton)\"",
+    ] {
         assert!(text.contains(want), "{want} missing from the USD layer");
+    }
+    // The simulation is deterministic: the USD holds the PC2's points, and velocities that are their
+    // central difference × fps on both meshes (usd-core; the script fails otherwise).
+    let report = common::validator(
+        "drape_outputs_check.py",
+        &[
+            &pc2,
+            &"4",
+            &"--usd",
+            &usd,
+            &"--body-pc2",
+            &dir.path().join("kick.body.pc2"),
+            &"--expect-fps",
+            &"30",
+        ],
+    );
+    for k in [
+        "usd_garment_velocity_max_error",
+        "usd_body_velocity_max_error",
+        "\"usd_validation_errors\": 0",
+    ] {
+        assert!(report.contains(k), "{report}");
     }
 }
 

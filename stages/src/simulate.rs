@@ -17,7 +17,10 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
+use drape_body::garment::mesh::CornerUv;
 use drape_body::garment::{self, Garment, Topology, file};
+
+use crate::sinks::cache::point_velocities;
 use drape_body::retarget::Retargeter;
 use drape_body::{BodyModel, BodyPose};
 use drape_formats::cache::{
@@ -64,15 +67,22 @@ pub use crate::garment::GarmentSpec;
 pub struct LoadedGarment {
     pub garment: Garment,
     pub topology: Topology,
+    /// Texture coordinates per face corner (the OBJ's own or the atlas layout).
+    pub uv: Option<CornerUv>,
+    /// The body mesh's, for caches that carry the body.
+    pub body_uv: Option<CornerUv>,
 }
 
 /// Make or read the garment of `spec` on `model` (β = 0 template, as `drape garment make`; a raw OBJ
 /// is registered) — the same loading as `drape run` ([`crate::garment::BodyAssets::garment`]).
 pub fn load_garment(model: &BodyModel, spec: &GarmentSpec) -> Result<LoadedGarment, SimulateError> {
-    let lg = crate::garment::BodyAssets::new(model.clone()).garment(spec)?;
+    let assets = crate::garment::BodyAssets::new(model.clone());
+    let lg = assets.garment(spec)?;
     Ok(LoadedGarment {
         garment: lg.garment,
         topology: lg.topology.topology.clone(),
+        uv: lg.uv,
+        body_uv: assets.body_uv().cloned(),
     })
 }
 
@@ -116,12 +126,57 @@ enum Parts {
     Both,
 }
 
-/// Writes simulated frames to an animation cache; discards it on abort.
+/// Writes simulated frames to an animation cache; discards it on abort. Where the cache stores
+/// velocities (USD) a frame is held until the next arrives, for its central difference.
 struct CacheSink {
     path: PathBuf,
     writer: Option<Box<dyn AnimatedMeshWriter>>,
     parts: Parts,
     files: Arc<Mutex<Vec<PathBuf>>>,
+    /// Frames per second, for velocities; `None`: the cache stores none.
+    velocity_fps: Option<f64>,
+    /// The frame before the held one and the held one, (garment, body).
+    before: Option<(Vec<[f32; 3]>, Vec<[f32; 3]>)>,
+    held: Option<(Vec<[f32; 3]>, Vec<[f32; 3]>)>,
+}
+
+impl CacheSink {
+    /// Write `cur` with its velocities from `before` and `next`.
+    fn put(
+        &mut self,
+        cur: &(Vec<[f32; 3]>, Vec<[f32; 3]>),
+        next: Option<&(Vec<[f32; 3]>, Vec<[f32; 3]>)>,
+    ) -> Result<(), StageError> {
+        let w = self
+            .writer
+            .as_mut()
+            .ok_or_else(|| StageError::new(format!("{}: already finished", self.path.display())))?;
+        let vel = |pick: fn(&(Vec<[f32; 3]>, Vec<[f32; 3]>)) -> &Vec<[f32; 3]>| {
+            self.velocity_fps.map(|fps| {
+                point_velocities(
+                    self.before.as_ref().map(|b| &pick(b)[..]),
+                    pick(cur),
+                    next.map(|n| &pick(n)[..]),
+                    fps,
+                )
+            })
+        };
+        let (gv, bv) = (vel(|p| &p.0), vel(|p| &p.1));
+        let g = MeshFrame {
+            velocities: gv.as_deref(),
+            ..MeshFrame::points(&cur.0)
+        };
+        let b = MeshFrame {
+            velocities: bv.as_deref(),
+            ..MeshFrame::points(&cur.1)
+        };
+        let frames: Vec<MeshFrame<'_>> = match self.parts {
+            Parts::Garment => vec![g],
+            Parts::Body => vec![b],
+            Parts::Both => vec![g, b],
+        };
+        w.write_frame(&frames).map_err(StageError::new)
+    }
 }
 
 fn as_arrays(p: &[glam::Vec3]) -> &[[f32; 3]] {
@@ -134,23 +189,22 @@ impl Sink for CacheSink {
     type In = SimFrame;
 
     fn write(&mut self, _meta: &FrameMeta, f: &SimFrame) -> Result<(), StageError> {
-        let w = self
-            .writer
-            .as_mut()
-            .ok_or_else(|| StageError::new(format!("{}: already finished", self.path.display())))?;
-        let (g, b) = (
-            MeshFrame::points(as_arrays(&f.garment)),
-            MeshFrame::points(as_arrays(&f.body)),
-        );
-        let frames: Vec<MeshFrame<'_>> = match self.parts {
-            Parts::Garment => vec![g],
-            Parts::Body => vec![b],
-            Parts::Both => vec![g, b],
-        };
-        w.write_frame(&frames).map_err(StageError::new)
+        let cur = (as_arrays(&f.garment).to_vec(), as_arrays(&f.body).to_vec());
+        if self.velocity_fps.is_none() {
+            return self.put(&cur, None);
+        }
+        if let Some(h) = self.held.take() {
+            self.put(&h, Some(&cur))?;
+            self.before = Some(h);
+        }
+        self.held = Some(cur);
+        Ok(())
     }
 
     fn finish(&mut self) -> Result<(), StageError> {
+        if let Some(h) = self.held.take() {
+            self.put(&h, None)?;
+        }
         if let Some(w) = self.writer.take() {
             let files = w.finish().map_err(StageError::new)?;
             self.files
@@ -168,13 +222,27 @@ impl Sink for CacheSink {
     }
 }
 
-fn mesh_desc(name: &str, points: usize, faces: &[[u32; 3]]) -> MeshDesc {
+fn mesh_desc(name: &str, points: usize, faces: &[[u32; 3]], uv: Option<&CornerUv>) -> MeshDesc {
     MeshDesc {
         name: name.into(),
-        topology: MeshTopology::triangles(points, faces),
+        topology: MeshTopology {
+            uvs: uv.map(crate::sinks::cache::uv_set),
+            ..MeshTopology::triangles(points, faces)
+        },
         has_normals: false,
         has_velocities: false,
     }
+}
+
+/// USD caches store velocities; PC2 and GLB do not.
+fn stores_velocities(path: &Path) -> bool {
+    matches!(
+        path.extension()
+            .and_then(|e| e.to_str())
+            .map(|e| e.to_ascii_lowercase())
+            .as_deref(),
+        Some("usd" | "usda" | "usdc")
+    )
 }
 
 fn open_cache(path: &Path, meta: &CacheMeta) -> Result<Box<dyn AnimatedMeshWriter>, SimulateError> {
@@ -234,26 +302,48 @@ pub fn simulate_graph(job: SimulateJob) -> Result<(Graph, impl FnOnce() -> Simul
     sim.set_threads(threads)?;
     let retarget = Retargeter::new(&model, &[], &motion)?;
     let facing = retarget.pose(&motion, frames.start).rotations[0];
-    let meta = |meshes| CacheMeta {
+    let provenance = vec![
+        (
+            "generator".to_string(),
+            concat!("drape ", env!("CARGO_PKG_VERSION")).to_string(),
+        ),
+        (
+            "motion".to_string(),
+            std::fs::canonicalize(&motion.source)
+                .unwrap_or_else(|_| motion.source.clone())
+                .display()
+                .to_string(),
+        ),
+        ("garment".to_string(), g.name.clone()),
+        ("draped_with".to_string(), format!("simulation ({})", fabric.name)),
+    ];
+    let velocity_fps = drape_formats::motion::standard_rate(motion.fps as f64);
+    let meta = |meshes: Vec<MeshDesc>, path: &Path| CacheMeta {
         root_name: "Drape".into(),
-        provenance: vec![],
-        fps: drape_formats::motion::standard_rate(motion.fps as f64),
+        provenance: provenance.clone(),
+        fps: velocity_fps,
         start_frame: frames.start as i64,
-        meshes,
+        meshes: meshes
+            .into_iter()
+            .map(|m| MeshDesc {
+                has_velocities: stores_velocities(path),
+                ..m
+            })
+            .collect(),
     };
-    let garment_mesh = mesh_desc("garment", g.num_vertices(), &g.faces);
-    let body_mesh = mesh_desc("body", model.num_vertices(), &model.faces);
+    let garment_mesh = mesh_desc("garment", g.num_vertices(), &g.faces, garment.uv.as_ref());
+    let body_mesh = mesh_desc("body", model.num_vertices(), &model.faces, garment.body_uv.as_ref());
     let files = Arc::new(Mutex::new(Vec::new()));
     let mut sinks = vec![];
     if with_body && ext != "pc2" {
-        let w = open_cache(&out, &meta(vec![garment_mesh, body_mesh]))?;
+        let w = open_cache(&out, &meta(vec![garment_mesh, body_mesh], &out))?;
         sinks.push((out.clone(), w, Parts::Both));
     } else {
-        let w = open_cache(&out, &meta(vec![garment_mesh]))?;
+        let w = open_cache(&out, &meta(vec![garment_mesh], &out))?;
         sinks.push((out.clone(), w, Parts::Garment));
         if with_body {
             let p = body_cache_path(&out);
-            match open_cache(&p, &meta(vec![body_mesh])) {
+            match open_cache(&p, &meta(vec![body_mesh], &p)) {
                 Ok(w) => sinks.push((p, w, Parts::Body)),
                 Err(e) => {
                     sinks.into_iter().for_each(|(_, w, _)| w.abort());
@@ -309,10 +399,13 @@ pub fn simulate_graph(job: SimulateJob) -> Result<(Graph, impl FnOnce() -> Simul
         set = set.sink(
             SinkSpec::new(name),
             CacheSink {
+                velocity_fps: stores_velocities(&path).then_some(velocity_fps),
                 path,
                 writer: Some(writer),
                 parts,
                 files: files.clone(),
+                before: None,
+                held: None,
             },
         );
     }

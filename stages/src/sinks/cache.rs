@@ -295,7 +295,7 @@ impl CacheSink {
 }
 
 /// Per-corner UVs in the cache writers' form (v up, as USD's `st`; the glTF writer flips it).
-fn uv_set(u: &CornerUv) -> UvSet {
+pub(crate) fn uv_set(u: &CornerUv) -> UvSet {
     UvSet::FaceVarying {
         values: u.values.iter().map(|v| v.to_array()).collect(),
         indices: u.indices.clone(),
