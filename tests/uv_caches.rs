@@ -96,9 +96,9 @@ fn a_raw_objs_uvs_survive_registration() {
         let Some(&fo) = obj_face.get(&g.topology_faces[f]) else {
             continue;
         };
-        for k in 0..3 {
+        for (k, &v) in tri.iter().enumerate() {
             matched += 1;
-            let e = (uv.values[uv.indices[3 * f + k] as usize] - reference(fo, g.rest[tri[k] as usize])).length();
+            let e = (uv.values[uv.indices[3 * f + k] as usize] - reference(fo, g.rest[v as usize])).length();
             close += (e < 1e-4) as usize;
             errs.push(e);
             worst = worst.max(e);

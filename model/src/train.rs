@@ -444,11 +444,27 @@ fn adam(config: &TrainConfig) -> ModuleOptimizer {
     AdamConfig::new().with_epsilon(config.adam_epsilon as f32).init()
 }
 
+/// Touches every float parameter, which draws a lazily initialised one now.
+struct InitialiseNow;
+
+impl burn::module::ModuleVisitor for InitialiseNow {
+    fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+        let _ = param.val();
+    }
+}
+
 /// The initial weights of a run: seeded, so that they (and so the whole run) follow from the
 /// settings; an offset model's level heads are zero, so it starts as the baseline.
 pub fn fresh_model(pyramid: &PyramidConfig, seed: u64, device: &Device) -> Pyramid {
+    // burn's RNG is one stream per process and its parameters initialise lazily, on first use: two
+    // models made at once on two threads (tests, or a pipeline training two) would interleave their
+    // draws. One seed-and-initialise at a time, every parameter drawn before the lock is released,
+    // keeps each run's weights a function of its seed alone.
+    static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _one_at_a_time = INIT.lock().unwrap_or_else(|e| e.into_inner());
     device.seed(seed);
     let mut model = pyramid.init(device);
+    model.visit(&mut InitialiseNow);
     if pyramid.target == UvTarget::TemplateOffset {
         zero_heads(&mut model, pyramid, device);
     }

@@ -1,5 +1,5 @@
 //! Training on tiny data (the tiny fixture config, 64×32): the loss on a fixed batch falls by half (2.9-3.5×
-//! measured over 100 steps; the initial weights vary with the order tests seed burn's global RNG),
+//! measured over 100 steps; each run's initial weights follow from its seed alone, whatever runs beside it),
 //! and a run saved and resumed half way ends at the weights of an uninterrupted run.
 
 use drape_model::burn::prelude::*;

@@ -126,6 +126,9 @@ enum Parts {
     Both,
 }
 
+/// A frame's (garment, body) points, metres.
+type FramePoints = (Vec<[f32; 3]>, Vec<[f32; 3]>);
+
 /// Writes simulated frames to an animation cache; discards it on abort. Where the cache stores
 /// velocities (USD) a frame is held until the next arrives, for its central difference.
 struct CacheSink {
@@ -136,22 +139,18 @@ struct CacheSink {
     /// Frames per second, for velocities; `None`: the cache stores none.
     velocity_fps: Option<f64>,
     /// The frame before the held one and the held one, (garment, body).
-    before: Option<(Vec<[f32; 3]>, Vec<[f32; 3]>)>,
-    held: Option<(Vec<[f32; 3]>, Vec<[f32; 3]>)>,
+    before: Option<FramePoints>,
+    held: Option<FramePoints>,
 }
 
 impl CacheSink {
     /// Write `cur` with its velocities from `before` and `next`.
-    fn put(
-        &mut self,
-        cur: &(Vec<[f32; 3]>, Vec<[f32; 3]>),
-        next: Option<&(Vec<[f32; 3]>, Vec<[f32; 3]>)>,
-    ) -> Result<(), StageError> {
+    fn put(&mut self, cur: &FramePoints, next: Option<&FramePoints>) -> Result<(), StageError> {
         let w = self
             .writer
             .as_mut()
             .ok_or_else(|| StageError::new(format!("{}: already finished", self.path.display())))?;
-        let vel = |pick: fn(&(Vec<[f32; 3]>, Vec<[f32; 3]>)) -> &Vec<[f32; 3]>| {
+        let vel = |pick: fn(&FramePoints) -> &Vec<[f32; 3]>| {
             self.velocity_fps.map(|fps| {
                 point_velocities(
                     self.before.as_ref().map(|b| &pick(b)[..]),

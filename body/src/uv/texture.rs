@@ -97,10 +97,10 @@ pub fn atlas_layout(
     let mut values = Vec::new();
     let mut indices = Vec::with_capacity(3 * faces.len());
     let mut seen = std::collections::HashMap::new();
-    for f in 0..faces.len() {
-        for k in 0..3 {
+    for (f, tri) in faces.iter().enumerate() {
+        for (k, &v) in tri.iter().enumerate() {
             let (h, uv) = corner(f, k);
-            let i = *seen.entry((h, faces[f][k])).or_insert_with(|| {
+            let i = *seen.entry((h, v)).or_insert_with(|| {
                 let p = origin[h] + (uv - lo[h]) * scale;
                 // The atlas's v counts rows down; texture v counts up.
                 values.push(Vec2::new(p.x, 1.0 - p.y));

@@ -32,15 +32,15 @@ use super::mesh::CacheMeta;
 use super::mesh::{AnimatedMeshWriter, MeshDesc, MeshFrame, MeshTopology, UvSet, check_identifier, validate_frames};
 use glb::{ARRAY_BUFFER, BinSpool, ELEMENT_ARRAY_BUFFER, FLOAT, UNSIGNED_INT, UNSIGNED_SHORT, min_max};
 
-/// A 64 × 64 PNG of 8 × 8 squares in two greys with a red and a green edge (u and v grow toward
-/// them), so a viewer shows the UV layout's scale, stretch and orientation.
+/// A 128 × 128 PNG of 16 × 16 squares in two greys with a red and a green edge (v grows away from the
+/// red one, u toward the green one), so a viewer shows the UV layout's scale, stretch and orientation.
 fn checker_png() -> Result<Vec<u8>, String> {
-    const N: u32 = 64;
+    const N: u32 = 128;
     let img = image::RgbImage::from_fn(N, N, |x, y| {
         // Row 0 of a PNG is the top, which glTF's v = 0 samples.
-        if y >= N - 2 {
+        if y >= N - 3 {
             image::Rgb([200, 60, 60])
-        } else if x >= N - 2 {
+        } else if x >= N - 3 {
             image::Rgb([60, 170, 60])
         } else if ((x / 8) + (y / 8)) % 2 == 0 {
             image::Rgb([225, 225, 225])
