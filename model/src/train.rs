@@ -46,6 +46,12 @@ pub struct TrainConfig {
     pub lr_end: Option<f64>,
     #[serde(default)]
     pub decay_steps: usize,
+    /// Steps of a linear warm-up from 0 to the scheduled rate. Adam's first steps move every weight
+    /// by about the rate whatever its gradient, so a fine-tune without one first walks away from the
+    /// weights it starts from (measured: validation 9.45 → 10.8-11.3 mm RMS in the first 300 steps
+    /// at 2e-4); 0 for none (the paper's, from scratch).
+    #[serde(default)]
+    pub warmup_steps: usize,
     /// Frames per step (paper: 4).
     pub batch: usize,
     /// β at the start (paper: below 1e-3) and its ceiling.
@@ -97,6 +103,7 @@ impl Default for TrainConfig {
             lr: 1e-4,
             lr_end: None,
             decay_steps: 0,
+            warmup_steps: 0,
             batch: 4,
             beta_start: 1e-4,
             beta_max: 1e-3,
@@ -202,12 +209,17 @@ pub struct BetaSchedule {
 impl TrainConfig {
     /// The learning rate of `step`.
     pub fn lr_at(&self, step: usize) -> f64 {
-        match self.lr_end {
+        let scheduled = match self.lr_end {
             Some(end) if self.decay_steps > 0 => {
                 let t = (step as f64 / self.decay_steps as f64).min(1.0);
                 self.lr + t * (end - self.lr)
             }
             _ => self.lr,
+        };
+        if step < self.warmup_steps {
+            scheduled * (step + 1) as f64 / self.warmup_steps as f64
+        } else {
+            scheduled
         }
     }
 }
@@ -483,8 +495,17 @@ pub fn extend_model(
     device: &Device,
 ) -> Option<Pyramid> {
     let k = trained_config.levels.len();
+    // A level's upscaler may be dropped (trained with the push-pull fill instead): it is no part of
+    // what the level computes.
+    let same_level = |a: &crate::config::LevelConfig, b: &crate::config::LevelConfig| {
+        a.resolution == b.resolution && a.encoder == b.encoder && a.decoder == b.decoder
+    };
     let prefix = k <= pyramid.levels.len()
-        && trained_config.levels[..] == pyramid.levels[..k]
+        && trained_config
+            .levels
+            .iter()
+            .zip(&pyramid.levels)
+            .all(|(a, b)| same_level(a, b))
         && trained_config.conditions == pyramid.conditions
         && trained_config.vae_norm == pyramid.vae_norm
         && trained_config.atlas == pyramid.atlas
@@ -496,7 +517,10 @@ pub fn extend_model(
     let mut model = fresh_model(pyramid, seed, device);
     model.conditions = trained.conditions;
     model.vae_norm = trained.vae_norm;
-    for (i, level) in trained.levels.into_iter().enumerate() {
+    for (i, mut level) in trained.levels.into_iter().enumerate() {
+        if pyramid.levels[i].upscaler.is_none() {
+            level.upscaler = None;
+        }
         model.levels[i] = level;
     }
     Some(model)
@@ -554,6 +578,26 @@ fn ckpt(path: &Path, message: String) -> ModelError {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_rate_warms_up_then_decays_linearly() {
+        let c = TrainConfig {
+            lr: 1e-3,
+            lr_end: Some(1e-4),
+            decay_steps: 100,
+            warmup_steps: 10,
+            ..TrainConfig::default()
+        };
+        // Warm-up: (step + 1) / 10 of the decaying rate; then the decay alone.
+        assert!((c.lr_at(0) - 1e-4).abs() < 1e-12);
+        assert!((c.lr_at(4) - 0.5 * (1e-3 - 0.04 * 9e-4)).abs() < 1e-12);
+        assert!((c.lr_at(10) - (1e-3 - 0.1 * 9e-4)).abs() < 1e-12);
+        assert!((c.lr_at(100) - 1e-4).abs() < 1e-12);
+        assert!((c.lr_at(500) - 1e-4).abs() < 1e-12);
+        // None: the schedule as before.
+        let c = TrainConfig { warmup_steps: 0, ..c };
+        assert!((c.lr_at(0) - 1e-3).abs() < 1e-12);
+    }
 
     #[test]
     fn beta_holds_until_the_loss_is_flat_then_ramps_linearly() {

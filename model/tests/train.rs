@@ -281,6 +281,15 @@ fn a_coarse_phase_trains_alone_and_extends_to_the_whole_pyramid() {
         .try_to_vec::<f32>()
         .unwrap();
     assert!(!head.is_empty() && head.iter().all(|v| *v == 0.0));
+    // Extended with the push-pull fill in place of the upscalers (`drape train --upscale fill`): the
+    // trained level 0 is kept, its upscaler dropped.
+    let mut fill = whole.clone();
+    fill.levels.iter_mut().for_each(|l| l.upscaler = None);
+    let f = drape_model::train::extend_model(trained.clone(), &coarse, &fill, 5, &device)
+        .expect("upscalers aside, a prefix");
+    assert!(f.levels.iter().all(|l| l.upscaler.is_none()));
+    let fl = to_vec(f.valid().sample(&conds, opts).unwrap().levels[0].clone());
+    assert_eq!(la, fl, "level 0 itself does not depend on its upscaler");
     // Not a prefix: another level 0.
     let mut other = coarse.clone();
     other.levels[0].decoder.kernel += 2;

@@ -82,6 +82,15 @@ pub struct Args {
     /// Default: every level.
     #[arg(long)]
     pub levels: Option<usize>,
+    /// Steps of a linear learning-rate warm-up from 0 (for fine-tuning with --init: Adam's first
+    /// steps otherwise move every weight by about the rate).
+    #[arg(long, default_value_t = 0)]
+    pub warmup_steps: usize,
+    /// How each level's prediction reaches the next resolution: the learned upscalers (the paper's),
+    /// or the deterministic push-pull fill, which leaves them out of the model (half the sampling
+    /// time; a level added on trained ones then starts exactly where they are).
+    #[arg(long, value_enum, default_value_t = super::Upscale::Learned)]
+    pub upscale: super::Upscale,
 }
 
 pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
@@ -109,6 +118,12 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         "--checkpoint-minutes must be positive"
     );
     let mut pyramid = PyramidConfig::named_or_file(&a.config)?;
+    if a.upscale == super::Upscale::Fill {
+        for l in &mut pyramid.levels {
+            l.upscaler = None;
+        }
+        pyramid.name = format!("{}-fill", pyramid.name);
+    }
     if let Some(l) = a.levels {
         let n = pyramid.levels.len();
         anyhow::ensure!(l <= n, "--levels {l}: the {} config has {n} levels", a.config);
@@ -123,6 +138,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         lr: a.lr,
         lr_end: a.lr_end,
         decay_steps: if a.lr_end.is_some() { a.steps } else { 0 },
+        warmup_steps: a.warmup_steps,
         batch: a.batch,
         beta_start: a.beta_start,
         beta_max: a.beta_max,
