@@ -170,3 +170,74 @@ fn a_killed_batch_resumes_to_the_same_outputs() {
         assert!(x == y, "{} differs after resume", p.display());
     }
 }
+
+/// `[report]` in a job: a quality report per item, listed and hashed in its manifest, and one for the
+/// job that judges every item against the job's thresholds, draped now or earlier; a failed verdict
+/// exits 3 with the outputs complete, and a threshold changed afterwards re-judges without re-draping.
+#[test]
+fn a_job_report_judges_every_item_and_fails_with_status_3() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let write = |report: &str| {
+        let p = d.join("rep.toml");
+        std::fs::write(
+            &p,
+            format!(
+                "out = \"rep\"\nformats = [\"pc2\"]\ngarments = [\"shorts\"]\nbaseline = true\n{report}\n\
+                 [[motions]]\npath = \"{}\"\nname = \"walk\"\nframes = \"0..8\"\n\
+                 [[motions]]\npath = \"{}\"\nname = \"kick\"\nframes = \"0..8\"\n",
+                m("walk"),
+                m("kick")
+            ),
+        )
+        .unwrap();
+        p
+    };
+    let json = |p: &Path| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap() };
+    // Strict: no drape has a mean strain under 0.5 %.
+    let j = write("[report]\nmax_mean_strain_pct = 0.5\nmax_jitter = \"off\"\n");
+    let out = drape().arg("batch").arg(&j).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    assert!(stderr.contains("max_mean_strain_percent"), "{stderr}");
+    let o = d.join("rep");
+    for item in ["walk_shorts", "kick_shorts"] {
+        assert!(o.join(format!("{item}.pc2")).is_file());
+        let r = json(&o.join(format!("{item}.report.json")));
+        assert_eq!(r["shots"][0]["sequence"], item);
+        let manifest = std::fs::read_to_string(o.join(format!("{item}.done.json"))).unwrap();
+        assert!(
+            manifest.contains(&format!("{item}.report.json")),
+            "the manifest lists the report"
+        );
+    }
+    let r = json(&o.join("report.json"));
+    assert_eq!(
+        (r["pass"].as_bool(), r["shots"].as_array().unwrap().len()),
+        (Some(false), 2)
+    );
+    let names: Vec<&str> = r["shots"][0]["checks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["max_inside_percent", "max_mean_strain_percent"]);
+    // Thresholds loosened: nothing re-drapes (the report is no output setting), the job passes.
+    let j = write("[report]\nmax_mean_strain_pct = \"off\"\n");
+    let out = drape().arg("batch").arg(&j).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        stdout.contains("2 complete from an earlier run, 0 to drape"),
+        "{stdout}"
+    );
+    let r = json(&o.join("report.json"));
+    assert_eq!(r["pass"], true);
+    assert_eq!(r["shots"][1]["sequence"], "kick_shorts");
+    // A bad threshold names the field.
+    let j = write("[report]\nmax_jitter = \"loose\"\n");
+    let out = drape().arg("batch").arg(&j).output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("loose"));
+}

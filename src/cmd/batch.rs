@@ -74,6 +74,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         clip_frames: s.clip_frames,
         preview_frames: s.preview_frames,
         push_out: s.push_out.then_some(s.push_out_mm * 1e-3),
+        recount_inside: s.report.is_some(),
         ..GraphOptions::default()
     };
     let by_name: std::collections::HashMap<String, SequenceSpec> =
@@ -83,7 +84,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         let item = by_name
             .get(seq.name())
             .ok_or_else(|| format!("unknown item {}", seq.name()))?;
-        manifest_job.write_manifest(item, done)
+        manifest_job.complete_item(item, done)
     });
     let run = drape::build(todo.clone(), opts, &graph_opts, Some(on_complete))?;
     let result = run_graph(run.graph, ctx, "batch");
@@ -102,6 +103,24 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         }
         print!("{}", summary::table(&done));
     }
+    // The job's quality report covers every complete item (a failed one has no shot to judge).
+    // Written before the lock is released, and not for a run that was cancelled or broke.
+    let verdict = match job.job_report(&done).filter(|_| result.is_ok()) {
+        None => None,
+        Some(r) => {
+            let r = r.map_err(anyhow::Error::msg)?;
+            let path = job.job_report_path();
+            drape_stages::sim::dataset::write_json_atomic(&path, &r)?;
+            if !ctx.quiet {
+                println!(
+                    "quality report {}: {}",
+                    path.display(),
+                    if r.pass { "pass" } else { "FAIL" }
+                );
+            }
+            Some((r, path))
+        }
+    };
     drop(lock);
     result?;
     if !log.failed.is_empty() {
@@ -112,6 +131,14 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
             job.items.len(),
             names.join(", ")
         );
+    }
+    if let Some((r, path)) = verdict.filter(|(r, _)| !r.pass) {
+        return Err(super::QualityFailed(format!(
+            "quality verdict failed ({}; report in {})",
+            r.failures().join("; "),
+            path.display()
+        ))
+        .into());
     }
     Ok(())
 }

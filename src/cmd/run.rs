@@ -8,7 +8,7 @@ use drape_stages::body::default_body::load_body;
 use drape_stages::drape::{self, GraphOptions};
 use drape_stages::garment::{BodyAssets, GarmentSpec};
 use drape_stages::pyramids::choose_models;
-use drape_stages::report::{self, Thresholds};
+use drape_stages::report::{self, GivenThresholds, Limit, Thresholds};
 use drape_stages::sequence::{FrameRange, RateChange, RunOptions, SequenceSpec};
 use drape_stages::sim::dataset::write_json_atomic;
 use drape_stages::summary;
@@ -84,9 +84,6 @@ pub struct ReportArgs {
 }
 
 /// A threshold given on the command line: a number >= 0, or `off`.
-#[derive(Clone, Copy, Debug)]
-pub struct Limit(Option<f64>);
-
 fn limit(s: &str) -> Result<Limit, String> {
     if s == "off" {
         return Ok(Limit(None));
@@ -99,14 +96,13 @@ fn limit(s: &str) -> Result<Limit, String> {
 
 impl ReportArgs {
     pub fn thresholds(&self) -> Thresholds {
-        let d = Thresholds::default();
-        let pick = |given: Option<Limit>, default: Option<f64>| given.map_or(default, |l| l.0);
-        Thresholds {
-            max_inside_percent: pick(self.max_inside_pct, d.max_inside_percent),
-            max_mean_strain_percent: pick(self.max_mean_strain_pct, d.max_mean_strain_percent),
-            max_edge_strain_percent: pick(self.max_edge_strain_pct, d.max_edge_strain_percent),
-            max_jitter: pick(self.max_jitter, d.max_jitter),
+        GivenThresholds {
+            max_inside_pct: self.max_inside_pct,
+            max_mean_strain_pct: self.max_mean_strain_pct,
+            max_edge_strain_pct: self.max_edge_strain_pct,
+            max_jitter: self.max_jitter,
         }
+        .resolve()
     }
 
     /// The report path checked before any work: a .json file in an existing folder, not one of the

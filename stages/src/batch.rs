@@ -29,6 +29,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::garment::GarmentSpec;
+use crate::report::GivenThresholds;
 use crate::sequence::{FrameRange, OUTPUT_EXTENSIONS, RateChange, SequenceSpec};
 use crate::sinks::completion::CompletedSequence;
 use crate::sinks::metrics::SequenceMetrics;
@@ -67,6 +68,12 @@ pub struct JobFile {
     pub body: Option<PathBuf>,
     #[serde(default = "eight")]
     pub preview_frames: usize,
+    /// `[report]`: a quality report per item (`OUT/ITEM.report.json`, listed in its manifest) and for
+    /// the job (`OUT/report.json`, every item judged again against these thresholds); a failed verdict
+    /// exits with status 3. Keys as `drape run`'s flags: `max_inside_pct`, `max_mean_strain_pct`,
+    /// `max_edge_strain_pct`, `max_jitter`, each a number or `"off"`.
+    #[serde(default)]
+    pub report: Option<GivenThresholds>,
 }
 
 fn one() -> usize {
@@ -270,12 +277,59 @@ impl Job {
             "betas": s.betas,
             "body": s.body,
             "preview_frames": s.preview_frames,
+            // Whether a report is written (its file is an output); its thresholds only judge.
+            "report": s.report.is_some(),
         });
         format!("{:016x}", fnv1a(settings.to_string().as_bytes(), FNV_OFFSET))
     }
 
     pub fn manifest_path(&self, item: &SequenceSpec) -> PathBuf {
         self.out.join(format!("{}.done.json", item.name))
+    }
+
+    /// `OUT/ITEM.report.json`, with `[report]`.
+    pub fn report_path(&self, item: &SequenceSpec) -> PathBuf {
+        self.out.join(format!("{}.report.json", item.name))
+    }
+
+    /// `OUT/report.json`: every item's shot, judged against the job's thresholds.
+    pub fn job_report_path(&self) -> PathBuf {
+        self.out.join("report.json")
+    }
+
+    /// What the item's completion writes: with `[report]` its quality report first (so that the
+    /// manifest lists and hashes it), then the manifest.
+    pub fn complete_item(&self, item: &SequenceSpec, done: &CompletedSequence) -> Result<(), String> {
+        let Some(given) = &self.spec.report else {
+            return self.write_manifest(item, done);
+        };
+        let path = self.report_path(item);
+        let r = crate::report::report(std::slice::from_ref(done), &given.resolve());
+        drape_sim::dataset::write_json_atomic(&path, &r).map_err(|e| e.to_string())?;
+        let mut with_report = done.clone();
+        with_report.files.push(path);
+        self.write_manifest(item, &with_report)
+    }
+
+    /// The job's report: the shots draped now and, for items complete from an earlier run, the shot
+    /// of their report file; all judged against the job's thresholds. `None` without `[report]`.
+    pub fn job_report(&self, done: &[CompletedSequence]) -> Option<Result<crate::report::QualityReport, String>> {
+        let t = self.spec.report.as_ref()?.resolve();
+        let mut shots = Vec::new();
+        for item in &self.items {
+            if let Some(c) = done.iter().find(|c| c.name == item.name) {
+                shots.push(crate::report::shot(c, &t));
+            } else if self.manifest_path(item).is_file() {
+                let path = self.report_path(item);
+                let r: Result<crate::report::QualityReport, _> = drape_sim::dataset::read_json(&path);
+                match r.map(|r| r.shots.into_iter().next()) {
+                    Ok(Some(s)) => shots.push(s),
+                    Ok(None) => return Some(Err(format!("{}: no shot in the report", path.display()))),
+                    Err(e) => return Some(Err(e.to_string())),
+                }
+            }
+        }
+        Some(Ok(crate::report::judge(shots, &t)))
     }
 }
 

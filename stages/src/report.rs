@@ -148,31 +148,98 @@ fn checks(s: &ShotSummary, t: &Thresholds) -> Vec<Check> {
     .collect()
 }
 
+/// One completed shot's figures, judged against `t`.
+pub fn shot(c: &CompletedSequence, t: &Thresholds) -> Shot {
+    let m = c.metrics.clone().unwrap_or_default();
+    let summary = summarise(&m);
+    let checks = checks(&summary, t);
+    Shot {
+        sequence: c.name.clone(),
+        frames: m.frames,
+        garment_vertices: m.garment_vertices,
+        pass: checks.iter().all(|c| c.pass),
+        checks,
+        summary,
+        per_frame: m.per_frame,
+    }
+}
+
 /// The report of the completed shots, judged against `t`.
 pub fn report(done: &[CompletedSequence], t: &Thresholds) -> QualityReport {
-    let shots: Vec<Shot> = done
-        .iter()
-        .map(|c| {
-            let m = c.metrics.clone().unwrap_or_default();
-            let summary = summarise(&m);
-            let checks = checks(&summary, t);
-            Shot {
-                sequence: c.name.clone(),
-                frames: m.frames,
-                garment_vertices: m.garment_vertices,
-                pass: checks.iter().all(|c| c.pass),
-                checks,
-                summary,
-                per_frame: m.per_frame,
-            }
-        })
-        .collect();
+    judge(done.iter().map(|c| shot(c, t)).collect(), t)
+}
+
+/// A report of `shots` (made now or read from earlier reports), each judged again against `t`: a
+/// threshold changed since a shot was draped changes its verdict, not its figures.
+pub fn judge(mut shots: Vec<Shot>, t: &Thresholds) -> QualityReport {
+    for s in &mut shots {
+        s.checks = checks(&s.summary, t);
+        s.pass = s.checks.iter().all(|c| c.pass);
+    }
     QualityReport {
         format: FORMAT.into(),
         version: VERSION,
         thresholds: t.clone(),
         pass: shots.iter().all(|s| s.pass),
         shots,
+    }
+}
+
+/// A threshold as a job file gives it: a number, or `"off"`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Limit(pub Option<f64>);
+
+impl<'de> Deserialize<'de> for Limit {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Limit, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Number(f64),
+            Text(String),
+        }
+        match Raw::deserialize(d)? {
+            Raw::Number(v) if v.is_finite() && v >= 0.0 => Ok(Limit(Some(v))),
+            Raw::Text(s) if s == "off" => Ok(Limit(None)),
+            Raw::Number(v) => Err(serde::de::Error::custom(format!("{v} is not a limit >= 0"))),
+            Raw::Text(s) => Err(serde::de::Error::custom(format!("`{s}` is not a number or \"off\""))),
+        }
+    }
+}
+
+impl Serialize for Limit {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self.0 {
+            Some(v) => s.serialize_f64(v),
+            None => s.serialize_str("off"),
+        }
+    }
+}
+
+/// Thresholds given by name, each a number, `"off"`, or absent (the default).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GivenThresholds {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_inside_pct: Option<Limit>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_mean_strain_pct: Option<Limit>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_edge_strain_pct: Option<Limit>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_jitter: Option<Limit>,
+}
+
+impl GivenThresholds {
+    /// The thresholds: each given one, else the default.
+    pub fn resolve(&self) -> Thresholds {
+        let d = Thresholds::default();
+        let pick = |given: Option<Limit>, default: Option<f64>| given.map_or(default, |l| l.0);
+        Thresholds {
+            max_inside_percent: pick(self.max_inside_pct, d.max_inside_percent),
+            max_mean_strain_percent: pick(self.max_mean_strain_pct, d.max_mean_strain_percent),
+            max_edge_strain_percent: pick(self.max_edge_strain_pct, d.max_edge_strain_percent),
+            max_jitter: pick(self.max_jitter, d.max_jitter),
+        }
     }
 }
 
