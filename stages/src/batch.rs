@@ -16,10 +16,15 @@
 //! # levels = 4, seed = 0, samples = 1, with_body = false, clip_frames = 250, device = "cpu",
 //! # push_out_mm = 4.0 (or push_out = false), betas = [], body = "my.dbody"
 //!
+//! [report]                         # optional: ITEM.report.json per item, report.json for the job
+//! max_mean_strain_pct = 25.0       # max_inside_pct, max_mean_strain_pct, max_edge_strain_pct,
+//! max_jitter = "off"               # max_jitter: a number or "off" (absent: drape run's default)
+//!
 //! [[motions]]
 //! path = "../motions/humanoid3d_walk.txt"
-//! frames = "0..60"                 # optional, end exclusive
+//! frames = "0..60"                 # optional, end exclusive (counted at `fps` where given)
 //! name = "walk"                    # optional, default the file stem
+//! fps = 24.0                       # optional: resampled to this rate (`retime = true`: replayed at it)
 //! ```
 
 use std::collections::BTreeSet;
