@@ -49,7 +49,8 @@ pub struct PoseArgs {
     /// Shape coefficients, comma-separated; default the motion's betas if the body is SMPL, else 0.
     #[arg(long, value_delimiter = ',')]
     pub betas: Vec<f32>,
-    /// Output OBJ; with several frames `NAME_0000.obj`, ... beside it.
+    /// Output: an animation cache (.usdc .usda .usd .glb .pc2: every frame, with normals, UVs and, in
+    /// USD, velocities) or an OBJ (with several frames `NAME_0000.obj`, ... beside it).
     #[arg(long)]
     pub out: PathBuf,
 }
@@ -137,6 +138,14 @@ fn build(from: &Path, out: &Path, betas: usize, samples: usize, ctx: &Ctx) -> an
 }
 
 fn pose(a: PoseArgs, ctx: &Ctx) -> anyhow::Result<()> {
+    use drape_stages::sequence::output_kind;
+    // The format first: a wrong one is refused before any work.
+    let kind = output_kind(&a.out).filter(|k| *k != "png").with_context(|| {
+        format!(
+            "--out {}: `drape body pose` writes .usdc, .usda, .usd, .glb, .pc2 or .obj",
+            a.out.display()
+        )
+    })?;
     let m = motion::read_motion(&a.motion)?;
     let model = body::default_body::load_body(a.body.as_deref())?;
     let range = frame_range(a.frames.as_deref(), m.frames())?;
@@ -146,30 +155,122 @@ fn pose(a: PoseArgs, ctx: &Ctx) -> anyhow::Result<()> {
         a.betas.clone()
     };
     let poses = retarget::retarget(&model, &betas, &m, range.clone())?;
-    let many = poses.len() > 1;
-    for (f, p) in range.zip(&poses) {
-        let posed = model.pose(&betas, p);
-        let path = if many {
-            let stem = a
-                .out
-                .file_stem()
-                .map_or("frame".into(), |s| s.to_string_lossy().into_owned());
-            a.out.with_file_name(format!("{stem}_{f:04}.obj"))
-        } else {
-            a.out.clone()
-        };
-        let note = format!("drape body pose: {} frame {f} on {}", a.motion.display(), model.name);
-        body::obj::write_obj(&path, &posed.vertices, &model.faces, &note)
-            .with_context(|| format!("writing {}", path.display()))?;
+    let fps = motion::standard_rate(m.fps as f64);
+    if kind == "obj" {
+        let many = poses.len() > 1;
+        for (f, p) in range.zip(&poses) {
+            let posed = model.pose(&betas, p);
+            let path = if many {
+                let stem = a
+                    .out
+                    .file_stem()
+                    .map_or("frame".into(), |s| s.to_string_lossy().into_owned());
+                a.out.with_file_name(format!("{stem}_{f:04}.obj"))
+            } else {
+                a.out.clone()
+            };
+            let note = format!("drape body pose: {} frame {f} on {}", a.motion.display(), model.name);
+            body::obj::write_obj(&path, &posed.vertices, &model.faces, &note)
+                .with_context(|| format!("writing {}", path.display()))?;
+        }
+    } else {
+        write_body_cache(&a, kind, &model, &betas, &poses, range.start, fps)?;
     }
     if !ctx.quiet {
         println!(
-            "wrote {} frame(s) of {} ({:.1} fps) to {}",
+            "wrote {} frame(s) of {} ({fps} fps) to {}",
             poses.len(),
             a.motion.display(),
-            m.fps,
             a.out.display()
         );
     }
     Ok(())
+}
+
+/// The posed body as one animation cache: points and normals per frame, the atlas-derived UVs, and in
+/// USD per-second velocities (central differences, one-sided at the ends).
+fn write_body_cache(
+    a: &PoseArgs,
+    kind: &str,
+    model: &body::BodyModel,
+    betas: &[f32],
+    poses: &[body::BodyPose],
+    start: usize,
+    fps: f64,
+) -> anyhow::Result<()> {
+    use drape_stages::formats::cache::{
+        CacheMeta, GltfCacheDesc, GltfCacheWriter, MeshDesc, MeshFrame, MeshTopology, UvSet, create_writer,
+    };
+    let assets = drape_stages::garment::BodyAssets::new(model.clone());
+    let usd = matches!(kind, "usdc" | "usda" | "usd");
+    let meta = CacheMeta {
+        root_name: "Drape".into(),
+        provenance: vec![
+            ("generator".into(), concat!("drape ", env!("CARGO_PKG_VERSION")).into()),
+            (
+                "motion".into(),
+                std::fs::canonicalize(&a.motion)
+                    .unwrap_or_else(|_| a.motion.clone())
+                    .display()
+                    .to_string(),
+            ),
+            ("body".into(), model.name.clone()),
+        ],
+        fps,
+        start_frame: start as i64,
+        meshes: vec![MeshDesc {
+            name: "body".into(),
+            topology: MeshTopology {
+                uvs: assets.body_uv().map(|u| UvSet::FaceVarying {
+                    values: u.values.iter().map(|v| v.to_array()).collect(),
+                    indices: u.indices.clone(),
+                }),
+                ..MeshTopology::triangles(model.num_vertices(), &model.faces)
+            },
+            has_normals: true,
+            has_velocities: usd,
+        }],
+    };
+    let posed: Vec<_> = poses.iter().map(|p| model.pose(betas, p).vertices).collect(); // [F][V] m
+    let points: Vec<Vec<[f32; 3]>> = posed
+        .iter()
+        .map(|vs| vs.iter().map(|v| v.to_array()).collect())
+        .collect();
+    let mut w = if kind == "glb" {
+        Box::new(GltfCacheWriter::create(&a.out, &GltfCacheDesc { meta, skinned: None })?)
+    } else {
+        create_writer(&a.out, &meta, None)?
+    };
+    let written = (|| -> anyhow::Result<()> {
+        for (i, p) in points.iter().enumerate() {
+            let normals: Vec<[f32; 3]> = body::garment::mesh::vertex_normals(&posed[i], &model.faces)
+                .iter()
+                .map(|n| n.to_array())
+                .collect();
+            let velocities = usd.then(|| {
+                drape_stages::sinks::cache::point_velocities(
+                    i.checked_sub(1).map(|k| &points[k][..]),
+                    p,
+                    points.get(i + 1).map(|q| &q[..]),
+                    fps,
+                )
+            });
+            w.write_frame(&[MeshFrame {
+                normals: Some(&normals),
+                velocities: velocities.as_deref(),
+                ..MeshFrame::points(p)
+            }])?;
+        }
+        Ok(())
+    })();
+    match written {
+        Ok(()) => {
+            w.finish()?;
+            Ok(())
+        }
+        Err(e) => {
+            w.abort();
+            Err(e)
+        }
+    }
 }

@@ -216,6 +216,7 @@ def main():
     ap.add_argument("--body-pc2")
     ap.add_argument("--fps", type=float, default=None)
     ap.add_argument("--expect-fps", type=float, default=None)
+    ap.add_argument("--mesh", default="garment", help="the mesh the PC2 holds (body: `drape body pose`)")
     a = ap.parse_args()
     fails = []
     report = {}
@@ -223,7 +224,7 @@ def main():
     if garment.shape[0] != a.frames:
         fails.append(f"{a.pc2}: {garment.shape[0]} frames, expected {a.frames}")
     fps = a.fps
-    meshes = [("garment", garment)]
+    meshes = [(a.mesh, garment)]
     if a.body_pc2:
         meshes.append(("body", read_pc2(a.body_pc2)[0]))
     report["points"] = {name: int(m.shape[1]) for name, m in meshes}
