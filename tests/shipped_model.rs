@@ -11,13 +11,13 @@ use drape_stages::post::inside_vertices;
 use glam::Vec3;
 
 /// The largest share of garment vertices inside the body before the push-out (%, mean over the
-/// frames) a shipped model may leave on a validation motion: above the 0.53-0.61 % measured when it
+/// frames) a shipped model may leave on a validation motion: above the 0.50-0.64 % measured when it
 /// shipped (notes/training.md), below the 3.1-5.4 % of the same model trained without the collision
 /// term (and the skinned template's 1.0 % on these motions overall).
 const INSIDE_BAR_PCT: f64 = 1.5;
 
-/// The largest V2V a shipped model may have, as a share of the skinned template's: measured 0.59 ×
-/// (punch trousers) and 0.65 × (walk shorts) when it shipped.
+/// The largest V2V a shipped model may have, as a share of the skinned template's: measured 0.58 ×
+/// (punch trousers) and 0.64 × (walk shorts) when it shipped.
 const V2V_BAR: f64 = 0.8;
 
 /// Validation motions of the shipped model (its card.json names them) × garments: each one the
