@@ -132,11 +132,15 @@ fn bad_inputs_name_the_file_and_leave_nothing() {
     let d = dir.path();
     let broken = d.join("broken.txt");
     std::fs::write(&broken, "{\"Loop\": \"none\", \"Frames\": [[0.03, 1, 2]]}").unwrap();
-    let cases: [(&[&str], &str); 4] = [
+    let (x, xb) = (d.join("x.pc2"), d.join("x.body.pc2"));
+    let (x, xb) = (x.to_str().unwrap(), xb.to_str().unwrap());
+    let cases: [(&[&str], &str); 5] = [
         (&["--motion", "/nonexistent/walk.bvh"], "/nonexistent/walk.bvh"),
         (&["--motion", broken.to_str().unwrap()], "broken.txt"),
         (&["--garment", "poncho"], "poncho"),
         (&["--frames", "5..1"], "frames"),
+        // Two outputs that are one file: the PC2's body cache and the second --out.
+        (&["--with-body", "--out", x, "--out", xb], "both write"),
     ];
     for (args, named) in cases {
         let mut c = drape();

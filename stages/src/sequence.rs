@@ -239,6 +239,7 @@ impl Sequence {
         for out in &spec.outputs {
             check_output(out).map_err(fail)?;
         }
+        check_distinct(&spec.outputs, opts.with_body).map_err(fail)?;
         let binding = topology.topology.binding.subset(&garment.vertices);
         let seq_model = match &opts.model {
             None => None,
@@ -284,6 +285,41 @@ pub fn output_kind(path: &Path) -> Option<&'static str> {
     OUTPUT_EXTENSIONS.iter().copied().find(|e| *e == ext)
 }
 
+/// Every file or folder an output writes: itself (an OBJ output, its folder of frames), and with the
+/// body a PC2's `NAME.body.pc2`.
+fn written_paths(out: &Path, with_body: bool) -> Vec<PathBuf> {
+    match output_kind(out) {
+        Some("obj") => vec![crate::sinks::obj::obj_folder(out)],
+        Some("pc2") if with_body => vec![out.to_path_buf(), out.with_extension("body.pc2")],
+        _ => vec![out.to_path_buf()],
+    }
+}
+
+/// No two outputs may write one file (`--out a.pc2 --out a.body.pc2 --with-body` would lose a cache).
+fn check_distinct(outputs: &[PathBuf], with_body: bool) -> Result<(), String> {
+    let mut seen: Vec<(PathBuf, &Path)> = Vec::new();
+    for out in outputs {
+        for p in written_paths(out, with_body) {
+            // Compared as absolute paths, so `a.pc2` and `./a.pc2` are one file.
+            let key = std::path::absolute(&p).unwrap_or_else(|_| p.clone());
+            if let Some((_, other)) = seen.iter().find(|(k, _)| *k == key) {
+                return Err(if *other == out.as_path() {
+                    format!("output {} is given twice", out.display())
+                } else {
+                    format!(
+                        "outputs {} and {} both write {}",
+                        other.display(),
+                        out.display(),
+                        p.display()
+                    )
+                });
+            }
+            seen.push((key, out));
+        }
+    }
+    Ok(())
+}
+
 /// An output must have a known extension and a folder it can be written in (made if missing).
 fn check_output(path: &Path) -> Result<(), String> {
     if output_kind(path).is_none() {
@@ -302,6 +338,32 @@ fn check_output(path: &Path) -> Result<(), String> {
         return Err(format!("output {}: is a folder", path.display()));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod distinct_tests {
+    use super::*;
+
+    #[test]
+    fn outputs_that_write_one_file_are_refused() {
+        let p = |s: &str| PathBuf::from(s);
+        assert!(check_distinct(&[p("a.pc2"), p("a.usdc"), p("a.glb")], true).is_ok());
+        let e = check_distinct(&[p("a.pc2"), p("a.body.pc2")], true).unwrap_err();
+        assert!(
+            e.contains("a.pc2") && e.contains("a.body.pc2") && e.contains("both write"),
+            "{e}"
+        );
+        // Without the body the same pair is two files.
+        assert!(check_distinct(&[p("a.pc2"), p("a.body.pc2")], false).is_ok());
+        assert!(check_distinct(&[p("x/a.usdc"), p("x/./a.usdc")], false).is_err());
+        assert!(
+            check_distinct(&[p("a.usdc"), p("a.usdc")], false)
+                .unwrap_err()
+                .contains("given twice")
+        );
+        // An OBJ output is a folder `a/`.
+        assert!(check_distinct(&[p("a.obj"), p("a.OBJ")], false).is_err());
+    }
 }
 
 #[cfg(test)]
