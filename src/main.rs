@@ -55,7 +55,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let cancel = CancelToken::new();
     {
-        // Ctrl-C cancels the running graph; stages stop and sinks discard partial output.
+        // Ctrl-C, SIGTERM (what farm schedulers and Kubernetes send first) and SIGHUP cancel the
+        // running graph (ctrlc's `termination` feature); stages stop and sinks discard partial output.
         let cancel = cancel.clone();
         if let Err(e) = ctrlc::set_handler(move || cancel.cancel()) {
             eprintln!("warning: Ctrl-C will not cancel cleanly: {e}");
@@ -84,7 +85,8 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
             eprintln!("error: {}", error_chain(&err));
-            // 130 is the shell's code for "ended by SIGINT", what scripts expect after Ctrl-C.
+            // 130 is the shell's code for "ended by SIGINT", what scripts expect after Ctrl-C (a
+            // SIGTERM exits the same way: the handler does not say which signal came).
             let cancelled = err
                 .downcast_ref::<PipelineError>()
                 .is_some_and(|e| matches!(e, PipelineError::Cancelled));

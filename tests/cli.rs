@@ -102,3 +102,63 @@ fn ctrl_c_cancels_the_run_with_status_130() {
     assert_eq!(status.code(), Some(130), "{stderr}");
     assert!(stderr.contains("cancelled"), "{stderr}");
 }
+
+/// SIGTERM (what farm schedulers and Kubernetes send first) cancels a `drape run` like Ctrl-C: a message,
+/// status 130, and none of its outputs or temporaries left behind.
+#[test]
+fn sigterm_cancels_a_run_and_leaves_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let walk = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("samples/motions/humanoid3d_walk.txt");
+    // The walk resampled to 1,000 frames/s: about 1,300 frames, tens of seconds of caching.
+    let mut child = drape()
+        .args([
+            "run",
+            "--baseline",
+            "--garment",
+            "shorts",
+            "--with-body",
+            "--fps",
+            "1000",
+            "--quiet",
+        ])
+        .arg("--motion")
+        .arg(&walk)
+        .arg("--out")
+        .arg(d.join("w.usdc"))
+        .arg("--out")
+        .arg(d.join("w.glb"))
+        .arg("--out")
+        .arg(d.join("w.pc2"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the run ended before it could be terminated"
+    );
+    let kill = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "drape did not stop within 10 s of SIGTERM"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut stderr).unwrap();
+    assert_eq!(status.code(), Some(130), "{stderr}");
+    assert!(stderr.contains("cancelled"), "{stderr}");
+    let left: Vec<_> = std::fs::read_dir(d).unwrap().flatten().map(|e| e.file_name()).collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+}
