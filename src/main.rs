@@ -54,11 +54,31 @@ fn main() -> ExitCode {
     drape_stages::model::backend::keep_large_buffers();
     let cli = Cli::parse();
     let cancel = CancelToken::new();
+    // The commands that poll the token stop cleanly (stages stop, sinks discard partial output); the
+    // others (quick, or not yet cancellable) exit at once rather than ignore the signal.
+    let polls = matches!(
+        cli.command,
+        Command::Run(_)
+            | Command::Batch(_)
+            | Command::Dataset(_)
+            | Command::Demo(_)
+            | Command::Eval(_)
+            | Command::Simulate(_)
+            | Command::Train(_)
+    );
     {
-        // Ctrl-C, SIGTERM (what farm schedulers and Kubernetes send first) and SIGHUP cancel the
-        // running graph (ctrlc's `termination` feature); stages stop and sinks discard partial output.
+        // Ctrl-C, SIGTERM (what farm schedulers and Kubernetes send first) and SIGHUP cancel
+        // (ctrlc's `termination` feature).
         let cancel = cancel.clone();
-        if let Err(e) = ctrlc::set_handler(move || cancel.cancel()) {
+        let handler = move || {
+            if polls {
+                cancel.cancel();
+            } else {
+                eprintln!("error: cancelled");
+                std::process::exit(130);
+            }
+        };
+        if let Err(e) = ctrlc::set_handler(handler) {
             eprintln!("warning: Ctrl-C will not cancel cleanly: {e}");
         }
     }

@@ -162,3 +162,48 @@ fn sigterm_cancels_a_run_and_leaves_nothing() {
     let left: Vec<_> = std::fs::read_dir(d).unwrap().flatten().map(|e| e.file_name()).collect();
     assert!(left.is_empty(), "left behind: {left:?}");
 }
+
+/// A command that does not poll for cancellation (here `drape preview`, rendering many frames) exits at
+/// once on SIGTERM with status 130 instead of ignoring it and running on.
+#[test]
+fn sigterm_stops_a_command_that_cannot_cancel_cleanly() {
+    let dir = tempfile::tempdir().unwrap();
+    let spin = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("samples/motions/humanoid3d_spin.txt");
+    let mut child = drape()
+        .args(["--quiet", "preview", "--count", "2000"])
+        .arg("--motion")
+        .arg(&spin)
+        .arg("--out")
+        .arg(dir.path().join("p.png"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(700));
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the preview ended before it could be terminated"
+    );
+    assert!(
+        Command::new("kill")
+            .args(["-TERM", &child.id().to_string()])
+            .status()
+            .unwrap()
+            .success()
+    );
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(2),
+            "drape preview ran on after SIGTERM"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut stderr).unwrap();
+    assert_eq!(status.code(), Some(130), "{stderr}");
+    assert!(stderr.contains("cancelled"), "{stderr}");
+}
