@@ -294,3 +294,40 @@ fn fps_resamples_or_retimes_the_motion() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--fps"));
     assert!(!d.join("z.pc2").exists());
 }
+
+/// What a run killed with SIGKILL left (temporaries `.NAME.PID.N.tmp` of a process that is gone, also
+/// in a USD's value-clip folder) is removed by the next run of the same outputs; a live process's
+/// temporaries are left alone.
+#[test]
+fn a_rerun_removes_what_a_killed_run_left() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // A PID that is surely gone: a child that has exited and been reaped.
+    let mut c = std::process::Command::new("true").spawn().unwrap();
+    let dead = c.id();
+    c.wait().unwrap();
+    let live = std::process::id();
+    std::fs::create_dir_all(d.join("w.clips")).unwrap();
+    let stale = [
+        d.join(format!(".w.usdc.{dead}.0.tmp")),
+        d.join(format!(".w.pc2.{dead}.3.tmp")),
+        d.join(format!("w.clips/.chunk_00000.usdc.{dead}.1.tmp")),
+    ];
+    let kept = d.join(format!(".w.usdc.{live}.0.tmp"));
+    for p in stale.iter().chain([&kept]) {
+        std::fs::write(p, vec![0u8; 1024]).unwrap();
+    }
+    ok(drape()
+        .args(["--quiet", "run", "--baseline", "--garment", "shorts", "--frames", "0..4", "--clip-frames", "2"])
+        .arg("--motion")
+        .arg(motion("walk"))
+        .arg("--out")
+        .arg(d.join("w.usdc"))
+        .arg("--out")
+        .arg(d.join("w.pc2")));
+    for p in &stale {
+        assert!(!p.exists(), "{} is still there", p.display());
+    }
+    assert!(kept.exists(), "a live process's temporary was removed");
+    assert!(d.join("w.usdc").is_file() && d.join("w.pc2").is_file());
+}

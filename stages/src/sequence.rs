@@ -240,6 +240,13 @@ impl Sequence {
             check_output(out).map_err(fail)?;
         }
         check_distinct(&spec.outputs, opts.with_body).map_err(fail)?;
+        // What a killed run of these outputs left behind goes now (a USD's value clips included).
+        for out in &spec.outputs {
+            for p in written_paths(out, opts.with_body) {
+                drape_formats::cache::remove_stale_temporaries(&p);
+                drape_formats::cache::remove_stale_temporaries_in(&p.with_extension("clips"));
+            }
+        }
         let binding = topology.topology.binding.subset(&garment.vertices);
         let seq_model = match &opts.model {
             None => None,

@@ -75,6 +75,49 @@ pub(crate) fn temp_name(final_path: &Path) -> PathBuf {
     final_path.with_file_name(format!(".{name}.{}.{n}.tmp", std::process::id()))
 }
 
+/// Remove the temporaries of `final_path` that a process no longer running left (a run killed with
+/// SIGKILL cannot clean up after itself; the next one writing the same file does): names
+/// `.NAME.PID.N.tmp` beside it whose PID is not alive. Returns how many were removed. Where liveness
+/// cannot be told (no `/proc`), nothing is removed.
+pub fn remove_stale_temporaries(final_path: &Path) -> usize {
+    let (Some(dir), Some(name)) = (final_path.parent(), final_path.file_name()) else {
+        return 0;
+    };
+    let dir = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
+    let prefix = format!(".{}.", name.to_string_lossy());
+    remove_stale(dir, |file| file.starts_with(&prefix))
+}
+
+/// [`remove_stale_temporaries`] for every temporary in `dir` (a cache's own folder, as USD value
+/// clips have).
+pub fn remove_stale_temporaries_in(dir: &Path) -> usize {
+    remove_stale(dir, |_| true)
+}
+
+fn remove_stale(dir: &Path, ours: impl Fn(&str) -> bool) -> usize {
+    if !Path::new("/proc/self").exists() {
+        return 0;
+    }
+    let Ok(rd) = fs::read_dir(dir) else { return 0 };
+    let mut removed = 0;
+    for e in rd.flatten() {
+        let file = e.file_name().to_string_lossy().into_owned();
+        if !file.starts_with('.') || !ours(&file) {
+            continue;
+        }
+        // `.NAME.PID.N.tmp`: the PID is the second number from the end.
+        let Some(stem) = file.strip_suffix(".tmp") else { continue };
+        let mut parts = stem.rsplit('.');
+        let (Some(n), Some(pid)) = (parts.next(), parts.next()) else { continue };
+        let (Ok(_), Ok(pid)) = (n.parse::<u64>(), pid.parse::<u32>()) else { continue };
+        let alive = pid == std::process::id() || Path::new(&format!("/proc/{pid}")).exists();
+        if !alive && fs::remove_file(e.path()).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
+}
+
 /// Make the rename durable. Best effort: some file systems refuse to open directories.
 pub(crate) fn sync_parent(path: &Path) {
     if let Some(dir) = path.parent() {

@@ -31,6 +31,7 @@
 //! ```
 
 mod atomic;
+pub use atomic::{remove_stale_temporaries, remove_stale_temporaries_in};
 pub mod error;
 pub mod gltf;
 pub mod mesh;
