@@ -318,7 +318,17 @@ fn a_rerun_removes_what_a_killed_run_left() {
         std::fs::write(p, vec![0u8; 1024]).unwrap();
     }
     ok(drape()
-        .args(["--quiet", "run", "--baseline", "--garment", "shorts", "--frames", "0..4", "--clip-frames", "2"])
+        .args([
+            "--quiet",
+            "run",
+            "--baseline",
+            "--garment",
+            "shorts",
+            "--frames",
+            "0..4",
+            "--clip-frames",
+            "2",
+        ])
         .arg("--motion")
         .arg(motion("walk"))
         .arg("--out")

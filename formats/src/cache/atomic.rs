@@ -83,7 +83,11 @@ pub fn remove_stale_temporaries(final_path: &Path) -> usize {
     let (Some(dir), Some(name)) = (final_path.parent(), final_path.file_name()) else {
         return 0;
     };
-    let dir = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
+    let dir = if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        dir
+    };
     let prefix = format!(".{}.", name.to_string_lossy());
     remove_stale(dir, |file| file.starts_with(&prefix))
 }
@@ -106,10 +110,16 @@ fn remove_stale(dir: &Path, ours: impl Fn(&str) -> bool) -> usize {
             continue;
         }
         // `.NAME.PID.N.tmp`: the PID is the second number from the end.
-        let Some(stem) = file.strip_suffix(".tmp") else { continue };
+        let Some(stem) = file.strip_suffix(".tmp") else {
+            continue;
+        };
         let mut parts = stem.rsplit('.');
-        let (Some(n), Some(pid)) = (parts.next(), parts.next()) else { continue };
-        let (Ok(_), Ok(pid)) = (n.parse::<u64>(), pid.parse::<u32>()) else { continue };
+        let (Some(n), Some(pid)) = (parts.next(), parts.next()) else {
+            continue;
+        };
+        let (Ok(_), Ok(pid)) = (n.parse::<u64>(), pid.parse::<u32>()) else {
+            continue;
+        };
         let alive = pid == std::process::id() || Path::new(&format!("/proc/{pid}")).exists();
         if !alive && fs::remove_file(e.path()).is_ok() {
             removed += 1;
