@@ -103,27 +103,31 @@ fn ctrl_c_cancels_the_run_with_status_130() {
     assert!(stderr.contains("cancelled"), "{stderr}");
 }
 
+/// The spin clip 30 times over (3,210 frames at 30 fps) in `dir`: seconds of work for any command on
+/// any machine, so that a signal surely arrives mid-run.
+fn long_clip(dir: &std::path::Path) -> std::path::PathBuf {
+    let spin = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("samples/motions/humanoid3d_spin.txt");
+    let clip: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(spin).unwrap()).unwrap();
+    let frames: Vec<serde_json::Value> = (0..30)
+        .flat_map(|_| clip["Frames"].as_array().unwrap().clone())
+        .collect();
+    let long = dir.join("long.txt");
+    std::fs::write(&long, serde_json::json!({"Loop": "none", "Frames": frames}).to_string()).unwrap();
+    long
+}
+
 /// SIGTERM (what farm schedulers and Kubernetes send first) cancels a `drape run` like Ctrl-C: a message,
 /// status 130, and none of its outputs or temporaries left behind.
 #[test]
 fn sigterm_cancels_a_run_and_leaves_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let walk = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("samples/motions/humanoid3d_walk.txt");
-    // The walk resampled to 1,000 frames/s: about 1,300 frames, tens of seconds of caching.
+    let input = tempfile::tempdir().unwrap();
+    let long = long_clip(input.path());
     let mut child = drape()
-        .args([
-            "run",
-            "--baseline",
-            "--garment",
-            "shorts",
-            "--with-body",
-            "--fps",
-            "1000",
-            "--quiet",
-        ])
+        .args(["run", "--baseline", "--garment", "shorts", "--with-body", "--quiet"])
         .arg("--motion")
-        .arg(&walk)
+        .arg(&long)
         .arg("--out")
         .arg(d.join("w.usdc"))
         .arg("--out")
@@ -134,7 +138,7 @@ fn sigterm_cancels_a_run_and_leaves_nothing() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_millis(1500));
+    std::thread::sleep(Duration::from_millis(1000));
     assert!(
         child.try_wait().unwrap().is_none(),
         "the run ended before it could be terminated"
@@ -168,11 +172,11 @@ fn sigterm_cancels_a_run_and_leaves_nothing() {
 #[test]
 fn sigterm_stops_a_command_that_cannot_cancel_cleanly() {
     let dir = tempfile::tempdir().unwrap();
-    let spin = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("samples/motions/humanoid3d_spin.txt");
+    let long = long_clip(dir.path());
     let mut child = drape()
-        .args(["--quiet", "preview", "--count", "2000"])
+        .args(["--quiet", "preview", "--count", "3000"])
         .arg("--motion")
-        .arg(&spin)
+        .arg(&long)
         .arg("--out")
         .arg(dir.path().join("p.png"))
         .stdout(Stdio::null())
