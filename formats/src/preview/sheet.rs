@@ -6,6 +6,8 @@ use super::raster::Image;
 
 #[derive(Debug, thiserror::Error)]
 pub enum SheetError {
+    #[error("{message}")]
+    File { path: PathBuf, message: String },
     #[error("{}: cannot write the PNG", path.display())]
     Write {
         path: PathBuf,
@@ -77,20 +79,29 @@ impl ContactSheet {
         out
     }
 
-    /// Write the composed sheet as an RGB PNG.
+    /// Write the composed sheet as an RGB PNG, through a hidden temporary renamed into place once
+    /// complete and synced (a full disk leaves no partial PNG under the final name, and no temporary).
     pub fn write_png(&self, path: &Path) -> Result<(), SheetError> {
+        use image::ImageEncoder as _;
         let img = self.compose();
-        image::save_buffer(
-            path,
-            &img.rgb,
-            img.width as u32,
-            img.height as u32,
-            image::ExtendedColorType::Rgb8,
-        )
-        .map_err(|source| SheetError::Write {
+        let file = |e: crate::cache::CacheError| SheetError::File {
             path: path.to_path_buf(),
-            source,
-        })
+            message: e.to_string(),
+        };
+        let mut f = crate::cache::atomic::AtomicFile::create(path).map_err(file)?;
+        image::codecs::png::PngEncoder::new(f.out())
+            .write_image(
+                &img.rgb,
+                img.width as u32,
+                img.height as u32,
+                image::ExtendedColorType::Rgb8,
+            )
+            .map_err(|source| SheetError::Write {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        f.commit().map_err(file)?;
+        Ok(())
     }
 }
 
@@ -116,5 +127,16 @@ mod tests {
         s.write_png(&p).unwrap();
         let back = image::open(&p).unwrap().to_rgb8();
         assert_eq!(back.width() as usize, img.width);
+        assert_eq!(back.into_raw(), img.rgb, "the PNG holds the composed pixels");
+        // Written through a temporary that is gone once the PNG is in place.
+        let names: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name())
+            .collect();
+        assert_eq!(names, ["s.png"]);
+        // A folder that is not there: an error naming the file and the OS's reason, nothing written.
+        let e = s.write_png(&dir.path().join("no/such/s.png")).unwrap_err().to_string();
+        assert!(e.contains("no/such/s.png") && e.contains("No such file"), "{e}");
     }
 }

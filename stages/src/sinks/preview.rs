@@ -24,15 +24,12 @@ pub(crate) fn picked(i: usize, n: usize, count: usize) -> bool {
 
 /// Write `sheet` to `out` under a temporary name first, so a failed write leaves nothing there.
 pub(crate) fn write_sheet(sheet: &drape_formats::preview::ContactSheet, out: &std::path::Path) -> Result<(), String> {
-    let tmp = out.with_file_name(format!(
-        ".{}.{}.tmp.png",
-        out.file_name().map(|s| s.to_string_lossy()).unwrap_or_default(),
-        std::process::id()
-    ));
-    sheet.write_png(&tmp).map_err(|e| format!("{}: {e}", out.display()))?;
-    std::fs::rename(&tmp, out).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("{}: {e}", out.display())
+    // The sheet writes through a temporary and renames it into place itself.
+    sheet.write_png(out).map_err(|e| {
+        let reason = std::error::Error::source(&e)
+            .map(|s| format!(": {s}"))
+            .unwrap_or_default();
+        format!("{e}{reason}")
     })
 }
 
