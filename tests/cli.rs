@@ -68,6 +68,34 @@ fn demo_reports_stages_and_bottleneck_without_a_progress_bar_off_terminal() {
     );
 }
 
+/// Send `signal` (`INT`, `TERM`) to `child` and wait for it to end, at most `within`: its status and
+/// stderr.
+fn signal_and_wait(
+    child: &mut std::process::Child,
+    signal: &str,
+    within: Duration,
+) -> (std::process::ExitStatus, String) {
+    let kill = Command::new("kill")
+        .args([&format!("-{signal}"), &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        assert!(
+            t0.elapsed() < within,
+            "drape did not stop within {within:?} of SIG{signal}"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut stderr).unwrap();
+    (status, stderr)
+}
+
 #[test]
 fn ctrl_c_cancels_the_run_with_status_130() {
     let mut child = drape()
@@ -81,24 +109,7 @@ fn ctrl_c_cancels_the_run_with_status_130() {
         child.try_wait().unwrap().is_none(),
         "the demo ended before it could be interrupted"
     );
-    let kill = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(kill.success());
-    let t0 = Instant::now();
-    let status = loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            break status;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(5),
-            "drape did not stop within 5 s of SIGINT"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    };
-    let mut stderr = String::new();
-    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut stderr).unwrap();
+    let (status, stderr) = signal_and_wait(&mut child, "INT", Duration::from_secs(5));
     assert_eq!(status.code(), Some(130), "{stderr}");
     assert!(stderr.contains("cancelled"), "{stderr}");
 }
@@ -143,24 +154,7 @@ fn sigterm_cancels_a_run_and_leaves_nothing() {
         child.try_wait().unwrap().is_none(),
         "the run ended before it could be terminated"
     );
-    let kill = Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(kill.success());
-    let t0 = Instant::now();
-    let status = loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            break status;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(10),
-            "drape did not stop within 10 s of SIGTERM"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    };
-    let mut stderr = String::new();
-    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut stderr).unwrap();
+    let (status, stderr) = signal_and_wait(&mut child, "TERM", Duration::from_secs(10));
     assert_eq!(status.code(), Some(130), "{stderr}");
     assert!(stderr.contains("cancelled"), "{stderr}");
     let left: Vec<_> = std::fs::read_dir(d).unwrap().flatten().map(|e| e.file_name()).collect();
@@ -188,26 +182,8 @@ fn sigterm_stops_a_command_that_cannot_cancel_cleanly() {
         child.try_wait().unwrap().is_none(),
         "the preview ended before it could be terminated"
     );
-    assert!(
-        Command::new("kill")
-            .args(["-TERM", &child.id().to_string()])
-            .status()
-            .unwrap()
-            .success()
-    );
-    let t0 = Instant::now();
-    let status = loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            break status;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(2),
-            "drape preview ran on after SIGTERM"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    };
-    let mut stderr = String::new();
-    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut stderr).unwrap();
+    // Within 2 s: it exits at once instead of rendering on.
+    let (status, stderr) = signal_and_wait(&mut child, "TERM", Duration::from_secs(2));
     assert_eq!(status.code(), Some(130), "{stderr}");
     assert!(stderr.contains("cancelled"), "{stderr}");
 }

@@ -104,22 +104,11 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         print!("{}", summary::table(&done));
     }
     // The job's quality report covers every complete item (a failed one has no shot to judge).
-    // Written before the lock is released, and not for a run that was cancelled or broke.
+    // Written before the lock is released, and not for a run that was cancelled or broke; its
+    // verdict counts after the failed items' error.
     let verdict = match job.job_report(&done).filter(|_| result.is_ok()) {
-        None => None,
-        Some(r) => {
-            let r = r.map_err(anyhow::Error::msg)?;
-            let path = job.job_report_path();
-            drape_stages::sim::dataset::write_json_atomic(&path, &r)?;
-            if !ctx.quiet {
-                println!(
-                    "quality report {}: {}",
-                    path.display(),
-                    if r.pass { "pass" } else { "FAIL" }
-                );
-            }
-            Some((r, path))
-        }
+        None => Ok(()),
+        Some(r) => super::write_report(&r.map_err(anyhow::Error::msg)?, &job.job_report_path(), ctx.quiet),
     };
     drop(lock);
     result?;
@@ -132,13 +121,5 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
             names.join(", ")
         );
     }
-    if let Some((r, path)) = verdict.filter(|(r, _)| !r.pass) {
-        return Err(super::QualityFailed(format!(
-            "quality verdict failed ({}; report in {})",
-            r.failures().join("; "),
-            path.display()
-        ))
-        .into());
-    }
-    Ok(())
+    verdict
 }

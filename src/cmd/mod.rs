@@ -49,6 +49,32 @@ impl std::fmt::Display for QualityFailed {
 
 impl std::error::Error for QualityFailed {}
 
+/// Write a quality report, say its verdict (unless quiet) and turn a failed one into
+/// [`QualityFailed`].
+pub fn write_report(
+    r: &drape_stages::report::QualityReport,
+    path: &std::path::Path,
+    quiet: bool,
+) -> anyhow::Result<()> {
+    drape_stages::sim::dataset::write_json_atomic(path, r)?;
+    if !quiet {
+        println!(
+            "quality report {}: {}",
+            path.display(),
+            if r.pass { "pass" } else { "FAIL" }
+        );
+    }
+    anyhow::ensure!(
+        r.pass,
+        QualityFailed(format!(
+            "quality verdict failed ({}; report in {})",
+            r.failures().join("; "),
+            path.display()
+        ))
+    );
+    Ok(())
+}
+
 /// Arguments of a subcommand that is not built yet: accept anything, so that `drape X --help` and
 /// `drape X ...` both reach `not_built` and say so instead of failing on a parse error.
 #[derive(clap::Args, Debug)]

@@ -10,7 +10,6 @@ use drape_stages::garment::{BodyAssets, GarmentSpec};
 use drape_stages::pyramids::choose_models;
 use drape_stages::report::{self, GivenThresholds, Limit, Thresholds};
 use drape_stages::sequence::{FrameRange, RateChange, RunOptions, SequenceSpec};
-use drape_stages::sim::dataset::write_json_atomic;
 use drape_stages::summary;
 
 use super::Ctx;
@@ -135,24 +134,7 @@ impl ReportArgs {
     /// Write the report of the completed shots; a failed verdict is a [`super::QualityFailed`] error.
     pub fn write(&self, done: &[drape_stages::sinks::CompletedSequence], quiet: bool) -> anyhow::Result<()> {
         let Some(path) = &self.report else { return Ok(()) };
-        let r = report::report(done, &self.thresholds());
-        write_json_atomic(path, &r)?;
-        if !quiet {
-            println!(
-                "quality report {}: {}",
-                path.display(),
-                if r.pass { "pass" } else { "FAIL" }
-            );
-        }
-        if !r.pass {
-            return Err(super::QualityFailed(format!(
-                "quality verdict failed ({}; report in {})",
-                r.failures().join("; "),
-                path.display()
-            ))
-            .into());
-        }
-        Ok(())
+        super::write_report(&report::report(done, &self.thresholds()), path, quiet)
     }
 }
 
