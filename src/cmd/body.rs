@@ -174,7 +174,7 @@ fn pose(a: PoseArgs, ctx: &Ctx) -> anyhow::Result<()> {
                 .with_context(|| format!("writing {}", path.display()))?;
         }
     } else {
-        write_body_cache(&a, kind, &model, &betas, &poses, range.start, fps)?;
+        write_body_cache(&a, &model, &betas, &poses, range.start, fps)?;
     }
     if !ctx.quiet {
         println!(
@@ -191,40 +191,25 @@ fn pose(a: PoseArgs, ctx: &Ctx) -> anyhow::Result<()> {
 /// USD per-second velocities (central differences, one-sided at the ends).
 fn write_body_cache(
     a: &PoseArgs,
-    kind: &str,
     model: &body::BodyModel,
     betas: &[f32],
     poses: &[body::BodyPose],
     start: usize,
     fps: f64,
 ) -> anyhow::Result<()> {
-    use drape_stages::formats::cache::{
-        CacheMeta, GltfCacheDesc, GltfCacheWriter, MeshDesc, MeshFrame, MeshTopology, UvSet, create_writer,
-    };
+    use drape_stages::formats::cache::{CacheMeta, MeshDesc, MeshFrame, MeshTopology, UsdEncoding, create_writer};
+    use drape_stages::sinks::cache::{point_velocities, provenance, uv_set};
     let assets = drape_stages::garment::BodyAssets::new(model.clone());
-    let usd = matches!(kind, "usdc" | "usda" | "usd");
+    let usd = UsdEncoding::from_path(&a.out).is_some();
     let meta = CacheMeta {
         root_name: "Drape".into(),
-        provenance: vec![
-            ("generator".into(), concat!("drape ", env!("CARGO_PKG_VERSION")).into()),
-            (
-                "motion".into(),
-                std::fs::canonicalize(&a.motion)
-                    .unwrap_or_else(|_| a.motion.clone())
-                    .display()
-                    .to_string(),
-            ),
-            ("body".into(), model.name.clone()),
-        ],
+        provenance: provenance(&a.motion, [("body", model.name.clone())]),
         fps,
         start_frame: start as i64,
         meshes: vec![MeshDesc {
             name: "body".into(),
             topology: MeshTopology {
-                uvs: assets.body_uv().map(|u| UvSet::FaceVarying {
-                    values: u.values.iter().map(|v| v.to_array()).collect(),
-                    indices: u.indices.clone(),
-                }),
+                uvs: assets.body_uv().map(uv_set),
                 ..MeshTopology::triangles(model.num_vertices(), &model.faces)
             },
             has_normals: true,
@@ -236,11 +221,7 @@ fn write_body_cache(
         .iter()
         .map(|vs| vs.iter().map(|v| v.to_array()).collect())
         .collect();
-    let mut w = if kind == "glb" {
-        Box::new(GltfCacheWriter::create(&a.out, &GltfCacheDesc { meta, skinned: None })?)
-    } else {
-        create_writer(&a.out, &meta, None)?
-    };
+    let mut w = create_writer(&a.out, &meta, None)?;
     let written = (|| -> anyhow::Result<()> {
         for (i, p) in points.iter().enumerate() {
             let normals: Vec<[f32; 3]> = body::garment::mesh::vertex_normals(&posed[i], &model.faces)
@@ -248,7 +229,7 @@ fn write_body_cache(
                 .map(|n| n.to_array())
                 .collect();
             let velocities = usd.then(|| {
-                drape_stages::sinks::cache::point_velocities(
+                point_velocities(
                     i.checked_sub(1).map(|k| &points[k][..]),
                     p,
                     points.get(i + 1).map(|q| &q[..]),

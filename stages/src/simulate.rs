@@ -19,12 +19,10 @@ use std::sync::{Arc, Mutex};
 
 use drape_body::garment::mesh::CornerUv;
 use drape_body::garment::{self, Garment, Topology, file};
-
-use crate::sinks::cache::point_velocities;
 use drape_body::retarget::Retargeter;
 use drape_body::{BodyModel, BodyPose};
 use drape_formats::cache::{
-    AnimatedMeshWriter, CacheMeta, GltfCacheDesc, GltfCacheWriter, MeshDesc, MeshFrame, MeshTopology, create_writer,
+    AnimatedMeshWriter, CacheMeta, MeshDesc, MeshFrame, MeshTopology, UsdEncoding, create_writer,
 };
 use drape_formats::motion::{Motion, read_motion};
 use drape_pipeline::{
@@ -32,6 +30,8 @@ use drape_pipeline::{
 };
 use drape_sim::dataset::{self, DatasetIndex, FailedItem, ItemKey, ItemRecord};
 use drape_sim::{Fabric, GarmentSim, SequenceConfig, SequenceQuality, SimFrame};
+
+use crate::sinks::cache::{MeshPoints, point_velocities, provenance, uv_set};
 
 #[derive(Debug, thiserror::Error)]
 pub enum SimulateError {
@@ -126,9 +126,6 @@ enum Parts {
     Both,
 }
 
-/// A frame's (garment, body) points, metres.
-type FramePoints = (Vec<[f32; 3]>, Vec<[f32; 3]>);
-
 /// Writes simulated frames to an animation cache; discards it on abort. Where the cache stores
 /// velocities (USD) a frame is held until the next arrives, for its central difference.
 struct CacheSink {
@@ -138,36 +135,32 @@ struct CacheSink {
     files: Arc<Mutex<Vec<PathBuf>>>,
     /// Frames per second, for velocities; `None`: the cache stores none.
     velocity_fps: Option<f64>,
-    /// The frame before the held one and the held one, (garment, body).
-    before: Option<FramePoints>,
-    held: Option<FramePoints>,
+    /// The points of the frame before the held one, and of the held one.
+    before: Option<MeshPoints>,
+    held: Option<MeshPoints>,
 }
 
 impl CacheSink {
-    /// Write `cur` with its velocities from `before` and `next`.
-    fn put(&mut self, cur: &FramePoints, next: Option<&FramePoints>) -> Result<(), StageError> {
+    /// Write the frame of `garment` and `body` points, with (where the cache stores them) its
+    /// velocities from `self.before` and `next`.
+    fn put(&mut self, garment: &[[f32; 3]], body: &[[f32; 3]], next: Option<&MeshPoints>) -> Result<(), StageError> {
         let w = self
             .writer
             .as_mut()
             .ok_or_else(|| StageError::new(format!("{}: already finished", self.path.display())))?;
-        let vel = |pick: fn(&FramePoints) -> &Vec<[f32; 3]>| {
-            self.velocity_fps.map(|fps| {
-                point_velocities(
-                    self.before.as_ref().map(|b| &pick(b)[..]),
-                    pick(cur),
-                    next.map(|n| &pick(n)[..]),
-                    fps,
-                )
-            })
+        let before = self.before.as_ref();
+        let vel = |cur: &[[f32; 3]], pick: fn(&MeshPoints) -> &[[f32; 3]]| {
+            self.velocity_fps
+                .map(|fps| point_velocities(before.map(pick), cur, next.map(pick), fps))
         };
-        let (gv, bv) = (vel(|p| &p.0), vel(|p| &p.1));
+        let (gv, bv) = (vel(garment, |p| &p.garment), vel(body, |p| &p.body));
         let g = MeshFrame {
             velocities: gv.as_deref(),
-            ..MeshFrame::points(&cur.0)
+            ..MeshFrame::points(garment)
         };
         let b = MeshFrame {
             velocities: bv.as_deref(),
-            ..MeshFrame::points(&cur.1)
+            ..MeshFrame::points(body)
         };
         let frames: Vec<MeshFrame<'_>> = match self.parts {
             Parts::Garment => vec![g],
@@ -188,12 +181,16 @@ impl Sink for CacheSink {
     type In = SimFrame;
 
     fn write(&mut self, _meta: &FrameMeta, f: &SimFrame) -> Result<(), StageError> {
-        let cur = (as_arrays(&f.garment).to_vec(), as_arrays(&f.body).to_vec());
+        let (garment, body) = (as_arrays(&f.garment), as_arrays(&f.body));
         if self.velocity_fps.is_none() {
-            return self.put(&cur, None);
+            return self.put(garment, body, None);
         }
+        let cur = MeshPoints {
+            garment: garment.to_vec(),
+            body: body.to_vec(),
+        };
         if let Some(h) = self.held.take() {
-            self.put(&h, Some(&cur))?;
+            self.put(&h.garment, &h.body, Some(&cur))?;
             self.before = Some(h);
         }
         self.held = Some(cur);
@@ -202,7 +199,7 @@ impl Sink for CacheSink {
 
     fn finish(&mut self) -> Result<(), StageError> {
         if let Some(h) = self.held.take() {
-            self.put(&h, None)?;
+            self.put(&h.garment, &h.body, None)?;
         }
         if let Some(w) = self.writer.take() {
             let files = w.finish().map_err(StageError::new)?;
@@ -225,7 +222,7 @@ fn mesh_desc(name: &str, points: usize, faces: &[[u32; 3]], uv: Option<&CornerUv
     MeshDesc {
         name: name.into(),
         topology: MeshTopology {
-            uvs: uv.map(crate::sinks::cache::uv_set),
+            uvs: uv.map(uv_set),
             ..MeshTopology::triangles(points, faces)
         },
         has_normals: false,
@@ -235,24 +232,7 @@ fn mesh_desc(name: &str, points: usize, faces: &[[u32; 3]], uv: Option<&CornerUv
 
 /// USD caches store velocities; PC2 and GLB do not.
 fn stores_velocities(path: &Path) -> bool {
-    matches!(
-        path.extension()
-            .and_then(|e| e.to_str())
-            .map(|e| e.to_ascii_lowercase())
-            .as_deref(),
-        Some("usd" | "usda" | "usdc")
-    )
-}
-
-fn open_cache(path: &Path, meta: &CacheMeta) -> Result<Box<dyn AnimatedMeshWriter>, SimulateError> {
-    if path.extension().and_then(|e| e.to_str()) == Some("glb") {
-        let desc = GltfCacheDesc {
-            meta: meta.clone(),
-            skinned: None,
-        };
-        return Ok(Box::new(GltfCacheWriter::create(path, &desc)?));
-    }
-    Ok(create_writer(path, meta, None)?)
+    UsdEncoding::from_path(path).is_some()
 }
 
 /// `STEM.body.pc2` beside a `.pc2` garment cache.
@@ -301,21 +281,13 @@ pub fn simulate_graph(job: SimulateJob) -> Result<(Graph, impl FnOnce() -> Simul
     sim.set_threads(threads)?;
     let retarget = Retargeter::new(&model, &[], &motion)?;
     let facing = retarget.pose(&motion, frames.start).rotations[0];
-    let provenance = vec![
-        (
-            "generator".to_string(),
-            concat!("drape ", env!("CARGO_PKG_VERSION")).to_string(),
-        ),
-        (
-            "motion".to_string(),
-            std::fs::canonicalize(&motion.source)
-                .unwrap_or_else(|_| motion.source.clone())
-                .display()
-                .to_string(),
-        ),
-        ("garment".to_string(), g.name.clone()),
-        ("draped_with".to_string(), format!("simulation ({})", fabric.name)),
-    ];
+    let provenance = provenance(
+        &motion.source,
+        [
+            ("garment", g.name.clone()),
+            ("draped_with", format!("simulation ({})", fabric.name)),
+        ],
+    );
     let velocity_fps = drape_formats::motion::standard_rate(motion.fps as f64);
     let meta = |meshes: Vec<MeshDesc>, path: &Path| CacheMeta {
         root_name: "Drape".into(),
@@ -335,18 +307,18 @@ pub fn simulate_graph(job: SimulateJob) -> Result<(Graph, impl FnOnce() -> Simul
     let files = Arc::new(Mutex::new(Vec::new()));
     let mut sinks = vec![];
     if with_body && ext != "pc2" {
-        let w = open_cache(&out, &meta(vec![garment_mesh, body_mesh], &out))?;
+        let w = create_writer(&out, &meta(vec![garment_mesh, body_mesh], &out), None)?;
         sinks.push((out.clone(), w, Parts::Both));
     } else {
-        let w = open_cache(&out, &meta(vec![garment_mesh], &out))?;
+        let w = create_writer(&out, &meta(vec![garment_mesh], &out), None)?;
         sinks.push((out.clone(), w, Parts::Garment));
         if with_body {
             let p = body_cache_path(&out);
-            match open_cache(&p, &meta(vec![body_mesh], &p)) {
+            match create_writer(&p, &meta(vec![body_mesh], &p), None) {
                 Ok(w) => sinks.push((p, w, Parts::Body)),
                 Err(e) => {
                     sinks.into_iter().for_each(|(_, w, _)| w.abort());
-                    return Err(e);
+                    return Err(e.into());
                 }
             }
         }

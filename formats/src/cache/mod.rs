@@ -63,10 +63,17 @@ pub fn create_writer(
     }
     match path.extension().and_then(|e| e.to_str()) {
         Some("pc2") => Ok(Box::new(Pc2Writer::create(path, meta)?)),
+        Some("glb") => Ok(Box::new(GltfCacheWriter::create(
+            path,
+            &GltfCacheDesc {
+                meta: meta.clone(),
+                skinned: None,
+            },
+        )?)),
         _ => Err(CacheError::invalid(
             path,
             "extension",
-            "expected .usda, .usdc, .usd or .pc2",
+            "expected .usda, .usdc, .usd, .pc2 or .glb",
         )),
     }
 }

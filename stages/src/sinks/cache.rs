@@ -10,7 +10,7 @@
 //! layer would (the difference reaches across chunk boundaries). glTF has no velocity attribute and
 //! PC2 stores positions only.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use drape_body::BodyModel;
@@ -37,9 +37,23 @@ struct Cache {
 
 /// Per-point vectors of one frame for the garment `[N][3]` and the body `[V][3]`: points (m) or
 /// velocities (m/s).
-struct MeshPoints {
-    garment: Vec<[f32; 3]>,
-    body: Vec<[f32; 3]>,
+pub(crate) struct MeshPoints {
+    pub(crate) garment: Vec<[f32; 3]>,
+    pub(crate) body: Vec<[f32; 3]>,
+}
+
+/// Where a cache came from (USD `customLayerData["drape"]`, glTF `asset.extras.drape`): the
+/// generator and the motion as an absolute path, then `more`.
+pub fn provenance(motion: &Path, more: impl IntoIterator<Item = (&'static str, String)>) -> Vec<(String, String)> {
+    let motion = std::fs::canonicalize(motion).unwrap_or_else(|_| motion.to_path_buf());
+    [
+        ("generator", concat!("drape ", env!("CARGO_PKG_VERSION")).to_string()),
+        ("motion", motion.display().to_string()),
+    ]
+    .into_iter()
+    .chain(more)
+    .map(|(k, v)| (k.to_string(), v))
+    .collect()
 }
 
 /// Per point `(next − previous) · fps / 2`, or the one-sided difference where a neighbour is
@@ -190,25 +204,17 @@ impl CacheSink {
             has_velocities: true,
             ..m.clone()
         };
-        let provenance = vec![
-            (
-                "generator".to_string(),
-                concat!("drape ", env!("CARGO_PKG_VERSION")).to_string(),
-            ),
-            ("sequence".to_string(), seq.name().to_string()),
-            (
-                "motion".to_string(),
-                std::fs::canonicalize(&seq.spec.motion)
-                    .unwrap_or_else(|_| seq.spec.motion.clone())
-                    .display()
-                    .to_string(),
-            ),
-            ("garment".to_string(), seq.spec.garment.to_string()),
-            (
-                "draped_with".to_string(),
-                if seq.model.is_some() { "model" } else { "baseline" }.to_string(),
-            ),
-        ];
+        let provenance = provenance(
+            &seq.spec.motion,
+            [
+                ("sequence", seq.name().to_string()),
+                ("garment", seq.spec.garment.to_string()),
+                (
+                    "draped_with",
+                    if seq.model.is_some() { "model" } else { "baseline" }.into(),
+                ),
+            ],
+        );
         let meta = |meshes: Vec<MeshDesc>| CacheMeta {
             root_name: "Drape".into(),
             fps: seq.fps,
@@ -295,7 +301,7 @@ impl CacheSink {
 }
 
 /// Per-corner UVs in the cache writers' form (v up, as USD's `st`; the glTF writer flips it).
-pub(crate) fn uv_set(u: &CornerUv) -> UvSet {
+pub fn uv_set(u: &CornerUv) -> UvSet {
     UvSet::FaceVarying {
         values: u.values.iter().map(|v| v.to_array()).collect(),
         indices: u.indices.clone(),

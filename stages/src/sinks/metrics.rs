@@ -7,6 +7,8 @@ use std::sync::Arc;
 
 use drape_body::garment::mesh::unique_edges;
 use drape_pipeline::{FrameMeta, Sink, StageError};
+use drape_sim::cloth::Link;
+use drape_sim::edge_strain;
 
 use crate::frame::DrapedFrame;
 use crate::sinks::completion::Completion;
@@ -76,18 +78,6 @@ fn mean_second_difference(a: &[[f32; 3]], b: &[[f32; 3]], c: &[[f32; 3]]) -> f64
         / n
 }
 
-/// Edge strain |l − l₀| / l₀ of `points` over `edges` with rest lengths `rest`: (mean, max), fractions.
-fn edge_strain(points: &[[f32; 3]], edges: &[(u32, u32)], rest: &[f32]) -> (f64, f64) {
-    let (mut sum, mut max) = (0.0f64, 0.0f64);
-    for (&(a, b), &l0) in edges.iter().zip(rest) {
-        let l = glam::Vec3::from(points[a as usize]).distance(glam::Vec3::from(points[b as usize]));
-        let s = ((l - l0).abs() / l0.max(1e-9)) as f64;
-        sum += s;
-        max = max.max(s);
-    }
-    (sum / edges.len().max(1) as f64, max)
-}
-
 /// A frame's garment and body points.
 type Points = (Vec<[f32; 3]>, Vec<[f32; 3]>);
 
@@ -99,9 +89,8 @@ struct Running {
     history: Vec<Points>,
     acc_sum: (f64, f64),
     acc_frames: usize,
-    /// The garment's edges and their rest lengths on the shaped template, m.
-    edges: Vec<(u32, u32)>,
-    rest: Vec<f32>,
+    /// The garment's edges with their rest lengths on the shaped template, m.
+    edges: Vec<Link>,
     strain_sum: f64,
     inside_after_sum: Option<f64>,
 }
@@ -126,13 +115,13 @@ impl Sink for MetricsSink {
     fn write(&mut self, meta: &FrameMeta, f: &DrapedFrame) -> Result<(), StageError> {
         if self.running.as_ref().is_none_or(|r| r.id != f.seq.id) {
             let seq = &f.seq;
-            let edges = unique_edges(&seq.garment.faces);
-            let shape = seq.binding.shape_offsets(&seq.betas); // [N] m
-            let rest: Vec<f32> = edges
-                .iter()
-                .map(|&(a, b)| {
-                    let p = |i: u32| seq.garment.rest[i as usize] + shape.get(i as usize).copied().unwrap_or_default();
-                    p(a).distance(p(b))
+            let shaped = seq.garment.shaped(&seq.topology.topology, &seq.betas); // [N] m
+            let edges = unique_edges(&seq.garment.faces)
+                .into_iter()
+                .map(|(a, b)| Link {
+                    a,
+                    b,
+                    rest: shaped[a as usize].distance(shaped[b as usize]),
                 })
                 .collect();
             self.running = Some(Running {
@@ -146,7 +135,6 @@ impl Sink for MetricsSink {
                 acc_sum: (0.0, 0.0),
                 acc_frames: 0,
                 edges,
-                rest,
                 strain_sum: 0.0,
                 inside_after_sum: None,
             });
@@ -161,7 +149,9 @@ impl Sink for MetricsSink {
         if let Some(a) = inside_after {
             *r.inside_after_sum.get_or_insert(0.0) += a;
         }
-        let (mean_strain, max_strain) = edge_strain(&f.garment, &r.edges, &r.rest);
+        let points: Vec<glam::Vec3> = f.garment.iter().map(|&p| p.into()).collect();
+        let (mean_strain, max_strain) = edge_strain(&points, &r.edges);
+        let (mean_strain, max_strain) = (mean_strain as f64, max_strain as f64);
         r.strain_sum += mean_strain;
         r.m.max_strain_percent = r.m.max_strain_percent.max(100.0 * max_strain);
         if r.history.len() == 2 {
