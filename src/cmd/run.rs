@@ -68,29 +68,18 @@ pub struct ReportArgs {
     #[arg(long, value_name = "FILE.json")]
     pub report: Option<PathBuf>,
     /// Verdict: most garment vertices inside the body after the push-out in any frame, % ("off": no check).
-    #[arg(long, value_name = "PCT|off", value_parser = limit)]
+    #[arg(long, value_name = "PCT|off", value_parser = str::parse::<Limit>)]
     pub max_inside_pct: Option<Limit>,
     /// Verdict: most mean edge strain against the template over the shot, %.
-    #[arg(long, value_name = "PCT|off", value_parser = limit)]
+    #[arg(long, value_name = "PCT|off", value_parser = str::parse::<Limit>)]
     pub max_mean_strain_pct: Option<Limit>,
     /// Verdict: most strain of any edge in any frame, % (default off: the built-in templates' smallest
     /// edges are a few mm, and their strain spikes even in the simulation).
-    #[arg(long, value_name = "PCT|off", value_parser = limit)]
+    #[arg(long, value_name = "PCT|off", value_parser = str::parse::<Limit>)]
     pub max_edge_strain_pct: Option<Limit>,
     /// Verdict: most jitter (the garment's mean vertex acceleration minus the body's), m/s².
-    #[arg(long, value_name = "M/S²|off", value_parser = limit)]
+    #[arg(long, value_name = "M/S²|off", value_parser = str::parse::<Limit>)]
     pub max_jitter: Option<Limit>,
-}
-
-/// A threshold given on the command line: a number >= 0, or `off`.
-fn limit(s: &str) -> Result<Limit, String> {
-    if s == "off" {
-        return Ok(Limit(None));
-    }
-    match s.parse::<f64>() {
-        Ok(v) if v.is_finite() && v >= 0.0 => Ok(Limit(Some(v))),
-        _ => Err(format!("`{s}` is not a number >= 0 or `off`")),
-    }
 }
 
 impl ReportArgs {

@@ -222,13 +222,9 @@ impl BodyAssets {
             // Registered already (`drape garment make|register`): rest positions + mask.
             let m = file::read_mask(path).map_err(|e| load(e.to_string()))?;
             let topo = self.topology(m.topology).map_err(load)?;
-            let g = file::read(path, &topo.topology).map_err(|e| load(e.to_string()))?;
             // Its own UVs where the OBJ has them for every face (`garment register` keeps a raw
             // mesh's), else the atlas layout.
-            let own = mesh::read_obj_mesh(path)
-                .map_err(|e| load(e.to_string()))?
-                .uv
-                .filter(|u| u.indices.len() == 3 * g.faces.len());
+            let (g, own) = file::read_with_uv(path, &topo.topology).map_err(|e| load(e.to_string()))?;
             return Ok(LoadedGarment {
                 uv: own.or_else(|| self.atlas_uv(&topo, &g)),
                 garment: g,

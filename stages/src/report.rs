@@ -189,6 +189,29 @@ pub fn judge(mut shots: Vec<Shot>, t: &Thresholds) -> QualityReport {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Limit(pub Option<f64>);
 
+impl Limit {
+    /// A finite limit >= 0.
+    pub fn at(v: f64) -> Result<Limit, String> {
+        if v.is_finite() && v >= 0.0 {
+            Ok(Limit(Some(v)))
+        } else {
+            Err(format!("{v} is not a limit >= 0"))
+        }
+    }
+}
+
+/// `off`, or a number >= 0 (the command line's form, and a job file's string form).
+impl std::str::FromStr for Limit {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Limit, String> {
+        if s == "off" {
+            return Ok(Limit(None));
+        }
+        let v: f64 = s.parse().map_err(|_| format!("`{s}` is not a number >= 0 or `off`"))?;
+        Limit::at(v).map_err(|_| format!("`{s}` is not a number >= 0 or `off`"))
+    }
+}
+
 impl<'de> Deserialize<'de> for Limit {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Limit, D::Error> {
         #[derive(Deserialize)]
@@ -198,11 +221,10 @@ impl<'de> Deserialize<'de> for Limit {
             Text(String),
         }
         match Raw::deserialize(d)? {
-            Raw::Number(v) if v.is_finite() && v >= 0.0 => Ok(Limit(Some(v))),
-            Raw::Text(s) if s == "off" => Ok(Limit(None)),
-            Raw::Number(v) => Err(serde::de::Error::custom(format!("{v} is not a limit >= 0"))),
-            Raw::Text(s) => Err(serde::de::Error::custom(format!("`{s}` is not a number or \"off\""))),
+            Raw::Number(v) => Limit::at(v),
+            Raw::Text(s) => s.parse(),
         }
+        .map_err(serde::de::Error::custom)
     }
 }
 

@@ -297,7 +297,7 @@ pub fn output_kind(path: &Path) -> Option<&'static str> {
 fn written_paths(out: &Path, with_body: bool) -> Vec<PathBuf> {
     match output_kind(out) {
         Some("obj") => vec![crate::sinks::obj::obj_folder(out)],
-        Some("pc2") if with_body => vec![out.to_path_buf(), out.with_extension("body.pc2")],
+        Some("pc2") if with_body => vec![out.to_path_buf(), crate::sinks::cache::body_cache_path(out)],
         _ => vec![out.to_path_buf()],
     }
 }

@@ -31,6 +31,7 @@ use drape_pipeline::{
 use drape_sim::dataset::{self, DatasetIndex, FailedItem, ItemKey, ItemRecord};
 use drape_sim::{Fabric, GarmentSim, SequenceConfig, SequenceQuality, SimFrame};
 
+pub use crate::sinks::cache::body_cache_path;
 use crate::sinks::cache::{MeshPoints, point_velocities, provenance, uv_set};
 
 #[derive(Debug, thiserror::Error)]
@@ -233,14 +234,6 @@ fn mesh_desc(name: &str, points: usize, faces: &[[u32; 3]], uv: Option<&CornerUv
 /// USD caches store velocities; PC2 and GLB do not.
 fn stores_velocities(path: &Path) -> bool {
     UsdEncoding::from_path(path).is_some()
-}
-
-/// `STEM.body.pc2` beside a `.pc2` garment cache.
-pub fn body_cache_path(out: &Path) -> PathBuf {
-    let stem = out
-        .file_stem()
-        .map_or("garment".into(), |s| s.to_string_lossy().into_owned());
-    out.with_file_name(format!("{stem}.body.pc2"))
 }
 
 /// Build the graph of one sequence. The returned closure reads the summary once the graph has run.

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-use crate::garment::mesh::{CornerUv, ObjError, read_obj};
+use crate::garment::mesh::{CornerUv, ObjError, ObjMesh, read_obj_mesh};
 use crate::garment::{Garment, GarmentKind, GarmentParams, Topology, TopologyKind};
 
 pub const FORMAT: &str = "drape-garment";
@@ -149,6 +149,11 @@ pub fn read_mask(obj: &Path) -> Result<MaskFile, GarmentFileError> {
 
 /// Read a garment written by [`write`], on its topology `topo`.
 pub fn read(obj: &Path, topo: &Topology) -> Result<Garment, GarmentFileError> {
+    Ok(read_with_uv(obj, topo)?.0)
+}
+
+/// [`read`] with the OBJ's texture coordinates, where it has them for every face.
+pub fn read_with_uv(obj: &Path, topo: &Topology) -> Result<(Garment, Option<CornerUv>), GarmentFileError> {
     let m = read_mask(obj)?;
     let mp = mask_path(obj);
     let bad = |field: &'static str, message: String| GarmentFileError::Mismatch {
@@ -168,7 +173,11 @@ pub fn read(obj: &Path, topo: &Topology) -> Result<Garment, GarmentFileError> {
             ),
         ));
     }
-    let (verts, faces) = read_obj(obj)?;
+    let ObjMesh {
+        vertices: verts,
+        faces,
+        uv,
+    } = read_obj_mesh(obj)?;
     if verts.len() != m.vertices.len() {
         return Err(bad(
             "vertices",
@@ -199,5 +208,5 @@ pub fn read(obj: &Path, topo: &Topology) -> Result<Garment, GarmentFileError> {
     // The OBJ is in the recorded shape; canonical space is β = 0.
     let d = topo.binding.subset(&g.vertices).shape_offsets(&m.betas);
     g.rest = g.rest.iter().zip(d).map(|(p, d): (&Vec3, Vec3)| *p - d).collect();
-    Ok(g)
+    Ok((g, uv))
 }

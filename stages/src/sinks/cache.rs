@@ -276,7 +276,7 @@ impl CacheSink {
                             velocities: false,
                         });
                         if seq.with_body {
-                            let bp = out.with_extension("body.pc2");
+                            let bp = body_cache_path(out);
                             caches.push(Cache {
                                 writer: Writer::Any(create_writer(&bp, &meta(vec![body.clone()]), None)?),
                                 garment: false,
@@ -298,6 +298,14 @@ impl CacheSink {
             }
         }
     }
+}
+
+/// `STEM.body.pc2` beside a `.pc2` garment cache (`drape run` and `drape simulate` with the body).
+pub fn body_cache_path(out: &Path) -> PathBuf {
+    let stem = out
+        .file_stem()
+        .map_or("garment".into(), |s| s.to_string_lossy().into_owned());
+    out.with_file_name(format!("{stem}.body.pc2"))
 }
 
 /// Per-corner UVs in the cache writers' form (v up, as USD's `st`; the glTF writer flips it).
