@@ -1,7 +1,7 @@
 //! Texture coordinates for the caches: a garment's own UVs carried onto its registered mesh, and, for
 //! garments without any (the built-in ones, raw meshes without `vt`), a texturing layout made from the
-//! atlas: the garment's front and back pieces, each cropped to its own box and packed side by side
-//! into the unit square at one scale, like the two panels of a sewing pattern. (The atlas itself maps
+//! atlas: the garment's front and back pieces, each cropped to its own box and packed into the unit
+//! square at one scale, like the panels of a sewing pattern. (The atlas itself maps
 //! the whole body into two halves; a garment covers a small part of them, so its texture would waste
 //! most of its texels.)
 
