@@ -3,7 +3,10 @@
 
 mod garment_common;
 
+use drape_body::garment::ease::{Ease, FITS, Fit, PLACES, measure};
 use drape_body::garment::mesh::{check_surface, vertex_normals};
+use drape_body::garment::parts::Landmarks;
+use drape_body::garment::register::closest_on_triangle;
 use drape_body::garment::skirt::{SEGMENTS, skirt_topology};
 use drape_body::garment::template::{self, GarmentKind, GarmentParams, KINDS, TemplateError};
 use drape_body::garment::{Topology, TopologyKind, file, is_skirt_like, model_for};
@@ -74,8 +77,11 @@ fn parameters_change_the_garment() {
         added.iter().all(|&v| b.rest[v as usize].y < hips - 0.03),
         "added vertices above the old hem"
     );
-    // Looseness is the distance along the normals.
-    let loose = make(GarmentKind::TShirt, &|p| p.looseness = 0.03);
+    // The skin fit's looseness is the distance along the normals.
+    let loose = make(GarmentKind::TShirt, &|p| {
+        p.fit = Fit::Skin;
+        p.looseness = 0.03
+    });
     for (i, &v) in loose.vertices.iter().enumerate() {
         let d = loose.rest[i].distance(b.rest[v as usize]);
         assert!((d - 0.03).abs() < 1e-5, "vertex {v}: offset {d}");
@@ -111,7 +117,7 @@ fn other_body_shapes_get_fitted_garments() {
         &m,
         &b,
         GarmentKind::Trousers,
-        &GarmentParams::default_for(GarmentKind::Trousers),
+        &GarmentParams::for_fit(GarmentKind::Trousers, Fit::Skin),
         &betas,
     )
     .unwrap();
@@ -227,5 +233,115 @@ fn skirt_rule_picks_the_model() {
         let g = template::make(&m, topo, kind, &GarmentParams::default_for(kind), &[]).unwrap();
         let skirt_like = is_skirt_like(&g.rest, &g.faces, crotch, ankle);
         assert_eq!(skirt_like, kind.topology() == TopologyKind::Skirt, "{}", kind.name());
+    }
+}
+
+/// The places each kind's stated ease is checked at (skirts and dresses flare below the hips, so their
+/// thigh gap is between the hips' and the hem's).
+fn places_of(kind: GarmentKind) -> &'static [usize] {
+    match kind {
+        GarmentKind::TShirt | GarmentKind::LongSleeve => &[0, 1, 2, 4],
+        GarmentKind::Shorts | GarmentKind::Trousers => &[2, 3],
+        GarmentKind::Skirt => &[2],
+        GarmentKind::Dress => &[0, 1, 2],
+    }
+}
+
+fn stated(e: &Ease, place: usize) -> f32 {
+    [e.chest, e.waist, e.hips, e.thigh, e.upper_arm][place]
+}
+
+#[test]
+fn fits_stand_off_the_body_as_stated_on_well_shaped_triangles() {
+    let m = body();
+    let (b, s) = (Topology::body(&m), skirt_topology(&m).unwrap());
+    let l = Landmarks::new(&m, &m.joints(&[])).unwrap();
+    for kind in KINDS {
+        let topo = if kind.topology() == TopologyKind::Body { &b } else { &s };
+        let tn = vertex_normals(&topo.rest, &topo.faces);
+        let reports: Vec<_> = FITS
+            .map(|fit| {
+                let g = template::make(&m, topo, kind, &GarmentParams::for_fit(kind, fit), &[]).unwrap();
+                check_surface(&g.rest, &g.faces).unwrap_or_else(|e| panic!("{kind:?} {fit:?}: {e}"));
+                let pick = |a: &[glam::Vec3]| g.vertices.iter().map(|&v| a[v as usize]).collect::<Vec<_>>();
+                let parts: Vec<_> = g.vertices.iter().map(|&v| topo.parts[v as usize]).collect();
+                (
+                    fit,
+                    measure(&l, &g.rest, &pick(&topo.rest), &pick(&tn), &parts, &g.faces),
+                )
+            })
+            .to_vec();
+        let skin = &reports[0].1;
+        for (fit, r) in &reports[1..] {
+            let want = Ease::of(kind, *fit);
+            for &k in places_of(kind) {
+                // The stated gap is interpolated and smoothed between places, thinned on a limb's
+                // inner side and floored at the clearance: the mean at a place stays near it.
+                let (got, w) = (r.gap[k].unwrap_or(0.0), stated(&want, k).max(0.004));
+                assert!(
+                    got > 0.6 * w && got < 1.3 * w,
+                    "{kind:?} {fit:?} {}: gap {got} m, stated {w} m",
+                    PLACES[k]
+                );
+            }
+            // The relaxation leaves no sliver: the shortest edge is 1.6 times the body mesh's or more
+            // (measured: 1.67 for the long sleeve, 2.0-2.6 for the rest of the body topology), and
+            // more than an eighth of the median (measured 0.13 at worst).
+            assert!(
+                r.edge_min > 0.12 * r.edge_median && r.edge_min >= 1.6 * skin.edge_min.min(0.0025),
+                "{kind:?} {fit:?}: edges {} .. {} m (skin {})",
+                r.edge_min,
+                r.edge_median,
+                skin.edge_min
+            );
+        }
+        // Looser fits stand further off at every place.
+        for w in reports[1..].windows(2) {
+            for &k in places_of(kind) {
+                assert!(
+                    w[1].1.gap[k] > w[0].1.gap[k],
+                    "{kind:?}: {:?} {:?} vs {:?} {:?} at {}",
+                    w[0].0,
+                    w[0].1.gap[k],
+                    w[1].0,
+                    w[1].1.gap[k],
+                    PLACES[k]
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn eased_garments_start_outside_the_body() {
+    // Against the body mesh itself (closest point over every triangle, brute force): no eased
+    // template vertex lies inside the body or nearer than 2 mm to it at rest.
+    let m = body();
+    let b = Topology::body(&m);
+    let fnormal = |f: &[u32; 3]| {
+        let [a, c, d] = f.map(|v| b.rest[v as usize]);
+        (c - a).cross(d - a).normalize_or_zero()
+    };
+    for kind in [GarmentKind::TShirt, GarmentKind::Trousers] {
+        let g = template::make(&m, &b, kind, &GarmentParams::default_for(kind), &[]).unwrap();
+        let mut worst = f32::INFINITY;
+        for p in &g.rest {
+            let (mut best, mut signed) = (f32::INFINITY, 0.0);
+            for f in &b.faces {
+                let [a, c, d] = f.map(|v| b.rest[v as usize]);
+                if (a - *p).length_squared() > 0.04 {
+                    continue;
+                }
+                let w = closest_on_triangle(*p, a, c, d);
+                let q = a * w[0] + c * w[1] + d * w[2];
+                let dist = q.distance(*p);
+                if dist < best {
+                    best = dist;
+                    signed = dist * (*p - q).dot(fnormal(f)).signum();
+                }
+            }
+            worst = worst.min(signed);
+        }
+        assert!(worst > 0.002, "{kind:?}: a vertex {worst} m from the body (signed)");
     }
 }

@@ -125,7 +125,7 @@ fn skinning_a_zero_offset_garment_matches_the_body_model() {
     let m = garment_common::body();
     let betas = [0.8, 0.4];
     let b = Topology::body(&m);
-    let mut p = GarmentParams::default_for(GarmentKind::TShirt);
+    let mut p = GarmentParams::for_fit(GarmentKind::TShirt, drape_body::garment::Fit::Skin);
     p.looseness = 0.0;
     let g = template::make(&m, &b, GarmentKind::TShirt, &p, &betas).unwrap();
     let pz = pose(&m);

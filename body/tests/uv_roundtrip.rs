@@ -179,26 +179,31 @@ fn every_builtin_garment_round_trips_well_under_a_millimetre() {
         }
         // 512 × 256: least squares is exact but for vertices no pixel centre sees (the dense nipple
         // patches of the body mesh), bilinear reads are within a few millimetres everywhere (the old
-        // layout's crotch and armpit slivers gave 10–25 mm).
+        // layout's crotch and armpit slivers gave 10–25 mm). The eased templates' vertices slid within
+        // the surface when their triangles were relaxed (`garment::ease`), so the atlas, which keeps
+        // each vertex at its body vertex's place, interpolates a less even field: the bilinear means
+        // of the body-topology garments doubled against the skin-tight templates (0.43 against 0.24 mm
+        // at 512 × 256, 1.04 against 0.61 at 256 × 128 for the trousers; the skirts' fell), and the
+        // bounds are the measured worst with about 30 % to spare.
         let full = &rt[0];
         assert_eq!((full.height, full.width), (512, 256));
         assert!(full.lsq_mean < 5e-5, "{}: {} mm", kind.name(), full.lsq_mean * 1e3);
-        assert!(full.lsq_max < 5e-3, "{}: {} mm", kind.name(), full.lsq_max * 1e3);
+        assert!(full.lsq_max < 6.5e-3, "{}: {} mm", kind.name(), full.lsq_max * 1e3);
         assert!(
-            full.bilinear_mean < 3e-4,
+            full.bilinear_mean < 5.8e-4,
             "{}: {} mm",
             kind.name(),
             full.bilinear_mean * 1e3
         );
         assert!(
-            full.bilinear_max < 5e-3,
+            full.bilinear_max < 7e-3,
             "{}: {} mm",
             kind.name(),
             full.bilinear_max * 1e3
         );
-        // Lower resolutions lose detail, each more than the one above, within bounds a third to a half of
-        // what the old layout (a third of the pixels) reached: 1.9, 3.6, 7.3 mm mean at worst.
-        let bounds = [8e-4, 1.6e-3, 3.5e-3];
+        // Lower resolutions lose detail, each more than the one above (measured worst: 1.04, 2.17,
+        // 4.69 mm mean, the trousers).
+        let bounds = [1.4e-3, 2.9e-3, 6.2e-3];
         for (r, bound) in rt[1..].iter().zip(bounds) {
             assert!(
                 r.bilinear_mean < bound,

@@ -14,7 +14,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use drape_body::default_body::default_body;
-use drape_body::garment::{GarmentKind, GarmentParams, Topology, TopologyKind, skirt::skirt_topology, template};
+use drape_body::garment::{Fit, GarmentKind, GarmentParams, Topology, TopologyKind, skirt::skirt_topology, template};
 use drape_body::retarget::Retargeter;
 use drape_formats::motion::read_motion;
 use drape_sim::{Fabric, GarmentSim, SequenceConfig, SequenceQuality, metrics};
@@ -43,9 +43,14 @@ fn main() {
             .filter(|s| !s.is_empty())
             .collect()
     };
-    let kinds: Vec<GarmentKind> = list("DRAPE_BENCH_GARMENTS", "t-shirt,long-sleeve,dress")
+    // `KIND` or `KIND:FIT` (skin, fitted, regular: the default, loose).
+    let kinds: Vec<(GarmentKind, Fit)> = list("DRAPE_BENCH_GARMENTS", "t-shirt,long-sleeve,dress")
         .iter()
-        .map(|s| GarmentKind::parse(s).unwrap_or_else(|| panic!("unknown garment `{s}`")))
+        .map(|s| {
+            let (k, f) = s.split_once(':').unwrap_or((s, "regular"));
+            let kind = GarmentKind::parse(k).unwrap_or_else(|| panic!("unknown garment `{s}`"));
+            (kind, Fit::parse(f).unwrap_or_else(|| panic!("unknown fit `{f}`")))
+        })
         .collect();
     let clips = list("DRAPE_BENCH_CLIPS", "walk,spin");
     let mut config = SequenceConfig::default();
@@ -61,12 +66,13 @@ fn main() {
         config.sim = serde_json::from_value(value).expect("DRAPE_BENCH_SIM: field types");
         eprintln!("solver settings: {}", serde_json::to_string(&config.sim).unwrap());
     }
-    for kind in kinds {
+    for (kind, fit) in kinds {
         let topo = match kind.topology() {
             TopologyKind::Body => Topology::body(&model),
             TopologyKind::Skirt => skirt_topology(&model).unwrap(),
         };
-        let g = template::make(&model, &topo, kind, &GarmentParams::default_for(kind), &[]).unwrap();
+        let g = template::make(&model, &topo, kind, &GarmentParams::for_fit(kind, fit), &[]).unwrap();
+        let name = format!("{}:{}", kind.name(), fit.name());
         for clip in &clips {
             let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../samples/motions/humanoid3d_{clip}.txt"));
             let motion = read_motion(&path).unwrap();
@@ -86,6 +92,10 @@ fn main() {
             sim.advance(&r.pose(&motion, 0)).unwrap();
             let settle = t0.elapsed().as_secs_f64();
             let mut q = SequenceQuality::default();
+            // `DRAPE_BENCH_WORST=1`: name the edge that strains most (rest length, where, when).
+            let worst_edges = std::env::var_os("DRAPE_BENCH_WORST").is_some();
+            let mut glued_max = 0.0f32;
+            let mut worst = (0.0f32, 0.0f32, glam::Vec3::ZERO, 0usize, 0u32, 0u32);
             // Reference: the share of the template glued to the skin (`GarmentSim::glued`) inside the body.
             let mut glued_inside = 0.0f64;
             let (mut phases, mut queries) = ([0.0f32; 5], 0u64);
@@ -101,17 +111,40 @@ fn main() {
                 let glued = metrics::quality(&sim.glued(&pose), &[], sim.collider(), &body, config.quality_depth);
                 glued_inside += glued.inside_percent as f64 / frames as f64;
                 q.add(&out.quality, out.stats.substeps);
+                if worst_edges {
+                    let glued_points = sim.glued(&pose);
+                    let (_, gmax) = metrics::edge_strain(&glued_points, sim.links());
+                    glued_max = glued_max.max(gmax);
+                    for l in sim.links() {
+                        let st =
+                            (out.garment[l.a as usize].distance(out.garment[l.b as usize]) - l.rest).abs() / l.rest;
+                        if st > worst.0 {
+                            worst = (st, l.rest, g.rest[l.a as usize], f, l.a, l.b);
+                        }
+                    }
+                }
                 queries += out.stats.queries;
                 for (a, b) in phases.iter_mut().zip(out.stats.seconds) {
                     *a += b;
                 }
             }
             let fps = frames as f64 / total;
+            if worst_edges {
+                eprintln!(
+                    "{name} {clip}: worst edge {:.0} % (glued to the skin: {:.0} %) at frame {}, rest {:.1} mm at {:.3} (vertices {} {})",
+                    worst.0 * 100.0,
+                    glued_max * 100.0,
+                    worst.3,
+                    worst.1 * 1e3,
+                    worst.2,
+                    worst.4,
+                    worst.5
+                );
+            }
             let share = phases.map(|s| 100.0 * s as f64 / total);
             eprintln!(
-                "{} {clip}: hash {:.0}%, integrate {:.0}%, bending {:.0}%, stretch {:.0}%, collision {:.0}% \
+                "{name} {clip}: hash {:.0}%, integrate {:.0}%, bending {:.0}%, stretch {:.0}%, collision {:.0}% \
                  ({:.0} queries/frame), rest {:.0}%",
-                kind.name(),
                 share[0],
                 share[1],
                 share[2],
@@ -121,8 +154,7 @@ fn main() {
                 100.0 - share.iter().sum::<f64>()
             );
             println!(
-                "| {} | {} | {clip} | {frames} | {settle:.2} | {fps:.1} | {:.1} | {:.3} | {:.2} | {:.1} | {:.2} | {:.3} |",
-                kind.name(),
+                "| {name} | {} | {clip} | {frames} | {settle:.2} | {fps:.1} | {:.1} | {:.3} | {:.2} | {:.1} | {:.2} | {:.3} |",
                 g.num_vertices(),
                 q.mean_substeps,
                 q.mean_inside_percent,

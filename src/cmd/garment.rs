@@ -3,9 +3,10 @@
 use std::path::PathBuf;
 
 use anyhow::Context as _;
+use drape_stages::body::BodyModel;
 use drape_stages::body::default_body::load_body;
 use drape_stages::body::garment::{
-    self, GarmentKind, GarmentParams, Topology, TopologyKind, file, mesh, register, template,
+    self, Fit, Garment, GarmentKind, GarmentParams, Topology, TopologyKind, ease, file, mesh, register, template,
 };
 
 use super::Ctx;
@@ -43,7 +44,10 @@ pub struct MakeArgs {
     /// Neckline depth below the neck joint, metres.
     #[arg(long)]
     pub neckline: Option<f32>,
-    /// Offset along the body normals, metres.
+    /// How it fits: skin (the body pushed out by the looseness alone), fitted, regular, loose.
+    #[arg(long, default_value = "regular", value_parser = parse_fit)]
+    pub fit: Fit,
+    /// The least gap from the body, metres (with `--fit skin` the whole offset).
     #[arg(long)]
     pub looseness: Option<f32>,
     /// Shape coefficients, comma-separated (the OBJ is written in this shape).
@@ -97,7 +101,7 @@ fn make(a: MakeArgs, ctx: &Ctx) -> anyhow::Result<()> {
             TopologyKind::Body => &body,
             TopologyKind::Skirt => skirt.get_or_insert(garment::skirt::skirt_topology(&model)?),
         };
-        let mut p = GarmentParams::default_for(kind);
+        let mut p = GarmentParams::for_fit(kind, a.fit);
         p.sleeve = a.sleeve.unwrap_or(p.sleeve);
         p.hem = a.hem.unwrap_or(p.hem);
         p.waist = a.waist.unwrap_or(p.waist);
@@ -107,15 +111,51 @@ fn make(a: MakeArgs, ctx: &Ctx) -> anyhow::Result<()> {
         let path = file::write(&a.out, &g, topo, Some(&p), &a.betas, assets.garment_uv(&g).as_ref())?;
         if !ctx.quiet {
             println!(
-                "wrote {} ({} vertices, {} faces, {} topology)",
+                "wrote {} ({} vertices, {} faces, {} topology, {} fit)",
                 path.display(),
                 g.num_vertices(),
                 g.faces.len(),
-                topo.kind.name()
+                topo.kind.name(),
+                a.fit.name()
+            );
+            let r = fit_report(&model, topo, &g)?;
+            let gaps: Vec<String> = ease::PLACES
+                .iter()
+                .zip(r.gap)
+                .filter_map(|(place, gap)| gap.map(|g| format!("{place} {:.1}", g * 100.0)))
+                .collect();
+            println!(
+                "  gap from the body (cm): {}; edges {:.1} / {:.1} / {:.1} mm (shortest / median / longest)",
+                gaps.join(", "),
+                r.edge_min * 1e3,
+                r.edge_median * 1e3,
+                r.edge_max * 1e3
             );
         }
     }
     Ok(())
+}
+
+fn parse_fit(s: &str) -> Result<Fit, String> {
+    Fit::parse(s).ok_or_else(|| format!("unknown fit `{s}` (skin, fitted, regular, loose)"))
+}
+
+/// How `g` stands off the body and how its triangles came out (in canonical space).
+fn fit_report(model: &BodyModel, topo: &Topology, g: &Garment) -> anyhow::Result<ease::FitReport> {
+    let l = garment::parts::Landmarks::new(model, &model.joints(&[]))?;
+    let normals = mesh::vertex_normals(&topo.rest, &topo.faces);
+    fn pick<T: Copy>(g: &Garment, a: &[T]) -> Vec<T> {
+        g.vertices.iter().map(|&v| a[v as usize]).collect()
+    }
+    let parts: Vec<_> = g.vertices.iter().map(|&v| topo.parts[v as usize]).collect();
+    Ok(ease::measure(
+        &l,
+        &g.rest,
+        &pick(g, &topo.rest),
+        &pick(g, &normals),
+        &parts,
+        &g.faces,
+    ))
 }
 
 fn register_cmd(a: RegisterArgs, ctx: &Ctx) -> anyhow::Result<()> {

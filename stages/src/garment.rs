@@ -8,7 +8,8 @@ use std::sync::{Arc, OnceLock};
 use drape_body::BodyModel;
 use drape_body::garment::mesh::CornerUv;
 use drape_body::garment::{
-    self, Garment, GarmentKind, GarmentParams, Topology, TopologyKind, file, mesh, parts::Landmarks, register, template,
+    self, Fit, Garment, GarmentKind, GarmentParams, Topology, TopologyKind, file, mesh, parts::Landmarks, register,
+    template,
 };
 use drape_body::uv::{UvAtlas, texture};
 
@@ -19,6 +20,8 @@ pub enum GarmentError {
         "unknown garment `{spec}`: expected t-shirt, long-sleeve, shorts, trousers, skirt, dress or a garment .obj"
     )]
     Unknown { spec: String },
+    #[error("garment `{spec}`: unknown fit `{fit}` (expected skin, fitted, regular or loose)")]
+    Fit { spec: String, fit: String },
     #[error("garment {path}: {message}")]
     Load { path: PathBuf, message: String },
     #[error("garment `{spec}`: {message}")]
@@ -28,15 +31,21 @@ pub enum GarmentError {
 /// A garment as named on the command line or in a job file.
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
 pub enum GarmentSpec {
-    Kind(GarmentKind),
+    /// A built-in kind in a fit (`trousers`, `t-shirt:loose`; the fit defaults to regular).
+    Kind(GarmentKind, Fit),
     Obj(PathBuf),
 }
 
 impl GarmentSpec {
-    /// A kind name, or a path ending in `.obj`.
+    /// A kind name with an optional `:fit` (skin, fitted, regular, loose), or a path ending in `.obj`.
     pub fn parse(spec: &str) -> Result<GarmentSpec, GarmentError> {
-        if let Some(k) = GarmentKind::parse(spec) {
-            return Ok(GarmentSpec::Kind(k));
+        let (kind, fit) = spec.split_once(':').unwrap_or((spec, "regular"));
+        if let Some(k) = GarmentKind::parse(kind) {
+            let fit = Fit::parse(fit).ok_or_else(|| GarmentError::Fit {
+                spec: spec.into(),
+                fit: fit.into(),
+            })?;
+            return Ok(GarmentSpec::Kind(k, fit));
         }
         if spec.to_ascii_lowercase().ends_with(".obj") {
             return Ok(GarmentSpec::Obj(PathBuf::from(spec)));
@@ -44,10 +53,11 @@ impl GarmentSpec {
         Err(GarmentError::Unknown { spec: spec.into() })
     }
 
-    /// A short name for output files: the kind, or the OBJ's stem.
+    /// A short name for output files: the kind (`-fit` but for regular), or the OBJ's stem.
     pub fn name(&self) -> String {
         match self {
-            GarmentSpec::Kind(k) => k.name().into(),
+            GarmentSpec::Kind(k, Fit::Regular) => k.name().into(),
+            GarmentSpec::Kind(k, fit) => format!("{}-{}", k.name(), fit.name()),
             GarmentSpec::Obj(p) => p
                 .file_stem()
                 .map_or_else(|| "garment".into(), |s| s.to_string_lossy().into_owned()),
@@ -58,7 +68,8 @@ impl GarmentSpec {
 impl std::fmt::Display for GarmentSpec {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            GarmentSpec::Kind(k) => f.write_str(k.name()),
+            GarmentSpec::Kind(k, Fit::Regular) => f.write_str(k.name()),
+            GarmentSpec::Kind(k, fit) => write!(f, "{}:{}", k.name(), fit.name()),
             GarmentSpec::Obj(p) => write!(f, "{}", p.display()),
         }
     }
@@ -189,16 +200,11 @@ impl BodyAssets {
             message,
         };
         match spec {
-            GarmentSpec::Kind(kind) => {
+            GarmentSpec::Kind(kind, fit) => {
                 let topo = self.topology(kind.topology()).map_err(make)?;
-                let g = template::make(
-                    &self.model,
-                    &topo.topology,
-                    *kind,
-                    &GarmentParams::default_for(*kind),
-                    &[],
-                )
-                .map_err(|e| make(e.to_string()))?;
+                let params = GarmentParams::for_fit(*kind, *fit);
+                let g = template::make(&self.model, &topo.topology, *kind, &params, &[])
+                    .map_err(|e| make(e.to_string()))?;
                 Ok(LoadedGarment {
                     uv: self.atlas_uv(&topo, &g),
                     garment: g,
@@ -291,8 +297,19 @@ mod tests {
     fn specs_parse_kinds_and_objs_and_refuse_the_rest() {
         assert_eq!(
             GarmentSpec::parse("dress").unwrap(),
-            GarmentSpec::Kind(GarmentKind::Dress)
+            GarmentSpec::Kind(GarmentKind::Dress, Fit::Regular)
         );
+        assert_eq!(
+            GarmentSpec::parse("t-shirt:loose").unwrap(),
+            GarmentSpec::Kind(GarmentKind::TShirt, Fit::Loose)
+        );
+        assert_eq!(GarmentSpec::parse("t-shirt:loose").unwrap().name(), "t-shirt-loose");
+        assert_eq!(
+            GarmentSpec::parse("t-shirt:loose").unwrap().to_string(),
+            "t-shirt:loose"
+        );
+        let e = GarmentSpec::parse("trousers:baggy").unwrap_err().to_string();
+        assert!(e.contains("`baggy`") && e.contains("loose"), "{e}");
         assert_eq!(
             GarmentSpec::parse("a/b/Coat.OBJ").unwrap(),
             GarmentSpec::Obj("a/b/Coat.OBJ".into())

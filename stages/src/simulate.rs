@@ -525,7 +525,7 @@ pub fn run_dataset(
                     key: ItemKey {
                         motion: motion.to_string_lossy().into_owned(),
                         garment: match spec {
-                            GarmentSpec::Kind(k) => k.name().to_string(),
+                            GarmentSpec::Kind(..) => spec.to_string(),
                             GarmentSpec::Obj(p) => p.to_string_lossy().into_owned(),
                         },
                         fabric: f.name.clone(),

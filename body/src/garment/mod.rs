@@ -7,6 +7,7 @@
 //!   the skirt or the non-skirt model.
 //! - [`file`]: a garment on disk: an OBJ of its rest positions plus a JSON mask.
 
+pub mod ease;
 pub mod file;
 pub mod mesh;
 pub mod parts;
@@ -17,6 +18,7 @@ pub mod topology;
 
 use glam::Vec3;
 
+pub use ease::{Ease, Fit};
 pub use template::{GarmentKind, GarmentParams};
 pub use topology::{SkinBinding, Topology, TopologyKind};
 

@@ -7,6 +7,7 @@
 
 use glam::Vec3;
 
+use crate::garment::ease::{self, Ease, Fit};
 use crate::garment::mesh::vertex_normals;
 use crate::garment::parts::{Landmarks, MissingJoint, Part, along};
 use crate::garment::topology::{Topology, TopologyKind};
@@ -77,18 +78,31 @@ pub struct GarmentParams {
     pub waist: f32,
     /// Tops: neckline depth below the neck joint, metres.
     pub neckline: f32,
-    /// Offset along the body's normals, metres (ease; ≥ 2 mm keeps the cloth off the skin).
+    /// The least gap from the body along its normals, metres (≥ 2 mm keeps the cloth off the skin);
+    /// with [`Fit::Skin`] the only one.
     pub looseness: f32,
+    /// The ease of [`Ease::of`] this kind and fit; files written before fits existed read as `skin`.
+    #[serde(default)]
+    pub fit: Fit,
 }
 
 impl GarmentParams {
+    /// The built-in parameters of `kind` in the regular fit.
     pub fn default_for(kind: GarmentKind) -> GarmentParams {
+        GarmentParams::for_fit(kind, Fit::Regular)
+    }
+
+    /// The built-in parameters of `kind` in `fit`: the clearance is 4 mm under an eased fit, and
+    /// 12 mm (the whole offset) for [`Fit::Skin`], the templates as they were before ease.
+    pub fn for_fit(kind: GarmentKind, fit: Fit) -> GarmentParams {
+        let clearance = |skin: f32| if fit == Fit::Skin { skin } else { 0.004 };
         let p = |sleeve, hem, waist, neckline, looseness| GarmentParams {
             sleeve,
             hem,
             waist,
             neckline,
-            looseness,
+            looseness: clearance(looseness),
+            fit,
         };
         match kind {
             GarmentKind::TShirt => p(0.3, -0.06, 0.0, 0.05, 0.012),
@@ -162,6 +176,8 @@ pub fn make(
     }
     let shaped = topo.shaped(betas);
     let l = Landmarks::new(model, &model.joints(betas))?;
+    let band_y = l.hips.y + params.waist;
+    let hem_y = lerp(l.hip[0].y.min(l.hip[1].y), l.ankle[0].y.max(l.ankle[1].y), params.hem);
     let mask: Vec<bool> = match kind.topology() {
         TopologyKind::Body => shaped
             .iter()
@@ -172,10 +188,9 @@ pub fn make(
             let top = if kind == GarmentKind::Dress {
                 f32::INFINITY
             } else {
-                l.hips.y + params.waist
+                band_y
             };
-            let hem = lerp(l.hip[0].y.min(l.hip[1].y), l.ankle[0].y.max(l.ankle[1].y), params.hem);
-            shaped.iter().map(|p| p.y <= top && p.y >= hem).collect()
+            shaped.iter().map(|p| p.y <= top && p.y >= hem_y).collect()
         }
     };
     // Offsets along the canonical body's normals.
@@ -186,12 +201,29 @@ pub fn make(
         .zip(&normals)
         .map(|(p, n)| *p + *n * params.looseness)
         .collect();
-    let g = from_mask(kind.name(), Some(kind), topo, &mask, &rest);
+    let mut g = from_mask(kind.name(), Some(kind), topo, &mask, &rest);
     if g.faces.len() < 8 {
         return Err(TemplateError::Empty {
             kind: kind.name(),
             vertices: g.num_vertices(),
         });
+    }
+    if params.fit != Fit::Skin {
+        let pick = |all: &[Vec3]| -> Vec<Vec3> { g.vertices.iter().map(|&v| all[v as usize]).collect() };
+        let shaped = ease::shape(&ease::ShapeInput {
+            kind,
+            ease: Ease::of(kind, params.fit),
+            clearance: params.looseness,
+            landmarks: &l,
+            band_y,
+            hem_y,
+            body: &pick(&topo.rest),
+            shaped: &pick(&shaped),
+            normals: &pick(&normals),
+            parts: &g.vertices.iter().map(|&v| topo.parts[v as usize]).collect::<Vec<_>>(),
+            faces: &g.faces,
+        });
+        g.rest = shaped.rest;
     }
     Ok(g)
 }
