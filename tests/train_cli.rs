@@ -112,7 +112,10 @@ fn build_train_resume_and_evaluate_on_tiny_data() {
             pct(behind),
             pct(near)
         );
-        assert!(reached as f64 > 0.9 * pixels as f64, "{reached} of {pixels}");
+        // The regular t-shirt hangs up to several cm off the body at the hem, past the 5 cm the
+        // contact search reaches (no constraint there, rightly): measured 87 % of the pixels reach it
+        // (the skin-tight template: over 90 %).
+        assert!(reached as f64 > 0.8 * pixels as f64, "{reached} of {pixels}");
         assert!(pct(behind) < 1.0, "{:.2} %", pct(behind));
         assert!(pct(near) > 5.0, "{:.1} %: no cloth near the body", pct(near));
     }

@@ -62,12 +62,20 @@ fn built_in_garments_ship_with_uvs() {
 }
 
 /// A raw OBJ (no mask file beside it) is registered on load; its UVs follow its surface onto the
-/// registered mesh. The sample shorts without their mask register onto their topology faces (and a ring
-/// more), so each registered corner on one of the OBJ's faces must be the OBJ's UV of the same topology vertex on the same face.
+/// registered mesh. The skin-fit shorts (each vertex on its body vertex's normal, where registration
+/// puts it back) without their mask register onto their topology faces (and a ring more), so each
+/// registered corner on one of the OBJ's faces must be the OBJ's UV of the same topology vertex on the
+/// same face. (The eased fits' vertices slid within the surface when relaxed, so registration, which
+/// lays each body vertex along its normal, lands most corners on a neighbouring face: 21 % on the
+/// same one.)
 #[test]
 fn a_raw_objs_uvs_survive_registration() {
     let dir = tempfile::tempdir().unwrap();
-    let src = repo().join("samples/garments/shorts.obj");
+    let made = dir.path().join("made");
+    ok(drape()
+        .args(["--quiet", "garment", "make", "shorts", "--fit", "skin", "--out"])
+        .arg(&made));
+    let src = made.join("shorts.obj");
     let raw = dir.path().join("raw.obj");
     std::fs::copy(&src, &raw).unwrap();
     let mask = file::read_mask(&src).unwrap();
