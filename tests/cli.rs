@@ -187,3 +187,48 @@ fn sigterm_stops_a_command_that_cannot_cancel_cleanly() {
     assert_eq!(status.code(), Some(130), "{stderr}");
     assert!(stderr.contains("cancelled"), "{stderr}");
 }
+
+#[test]
+fn garment_register_keeps_its_files_in_out_and_never_over_its_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let src = dir.path().join("coat.obj");
+    std::fs::copy(repo.join("samples/garments/shorts.obj"), &src).unwrap();
+    let out = dir.path().join("a/b/out");
+    let run = |args: &[&str]| {
+        drape()
+            .args(["garment", "register", "--obj"])
+            .arg(&src)
+            .arg("--out")
+            .arg(&out)
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    // A name with a path in it, or control characters, is refused before any work, naming it.
+    for (name, why) in [("../../x", "path separator"), ("a\tb", "control characters"), ("..", "directory")] {
+        let o = run(&["--name", name]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{name:?}: {err}");
+        assert!(err.contains("garment name") && err.contains(why), "{name:?}: {err}");
+    }
+    assert!(!dir.path().join("a/x.obj").exists() && !out.exists(), "something was written");
+    // Registering an OBJ into its own folder under its own name would overwrite it: refused, input
+    // unchanged.
+    let before = std::fs::read(&src).unwrap();
+    let o = drape()
+        .args(["garment", "register", "--obj"])
+        .arg(&src)
+        .arg("--out")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("overwrite"), "{err}");
+    assert_eq!(std::fs::read(&src).unwrap(), before);
+    // A plain name writes NAME.obj and its mask inside --out.
+    let o = run(&["--name", "coat2"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.join("coat2.obj").is_file() && out.join("coat2.garment.json").is_file());
+}

@@ -3,7 +3,7 @@
 
 mod garment_common;
 
-use drape_body::garment::ease::{Ease, FITS, Fit, PLACES, measure};
+use drape_body::garment::ease::{Ease, FITS, Fit, PLACES, measure_garment};
 use drape_body::garment::mesh::{check_surface, vertex_normals};
 use drape_body::garment::parts::Landmarks;
 use drape_body::garment::register::closest_on_triangle;
@@ -258,17 +258,11 @@ fn fits_stand_off_the_body_as_stated_on_well_shaped_triangles() {
     let l = Landmarks::new(&m, &m.joints(&[])).unwrap();
     for kind in KINDS {
         let topo = if kind.topology() == TopologyKind::Body { &b } else { &s };
-        let tn = vertex_normals(&topo.rest, &topo.faces);
         let reports: Vec<_> = FITS
             .map(|fit| {
                 let g = template::make(&m, topo, kind, &GarmentParams::for_fit(kind, fit), &[]).unwrap();
                 check_surface(&g.rest, &g.faces).unwrap_or_else(|e| panic!("{kind:?} {fit:?}: {e}"));
-                let pick = |a: &[glam::Vec3]| g.vertices.iter().map(|&v| a[v as usize]).collect::<Vec<_>>();
-                let parts: Vec<_> = g.vertices.iter().map(|&v| topo.parts[v as usize]).collect();
-                (
-                    fit,
-                    measure(&l, &g.rest, &pick(&topo.rest), &pick(&tn), &parts, &g.faces),
-                )
+                (fit, measure_garment(&l, topo, &g))
             })
             .to_vec();
         let skin = &reports[0].1;

@@ -6,4 +6,5 @@
 pub mod cache;
 pub mod image;
 pub mod motion;
+pub mod names;
 pub mod preview;

@@ -143,19 +143,7 @@ fn parse_fit(s: &str) -> Result<Fit, String> {
 /// How `g` stands off the body and how its triangles came out (in canonical space).
 fn fit_report(model: &BodyModel, topo: &Topology, g: &Garment) -> anyhow::Result<ease::FitReport> {
     let l = garment::parts::Landmarks::new(model, &model.joints(&[]))?;
-    let normals = mesh::vertex_normals(&topo.rest, &topo.faces);
-    fn pick<T: Copy>(g: &Garment, a: &[T]) -> Vec<T> {
-        g.vertices.iter().map(|&v| a[v as usize]).collect()
-    }
-    let parts: Vec<_> = g.vertices.iter().map(|&v| topo.parts[v as usize]).collect();
-    Ok(ease::measure(
-        &l,
-        &g.rest,
-        &pick(g, &topo.rest),
-        &pick(g, &normals),
-        &parts,
-        &g.faces,
-    ))
+    Ok(ease::measure_garment(&l, topo, g))
 }
 
 fn register_cmd(a: RegisterArgs, ctx: &Ctx) -> anyhow::Result<()> {
@@ -167,6 +155,17 @@ fn register_cmd(a: RegisterArgs, ctx: &Ctx) -> anyhow::Result<()> {
             .file_stem()
             .map_or("garment".into(), |s| s.to_string_lossy().into_owned())
     });
+    // Before any work: the name makes the file names, and the files must not replace the input.
+    drape_stages::formats::names::check_file_name("garment name", &name)?;
+    let target = a.out.join(format!("{name}.obj"));
+    let same = |p: &std::path::Path| std::fs::canonicalize(p).ok();
+    if target.exists() && same(&target) == same(&a.obj) {
+        anyhow::bail!(
+            "{}: registering it into {} would overwrite it with the registered mesh; give another --out or --name",
+            a.obj.display(),
+            a.out.display()
+        );
+    }
     let joints = model.joints(&[]);
     let l = garment::parts::Landmarks::new(&model, &joints)?;
     let crotch = garment::crotch_height(&model);

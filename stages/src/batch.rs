@@ -233,6 +233,12 @@ impl Job {
                     if spec.samples > 1 {
                         name.push_str(&format!("_s{k}"));
                     }
+                    if let Err(e) = drape_formats::names::check_file_name("item name", &name) {
+                        return Err(field(
+                            "motions",
+                            format!("{e} (from the motion's `name` or file stem and the garment's)"),
+                        ));
+                    }
                     if !names.insert(name.clone()) {
                         return Err(field(
                             "motions",
@@ -581,6 +587,13 @@ name = "turn"
         );
         bad(&JOB.replace("name = \"turn\"", "name = \"walk\""), "motions");
         bad(&JOB.replace("baseline", "basline"), "basline");
+        // Item names are file names in `out`: none may leave it or hide control characters.
+        for name in ["../../x", "/tmp/x", "a\\tb", ".hidden"] {
+            let e = Job::parse(Path::new("j.toml"), &JOB.replace("name = \"turn\"", &format!("name = \"{name}\"")))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("motions") && e.contains("cannot name a file"), "{name}: {e}");
+        }
     }
 
     #[test]

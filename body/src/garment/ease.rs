@@ -30,6 +30,7 @@ use glam::Vec3;
 use crate::garment::mesh::vertex_normals;
 use crate::garment::parts::{Landmarks, Part, along};
 use crate::garment::template::GarmentKind;
+use crate::garment::{Garment, Topology};
 
 /// How a built-in garment fits: its ease, from the body out.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -200,6 +201,14 @@ pub struct FitReport {
     pub edge_max: f32,
     /// Triangles whose normal turned against the body face under them (folded by the offset).
     pub flipped: usize,
+}
+
+/// The [`FitReport`] of garment `g` on its topology `topo` (canonical space).
+pub fn measure_garment(l: &Landmarks, topo: &Topology, g: &Garment) -> FitReport {
+    let normals = vertex_normals(&topo.rest, &topo.faces);
+    let pick = |a: &[Vec3]| -> Vec<Vec3> { g.vertices.iter().map(|&v| a[v as usize]).collect() };
+    let parts: Vec<Part> = g.vertices.iter().map(|&v| topo.parts[v as usize]).collect();
+    measure(l, &g.rest, &pick(&topo.rest), &pick(&normals), &parts, &g.faces)
 }
 
 /// The [`FitReport`] of a garment: `rest` [N] its rest positions, `body` and `normals` [N] its

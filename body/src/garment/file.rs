@@ -48,6 +48,8 @@ pub enum GarmentFileError {
     Json { path: PathBuf, message: String },
     #[error(transparent)]
     Obj(#[from] ObjError),
+    #[error(transparent)]
+    Name(#[from] drape_formats::names::BadName),
     #[error("{}: field `{field}`: {message}", path.display())]
     Mismatch {
         path: PathBuf,
@@ -71,6 +73,8 @@ pub fn write(
     betas: &[f32],
     uv: Option<&CornerUv>,
 ) -> Result<PathBuf, GarmentFileError> {
+    // The name is the file's: one plain component, so the files stay in `dir`.
+    drape_formats::names::check_file_name("garment name", &g.name)?;
     std::fs::create_dir_all(dir).map_err(|source| GarmentFileError::Write {
         path: dir.to_path_buf(),
         source,
