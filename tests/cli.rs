@@ -206,13 +206,20 @@ fn garment_register_keeps_its_files_in_out_and_never_over_its_input() {
             .unwrap()
     };
     // A name with a path in it, or control characters, is refused before any work, naming it.
-    for (name, why) in [("../../x", "path separator"), ("a\tb", "control characters"), ("..", "directory")] {
+    for (name, why) in [
+        ("../../x", "path separator"),
+        ("a\tb", "control characters"),
+        ("..", "directory"),
+    ] {
         let o = run(&["--name", name]);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(1), "{name:?}: {err}");
         assert!(err.contains("garment name") && err.contains(why), "{name:?}: {err}");
     }
-    assert!(!dir.path().join("a/x.obj").exists() && !out.exists(), "something was written");
+    assert!(
+        !dir.path().join("a/x.obj").exists() && !out.exists(),
+        "something was written"
+    );
     // Registering an OBJ into its own folder under its own name would overwrite it: refused, input
     // unchanged.
     let before = std::fs::read(&src).unwrap();

@@ -257,7 +257,7 @@ fn build_train_resume_and_evaluate_on_tiny_data() {
         std::fs::copy(e.path(), shipped.join(e.file_name())).unwrap();
     }
     // (`baseline` above was made with the push-out, `pc` without: each run here matches its reference.)
-    let shipped_run = |garments: &[&str], push_out: bool| {
+    let shipped_run_of = |garments: &[&str], garment: &str, push_out: bool| {
         let card = serde_json::json!({
             "config": "small-L1", "steps": 3, "garments": garments, "val_motions": ["run5"],
             "val_v2v_mm": 1.0, "baseline_v2v_mm": 2.0
@@ -266,7 +266,7 @@ fn build_train_resume_and_evaluate_on_tiny_data() {
         let out = farm.join("shirt.pc2");
         let run = ok(drape()
             .current_dir(&farm)
-            .args(["run", "--garment", "t-shirt", "--frames", "0..3"])
+            .args(["run", "--garment", garment, "--frames", "0..3"])
             .args(if push_out { &[][..] } else { &["--no-push-out"][..] })
             .arg("--motion")
             .arg(motions.join("run5.txt"))
@@ -274,6 +274,7 @@ fn build_train_resume_and_evaluate_on_tiny_data() {
             .arg(&out));
         (stdout(&run), std::fs::read(&out).unwrap())
     };
+    let shipped_run = |garments: &[&str], push_out: bool| shipped_run_of(garments, "t-shirt", push_out);
     let (said, bytes) = shipped_run(&["trousers"], true);
     assert!(
         said.contains("draped with the baseline") && said.contains("validated for trousers only"),
@@ -289,6 +290,12 @@ fn build_train_resume_and_evaluate_on_tiny_data() {
         "{said}"
     );
     assert!(bytes == pc, "a garment on the card drapes with the shipped model");
+    // The card names a fit too: `t-shirt` is the regular one, a loose t-shirt was not trained on.
+    let (said, _) = shipped_run_of(&["t-shirt"], "t-shirt:loose", false);
+    assert!(
+        said.contains("draped with the baseline") && said.contains("validated for t-shirt only"),
+        "{said}"
+    );
     let whole = d.join("whole");
     let mut init = vec!["--config", "small", "--steps", "1", "--init"];
     let coarse_ckpt = coarse.join("checkpoint").to_string_lossy().into_owned();

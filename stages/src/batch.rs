@@ -589,9 +589,12 @@ name = "turn"
         bad(&JOB.replace("baseline", "basline"), "basline");
         // Item names are file names in `out`: none may leave it or hide control characters.
         for name in ["../../x", "/tmp/x", "a\\tb", ".hidden"] {
-            let e = Job::parse(Path::new("j.toml"), &JOB.replace("name = \"turn\"", &format!("name = \"{name}\"")))
-                .unwrap_err()
-                .to_string();
+            let e = Job::parse(
+                Path::new("j.toml"),
+                &JOB.replace("name = \"turn\"", &format!("name = \"{name}\"")),
+            )
+            .unwrap_err()
+            .to_string();
             assert!(e.contains("motions") && e.contains("cannot name a file"), "{name}: {e}");
         }
     }

@@ -56,8 +56,7 @@ impl GarmentSpec {
     /// A short name for output files: the kind (`-fit` but for regular), or the OBJ's stem.
     pub fn name(&self) -> String {
         match self {
-            GarmentSpec::Kind(k, Fit::Regular) => k.name().into(),
-            GarmentSpec::Kind(k, fit) => format!("{}-{}", k.name(), fit.name()),
+            GarmentSpec::Kind(k, fit) => template::name(*k, *fit),
             GarmentSpec::Obj(p) => p
                 .file_stem()
                 .map_or_else(|| "garment".into(), |s| s.to_string_lossy().into_owned()),

@@ -138,8 +138,9 @@ impl ModelSet {
             return Some(format!("the shipped weights have no {} model", kind.name()));
         }
         let card = self.cards[kind as usize].as_ref()?;
-        let name = garment.kind.map(|k| k.name());
-        if name.is_some_and(|n| card.garments.iter().any(|g| g == n)) {
+        // A built-in garment in the fit the card names (`trousers` is the regular fit; a
+        // `trousers-loose` was not trained on).
+        if garment.kind.is_some() && card.garments.contains(&garment.name) {
             return None;
         }
         Some(format!(

@@ -201,7 +201,7 @@ pub fn make(
         .zip(&normals)
         .map(|(p, n)| *p + *n * params.looseness)
         .collect();
-    let mut g = from_mask(kind.name(), Some(kind), topo, &mask, &rest);
+    let mut g = from_mask(&name(kind, params.fit), Some(kind), topo, &mask, &rest);
     if g.faces.len() < 8 {
         return Err(TemplateError::Empty {
             kind: kind.name(),
@@ -226,6 +226,15 @@ pub fn make(
         g.rest = shaped.rest;
     }
     Ok(g)
+}
+
+/// A built-in garment's name: the kind in the regular fit (`trousers`), else kind and fit
+/// (`trousers-loose`); its files and the shipped models' cards use it.
+pub fn name(kind: GarmentKind, fit: Fit) -> String {
+    match fit {
+        Fit::Regular => kind.name().to_string(),
+        _ => format!("{}-{}", kind.name(), fit.name()),
+    }
 }
 
 fn lerp(a: f32, b: f32, t: f32) -> f32 {
