@@ -309,15 +309,17 @@ fn fits_stand_off_the_body_as_stated_on_well_shaped_triangles() {
 #[test]
 fn eased_garments_start_outside_the_body() {
     // Against the body mesh itself (closest point over every triangle, brute force): no eased
-    // template vertex lies inside the body or nearer than 2 mm to it at rest.
+    // template vertex lies inside the body or near it at rest.
     let m = body();
     let b = Topology::body(&m);
     let fnormal = |f: &[u32; 3]| {
         let [a, c, d] = f.map(|v| b.rest[v as usize]);
         (c - a).cross(d - a).normalize_or_zero()
     };
-    for kind in [GarmentKind::TShirt, GarmentKind::Trousers] {
-        let g = template::make(&m, &b, kind, &GarmentParams::default_for(kind), &[]).unwrap();
+    let s = skirt_topology(&m).unwrap();
+    for kind in KINDS {
+        let topo = if kind.topology() == TopologyKind::Body { &b } else { &s };
+        let g = template::make(&m, topo, kind, &GarmentParams::default_for(kind), &[]).unwrap();
         let mut worst = f32::INFINITY;
         for p in &g.rest {
             let (mut best, mut signed) = (f32::INFINITY, 0.0);
@@ -336,6 +338,16 @@ fn eased_garments_start_outside_the_body() {
             }
             worst = worst.min(signed);
         }
-        assert!(worst > 0.002, "{kind:?}: a vertex {worst} m from the body (signed)");
+        println!("{kind:?}: nearest vertex {:.1} mm outside", worst * 1e3);
+        // The body-topology garments keep their 4 mm clearance but for the curvature under a
+        // vertex's slide (measured 5.0-5.8 mm; without the relaxation's floor 4.4-5.8: Taubin's
+        // smoothing rarely needs it); the skirt topology does not lie on the body between the
+        // legs, so its distance to the body mesh is its own (measured 3.2 mm).
+        let bound = if kind.topology() == TopologyKind::Body {
+            0.0035
+        } else {
+            0.002
+        };
+        assert!(worst > bound, "{kind:?}: a vertex {worst} m from the body (signed)");
     }
 }
