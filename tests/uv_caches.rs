@@ -75,7 +75,7 @@ fn a_raw_objs_uvs_survive_registration() {
     ok(drape()
         .args(["--quiet", "garment", "make", "shorts", "--fit", "skin", "--out"])
         .arg(&made));
-    let src = made.join("shorts.obj");
+    let src = made.join("shorts-skin.obj");
     let raw = dir.path().join("raw.obj");
     std::fs::copy(&src, &raw).unwrap();
     let mask = file::read_mask(&src).unwrap();
