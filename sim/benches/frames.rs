@@ -2,6 +2,8 @@
 //! `cargo bench -p drape-sim --bench frames` (set `DRAPE_BENCH_FRAMES` to change the frame count).
 //! The settle before the first frame is timed separately: the rate is that of the motion frames.
 //! `DRAPE_BENCH_GARMENTS=t-shirt,long-sleeve,trousers,dress` and `DRAPE_BENCH_CLIPS=walk,spin` pick rows;
+//! (`KIND:FIT` picks a fit: `trousers:skin` is the template before ease); `DRAPE_BENCH_WORST=1` names
+//! the edge that strains most in each clip, beside the strain the skinned body forces on it;
 //! `DRAPE_BENCH_THREADS` sets the solver threads (default: all cores); `DRAPE_BENCH_SIM` (JSON) overrides
 //! solver settings.
 //! The two `glued` columns are a reference, not the simulator: the template glued to the skinned body
