@@ -124,6 +124,19 @@ struct Levels<'a> {
     hem_y: f32,
 }
 
+impl<'a> Levels<'a> {
+    fn new(l: &'a Landmarks, band_y: f32, hem_y: f32) -> Levels<'a> {
+        Levels {
+            l,
+            waist_y: l.hips.y + 0.12,
+            chest_y: l.shoulder[0].y.min(l.shoulder[1].y) - 0.13,
+            shoulder_y: l.shoulder[0].y.max(l.shoulder[1].y) + 0.02,
+            band_y,
+            hem_y,
+        }
+    }
+}
+
 /// [N] the ease of each garment vertex (metres), from its body position `p` [N] (shaped rest) and part.
 fn stated_gap(kind: GarmentKind, e: &Ease, lv: &Levels, p: Vec3, part: Part, normal: Vec3) -> f32 {
     let l = lv.l;
@@ -199,8 +212,6 @@ pub struct FitReport {
     pub edge_min: f32,
     pub edge_median: f32,
     pub edge_max: f32,
-    /// Triangles whose normal turned against the body face under them (folded by the offset).
-    pub flipped: usize,
 }
 
 /// The [`FitReport`] of garment `g` on its topology `topo` (canonical space).
@@ -221,8 +232,8 @@ pub fn measure(
     parts: &[Part],
     faces: &[[u32; 3]],
 ) -> FitReport {
-    let chest_y = l.shoulder[0].y.min(l.shoulder[1].y) - 0.13;
-    let waist_y = l.hips.y + 0.12;
+    // The heights `shape` interpolates between (band and hem are not measured).
+    let Levels { chest_y, waist_y, .. } = Levels::new(l, 0.0, 0.0);
     let mut sum = [(0.0f64, 0usize); 5];
     for i in 0..rest.len() {
         let (b, part) = (body[i], parts[i]);
@@ -253,30 +264,12 @@ pub fn measure(
         .map(|&(a, b)| rest[a as usize].distance(rest[b as usize]))
         .collect();
     edges.sort_by(f32::total_cmp);
-    let flipped = faces
-        .iter()
-        .filter(|f| {
-            let [a, b, c] = f.map(|v| rest[v as usize]);
-            let [x, y, z] = f.map(|v| body[v as usize]);
-            (b - a).cross(c - a).dot((y - x).cross(z - x)) < 0.0
-        })
-        .count();
     FitReport {
         gap: sum.map(|(s, n)| (n >= 8).then(|| (s / n as f64) as f32)),
         edge_min: edges.first().copied().unwrap_or(0.0),
         edge_median: edges.get(edges.len() / 2).copied().unwrap_or(0.0),
         edge_max: edges.last().copied().unwrap_or(0.0),
-        flipped,
     }
-}
-
-/// The rest shape of a garment with ease, and how it came out.
-#[derive(Clone, Debug)]
-pub struct Shaped {
-    /// [N] rest positions, canonical space, metres.
-    pub rest: Vec<Vec3>,
-    /// Largest tangential move of a vertex by the relaxation, metres.
-    pub max_slide: f32,
 }
 
 /// Inputs of [`shape`]: the garment's vertices on its topology.
@@ -318,17 +311,10 @@ const GAP_SMOOTHING: usize = 12;
 
 /// The garment's rest positions with ease: the stated gap per vertex, smoothed, along the body's
 /// normals, then relaxed into well-shaped triangles (module doc).
-pub fn shape(inp: &ShapeInput) -> Shaped {
+pub fn shape(inp: &ShapeInput) -> Vec<Vec3> {
     let n = inp.body.len();
     let l = inp.landmarks;
-    let lv = Levels {
-        l,
-        waist_y: l.hips.y + 0.12,
-        chest_y: l.shoulder[0].y.min(l.shoulder[1].y) - 0.13,
-        shoulder_y: l.shoulder[0].y.max(l.shoulder[1].y) + 0.02,
-        band_y: inp.band_y,
-        hem_y: inp.hem_y,
-    };
+    let lv = Levels::new(l, inp.band_y, inp.hem_y);
     let neighbours = neighbours(n, inp.faces);
     let boundary = boundary_neighbours(n, inp.faces);
     // The stated gap, then smoothed (Jacobi, half a step toward the neighbours' mean).
@@ -356,8 +342,7 @@ pub fn shape(inp: &ShapeInput) -> Shaped {
             .map(|i| (dir[i] + neighbours[i].iter().map(|&j| dir[j as usize]).sum::<Vec3>()).normalize_or(dir[i]))
             .collect();
     }
-    let start: Vec<Vec3> = (0..n).map(|i| inp.body[i] + dir[i] * gap[i]).collect();
-    let mut p = start.clone();
+    let mut p: Vec<Vec3> = (0..n).map(|i| inp.body[i] + dir[i] * gap[i]).collect();
     let laplacian = |p: &[Vec3], i: usize| -> Vec3 {
         // Boundary vertices see only their boundary neighbours (hems stay hems).
         let nb = if boundary[i].is_empty() {
@@ -414,16 +399,7 @@ pub fn shape(inp: &ShapeInput) -> Shaped {
             })
             .collect();
     }
-    let max_slide = p
-        .iter()
-        .zip(&start)
-        .zip(&dir)
-        .map(|((q, s), nrm)| {
-            let d = *q - *s;
-            (d - *nrm * d.dot(*nrm)).length()
-        })
-        .fold(0.0f32, f32::max);
-    Shaped { rest: p, max_slide }
+    p
 }
 
 /// [N] each vertex's neighbours over the faces' edges.

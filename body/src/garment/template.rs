@@ -210,7 +210,7 @@ pub fn make(
     }
     if params.fit != Fit::Skin {
         let pick = |all: &[Vec3]| -> Vec<Vec3> { g.vertices.iter().map(|&v| all[v as usize]).collect() };
-        let shaped = ease::shape(&ease::ShapeInput {
+        g.rest = ease::shape(&ease::ShapeInput {
             kind,
             ease: Ease::of(kind, params.fit),
             clearance: params.looseness,
@@ -223,7 +223,6 @@ pub fn make(
             parts: &g.vertices.iter().map(|&v| topo.parts[v as usize]).collect::<Vec<_>>(),
             faces: &g.faces,
         });
-        g.rest = shaped.rest;
     }
     Ok(g)
 }
