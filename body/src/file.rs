@@ -42,6 +42,8 @@ pub enum BodyFileError {
         field: String,
         message: String,
     },
+    #[error(transparent)]
+    Write(#[from] drape_formats::atomic::WriteError),
 }
 
 /// One array's place in the data section.
@@ -194,15 +196,9 @@ pub fn to_bytes(m: &BodyModel, prov: &Provenance) -> Vec<u8> {
     out
 }
 
-/// Write a model to a `.dbody` file (through a temporary name, so no half-written file is left).
+/// Write a model to a `.dbody` file atomically (drape_formats::atomic: no half-written file is left).
 pub fn write(path: &Path, m: &BodyModel, prov: &Provenance) -> Result<(), BodyFileError> {
-    let io = |source| BodyFileError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let tmp = path.with_extension("dbody.tmp");
-    std::fs::write(&tmp, to_bytes(m, prov)).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
+    Ok(drape_formats::atomic::write_bytes(path, &to_bytes(m, prov))?)
 }
 
 /// Read a `.dbody` file.

@@ -51,9 +51,12 @@ pub fn to_obj_uv(
     s
 }
 
-/// Write an OBJ file through a temporary name.
-pub fn write_obj(path: &Path, vertices: &[Vec3], faces: &[[u32; 3]], comment: &str) -> std::io::Result<()> {
-    let tmp = path.with_extension("obj.tmp");
-    std::fs::write(&tmp, to_obj(vertices, faces, comment))?;
-    std::fs::rename(tmp, path)
+/// Write an OBJ file atomically (a temporary renamed into place once synced: drape_formats::atomic).
+pub fn write_obj(
+    path: &Path,
+    vertices: &[Vec3],
+    faces: &[[u32; 3]],
+    comment: &str,
+) -> Result<(), drape_formats::atomic::WriteError> {
+    drape_formats::atomic::write_bytes(path, to_obj(vertices, faces, comment).as_bytes())
 }

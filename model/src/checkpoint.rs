@@ -46,22 +46,28 @@ fn config_path(base: &Path) -> PathBuf {
     with_suffix(base, "json")
 }
 
-/// Writes `text` to `path` through a temporary name and a rename.
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ModelError> {
-    let tmp = with_suffix(path, "tmp");
-    std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
-    std::fs::rename(&tmp, path).map_err(io(path))
+fn write_err(e: drape_formats::atomic::WriteError) -> ModelError {
+    ModelError::Io {
+        path: e.path,
+        source: e.source,
+    }
 }
 
 /// Saves `module` to `<base>.bpk` and `config` to `<base>.json`.
 pub fn save_part<M: Module, C: Serialize>(module: &M, config: &C, base: &Path) -> Result<(), ModelError> {
+    // Both files atomically (drape_formats::atomic): burn writes the weights under the temporary name.
     let weights = weights_path(base);
-    let mut store = BurnpackStore::from_file(&weights).overwrite(true).auto_extension(false);
+    let file = drape_formats::atomic::AtomicFile::reserve(&weights);
+    let mut store = BurnpackStore::from_file(file.tmp_path())
+        .overwrite(true)
+        .auto_extension(false);
     module
         .save_into(&mut store)
         .map_err(|e| ckpt_err(&weights, format!("saving weights: {e}")))?;
+    drop(store);
+    file.commit().map_err(write_err)?;
     let json = serde_json::to_string_pretty(config).expect("configs serialise");
-    write_atomic(&config_path(base), json.as_bytes())
+    drape_formats::atomic::write_bytes(&config_path(base), json.as_bytes()).map_err(write_err)
 }
 
 /// Reads the config stored beside `<base>.bpk`.
@@ -159,7 +165,7 @@ fn show(v: Option<&Value>) -> String {
 /// Saves every part of `model` and the whole config into directory `dir`.
 pub fn save_pyramid(model: &Pyramid, config: &PyramidConfig, dir: &Path) -> Result<(), ModelError> {
     std::fs::create_dir_all(dir).map_err(io(dir))?;
-    write_atomic(&dir.join("config.json"), config.to_json().as_bytes())?;
+    drape_formats::atomic::write_bytes(&dir.join("config.json"), config.to_json().as_bytes()).map_err(write_err)?;
     let c = &config.conditions;
     save_part(
         &model.conditions.template,

@@ -397,25 +397,22 @@ impl Trainer {
     }
 
     /// Writes the checkpoint to `dir`: the pyramid (loadable by `drape run --model DIR`), the
-    /// optimiser's state and the trainer's. Written into `DIR.tmp` and swapped in, so an interrupted
-    /// save leaves the previous checkpoint whole.
+    /// optimiser's state and the trainer's. Written into a hidden temporary folder and swapped in
+    /// (drape_formats::atomic::AtomicDir), so an interrupted save leaves the previous checkpoint whole.
     pub fn save(&self, dir: &Path) -> Result<(), ModelError> {
-        let tmp = sibling(dir, "tmp");
-        let old = sibling(dir, "old");
-        let _ = std::fs::remove_dir_all(&tmp);
-        save_pyramid(&self.model.valid(), &self.pyramid, &tmp)?;
+        let write = |e: drape_formats::atomic::WriteError| ModelError::Io {
+            path: e.path,
+            source: e.source,
+        };
+        let tmp = drape_formats::atomic::AtomicDir::create(dir).map_err(write)?;
+        save_pyramid(&self.model.valid(), &self.pyramid, tmp.path())?;
         self.optim
-            .save(tmp.join(OPTIMISER_FILE))
-            .map_err(|e| ckpt(&tmp, format!("saving the optimiser: {e:?}")))?;
+            .save(tmp.path().join(OPTIMISER_FILE))
+            .map_err(|e| ckpt(tmp.path(), format!("saving the optimiser: {e:?}")))?;
         let json = serde_json::to_string_pretty(&self.state).expect("state serialises");
-        std::fs::write(tmp.join(STATE_FILE), json).map_err(|e| io(&tmp, e))?;
-        sync_dir(&tmp);
-        let _ = std::fs::remove_dir_all(&old);
-        if dir.exists() {
-            std::fs::rename(dir, &old).map_err(|e| io(dir, e))?;
-        }
-        std::fs::rename(&tmp, dir).map_err(|e| io(dir, e))?;
-        let _ = std::fs::remove_dir_all(&old);
+        std::fs::write(tmp.path().join(STATE_FILE), json).map_err(|e| io(tmp.path(), e))?;
+        sync_dir(tmp.path());
+        tmp.commit().map_err(write)?;
         Ok(())
     }
 
@@ -542,13 +539,6 @@ fn zero_heads(model: &mut Pyramid, pyramid: &PyramidConfig, device: &Device) {
 
 fn scalar(t: &Tensor<1>) -> f64 {
     t.clone().into_scalar::<f32>() as f64
-}
-
-fn sibling(dir: &Path, ext: &str) -> std::path::PathBuf {
-    let mut s = dir.as_os_str().to_os_string();
-    s.push(".");
-    s.push(ext);
-    s.into()
 }
 
 fn sync_dir(dir: &Path) {

@@ -16,7 +16,6 @@
 //! the index (`drape_body::retarget`), deterministic and cheap to recompute. ID is
 //! `MOTION__GARMENT__FABRIC` (MOTION the motion file's stem).
 
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -126,24 +125,18 @@ impl DatasetIndex {
     }
 }
 
-/// Write `value` as pretty JSON to `path` through a temporary file and a rename: a reader never sees a
+/// Write `value` as pretty JSON to `path` atomically (drape_formats::atomic): a reader never sees a
 /// partial file under the final name.
 pub fn write_json_atomic<T: Serialize>(path: &Path, value: &T) -> Result<(), DatasetError> {
-    let io = |action, source| DatasetError::Io {
-        path: path.to_path_buf(),
-        action,
-        source,
-    };
     let text = serde_json::to_string_pretty(value).map_err(|e| DatasetError::Json {
         path: path.to_path_buf(),
         message: e.to_string(),
     })?;
-    let tmp = path.with_extension("json.tmp");
-    let mut f = std::fs::File::create(&tmp).map_err(|e| io("create", e))?;
-    f.write_all(text.as_bytes()).map_err(|e| io("write", e))?;
-    f.sync_all().map_err(|e| io("sync", e))?;
-    drop(f);
-    std::fs::rename(&tmp, path).map_err(|e| io("rename", e))
+    drape_formats::atomic::write_bytes(path, text.as_bytes()).map_err(|e| DatasetError::Io {
+        path: e.path,
+        action: e.what,
+        source: e.source,
+    })
 }
 
 pub fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, DatasetError> {

@@ -170,8 +170,7 @@ fn pose(a: PoseArgs, ctx: &Ctx) -> anyhow::Result<()> {
                 a.out.clone()
             };
             let note = format!("drape body pose: {} frame {f} on {}", a.motion.display(), model.name);
-            body::obj::write_obj(&path, &posed.vertices, &model.faces, &note)
-                .with_context(|| format!("writing {}", path.display()))?;
+            body::obj::write_obj(&path, &posed.vertices, &model.faces, &note)?;
         }
     } else {
         write_body_cache(&a, &model, &betas, &poses, range.start, fps)?;

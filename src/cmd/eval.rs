@@ -82,8 +82,8 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     let md = eval::markdown(&report);
     if let Some(p) = &a.report {
         let json = serde_json::to_string_pretty(&report)?;
-        std::fs::write(p.with_extension("md"), &md)?;
-        std::fs::write(p.with_extension("json"), json)?;
+        drape_stages::formats::atomic::write_bytes(&p.with_extension("md"), md.as_bytes())?;
+        drape_stages::formats::atomic::write_bytes(&p.with_extension("json"), json.as_bytes())?;
     }
     if !ctx.quiet {
         print!("{md}");

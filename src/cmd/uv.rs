@@ -121,7 +121,7 @@ fn atlas(out: &Path, body: Option<&Path>, ctx: &Ctx) -> anyhow::Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     for (topo, a) in [&t.body, &t.skirt] {
         let path = out.join(format!("{}.uvatlas", topo.kind.name()));
-        std::fs::write(&path, a.to_bytes()).with_context(|| format!("writing {}", path.display()))?;
+        drape_stages::formats::atomic::write_bytes(&path, &a.to_bytes())?;
         // Pictures beside it: rest position with the mesh drawn, and the distortion heat map.
         for (kind, suffix) in [(PreviewKind::Position, ""), (PreviewKind::Anisotropy, ".anisotropy")] {
             let img = preview(a, &topo.rest, &topo.faces, 2, kind);

@@ -421,18 +421,8 @@ impl Job {
             metrics: done.metrics.clone(),
         };
         let path = self.manifest_path(item);
-        let tmp = path.with_file_name(format!(".{}.{}.tmp", item.name, std::process::id()));
         let text = serde_json::to_string_pretty(&m).expect("manifest serialises");
-        let write = || -> std::io::Result<()> {
-            let mut f = std::fs::File::create(&tmp)?;
-            f.write_all(text.as_bytes())?;
-            f.sync_all()?;
-            std::fs::rename(&tmp, &path)
-        };
-        write().map_err(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            format!("{}: {e}", path.display())
-        })
+        drape_formats::atomic::write_bytes(&path, text.as_bytes()).map_err(|e| e.to_string())
     }
 
     /// Is `item` complete from an earlier run: a manifest that matches this job's settings, and every
@@ -509,8 +499,8 @@ impl OutLock {
         let mut n = 0;
         for e in rd.flatten() {
             let name = e.file_name().to_string_lossy().into_owned();
-            let ours = name.starts_with('.')
-                && (name.ends_with(".tmp") || name.ends_with(".partial") || name.ends_with(".tmp.png"));
+            // Every writer's temporaries are `.NAME.PID.N.tmp` (drape_formats::atomic).
+            let ours = drape_formats::atomic::temporary_owner(&name).is_some();
             if ours {
                 let p = e.path();
                 let ok = if p.is_dir() {

@@ -206,7 +206,7 @@ fn write_log(path: &Path, lines: &[LogLine]) -> Result<(), String> {
         text.push_str(&serde_json::to_string(l).expect("log serialises"));
         text.push('\n');
     }
-    std::fs::write(path, text).map_err(|e| io(path, e))
+    drape_formats::atomic::write_bytes(path, text.as_bytes()).map_err(|e| e.to_string())
 }
 
 /// Draws the last level's training loss (mean per 20 steps) and the validation loss on a log scale.
@@ -284,9 +284,8 @@ pub fn loss_curve(lines: &[LogLine], path: &Path) -> Result<(), String> {
     }
     let mut sheet = ContactSheet::new(w, h, 1);
     sheet.push(img).map_err(|e| e.to_string())?;
-    let tmp = path.with_extension("partial.png");
-    sheet.write_png(&tmp).map_err(|e| e.to_string())?;
-    std::fs::rename(&tmp, path).map_err(|e| io(path, e))
+    // Atomic: a reader (a browser refreshing the curve mid-run) never sees half a PNG.
+    sheet.write_png(path).map_err(|e| e.to_string())
 }
 
 /// Runs (or resumes) a training run; `on_step` sees every step's progress.
@@ -377,11 +376,10 @@ pub fn train(job: TrainJob, cancel: &CancelToken, mut on_step: impl FnMut(&Progr
                 log.push(line);
                 if best_val.is_none_or(|b| l2 < b) {
                     best_val = Some(l2);
-                    let tmp = job.out.join("best.tmp");
-                    let _ = std::fs::remove_dir_all(&tmp);
-                    save_pyramid(&model, &trainer.pyramid, &tmp).map_err(|e| e.to_string())?;
-                    let _ = std::fs::remove_dir_all(&best);
-                    std::fs::rename(&tmp, &best).map_err(|e| io(&best, e))?;
+                    // A kill mid-save leaves the previous best whole.
+                    let tmp = drape_formats::atomic::AtomicDir::create(&best).map_err(|e| e.to_string())?;
+                    save_pyramid(&model, &trainer.pyramid, tmp.path()).map_err(|e| e.to_string())?;
+                    tmp.commit().map_err(|e| e.to_string())?;
                 }
                 val_rms = Some(rms_mm);
             }

@@ -25,7 +25,6 @@
 //! the loader: rasterising a frame's three images at 512×256 costs about as much as a tenth of a
 //! small-config training step on the same two cores, and the loader then only converts.
 
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -353,14 +352,7 @@ fn contact_planes(
 }
 
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainingSetError> {
-    let mut tmp = path.as_os_str().to_os_string();
-    tmp.push(".partial");
-    let tmp = PathBuf::from(tmp);
-    let mut f = std::fs::File::create(&tmp).map_err(io_err(&tmp, "create"))?;
-    f.write_all(bytes).map_err(io_err(&tmp, "write"))?;
-    f.sync_all().map_err(io_err(&tmp, "fsync"))?;
-    drop(f);
-    std::fs::rename(&tmp, path).map_err(io_err(path, "rename"))
+    drape_formats::atomic::write_bytes(path, bytes).map_err(|e| io_err(&e.path, e.what)(e.source))
 }
 
 /// Builds the training set; items complete from an earlier build (record and file of the right

@@ -32,12 +32,8 @@ pub struct MaskFile {
 
 #[derive(Debug, thiserror::Error)]
 pub enum GarmentFileError {
-    #[error("{}: cannot write: {source}", path.display())]
-    Write {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Write(#[from] drape_formats::atomic::WriteError),
     #[error("{}: cannot read: {source}", path.display())]
     Read {
         path: PathBuf,
@@ -75,10 +71,7 @@ pub fn write(
 ) -> Result<PathBuf, GarmentFileError> {
     // The name is the file's: one plain component, so the files stay in `dir`.
     drape_formats::names::check_file_name("garment name", &g.name)?;
-    std::fs::create_dir_all(dir).map_err(|source| GarmentFileError::Write {
-        path: dir.to_path_buf(),
-        source,
-    })?;
+    std::fs::create_dir_all(dir).map_err(|e| drape_formats::atomic::WriteError::new(dir, "create folder", e))?;
     let obj = dir.join(format!("{}.obj", g.name));
     let verts = g.shaped(topo, betas);
     let note = format!(
@@ -88,21 +81,13 @@ pub fn write(
         g.num_vertices(),
         mask_path(&obj).file_name().unwrap_or_default().to_string_lossy()
     );
-    let written = match uv.filter(|u| u.indices.len() == 3 * g.faces.len()) {
-        Some(u) => {
-            let tmp = obj.with_extension("obj.tmp");
-            std::fs::write(
-                &tmp,
-                crate::obj::to_obj_uv(&verts, &g.faces, &u.values, &u.indices, &note),
-            )
-            .and_then(|_| std::fs::rename(&tmp, &obj))
-        }
-        None => crate::obj::write_obj(&obj, &verts, &g.faces, &note),
-    };
-    written.map_err(|source| GarmentFileError::Write {
-        path: obj.clone(),
-        source,
-    })?;
+    match uv.filter(|u| u.indices.len() == 3 * g.faces.len()) {
+        Some(u) => drape_formats::atomic::write_bytes(
+            &obj,
+            crate::obj::to_obj_uv(&verts, &g.faces, &u.values, &u.indices, &note).as_bytes(),
+        )?,
+        None => crate::obj::write_obj(&obj, &verts, &g.faces, &note)?,
+    }
     let m = MaskFile {
         format: FORMAT.into(),
         version: VERSION,
@@ -120,13 +105,7 @@ pub fn write(
         path: mp.clone(),
         message: e.to_string(),
     })?;
-    let tmp = mp.with_extension("json.tmp");
-    std::fs::write(&tmp, text)
-        .and_then(|_| std::fs::rename(&tmp, &mp))
-        .map_err(|source| GarmentFileError::Write {
-            path: mp.clone(),
-            source,
-        })?;
+    drape_formats::atomic::write_bytes(&mp, text.as_bytes())?;
     Ok(obj)
 }
 

@@ -60,6 +60,16 @@ pub enum CacheError {
     },
 }
 
+impl From<crate::atomic::WriteError> for CacheError {
+    fn from(e: crate::atomic::WriteError) -> Self {
+        CacheError::Io {
+            path: e.path,
+            what: e.what,
+            source: e.source,
+        }
+    }
+}
+
 impl CacheError {
     pub(crate) fn io(path: impl Into<PathBuf>, what: &'static str, source: std::io::Error) -> Self {
         CacheError::Io {

@@ -30,8 +30,7 @@
 //! assert_eq!(files.len(), 3);
 //! ```
 
-pub(crate) mod atomic;
-pub use atomic::{remove_stale_temporaries, remove_stale_temporaries_in};
+pub use crate::atomic::{remove_stale_temporaries, remove_stale_temporaries_in};
 pub mod error;
 pub mod gltf;
 pub mod mesh;

@@ -15,9 +15,9 @@ use std::fs;
 use std::io::{Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
-use super::atomic::AtomicFile;
 use super::error::{CacheError, CacheResult};
 use super::mesh::{AnimatedMeshWriter, CacheMeta, MeshFrame, validate_frames};
+use crate::atomic::AtomicFile;
 
 pub const SIGNATURE: &[u8; 12] = b"POINTCACHE2\0";
 pub const HEADER_BYTES: usize = 32;

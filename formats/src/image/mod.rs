@@ -41,27 +41,8 @@ pub enum ImageError {
     Png { path: PathBuf, message: String },
     #[error("{}: {channels} channels; EXR/PNG UV images hold 1 to 4", path.display())]
     Channels { path: PathBuf, channels: usize },
-    #[error("{}: cannot rename the temporary file into place: {source}", path.display())]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
-}
-
-/// The temporary name a file is written under before it is renamed into place (no half-written file
-/// ever sits under the final name).
-fn tmp_name(path: &Path) -> PathBuf {
-    let mut s = path.as_os_str().to_owned();
-    s.push(".tmp");
-    PathBuf::from(s)
-}
-
-fn rename(tmp: &Path, path: &Path) -> Result<(), ImageError> {
-    std::fs::rename(tmp, path).map_err(|source| ImageError::Io {
-        path: path.to_path_buf(),
-        source,
-    })
+    #[error(transparent)]
+    Write(#[from] crate::atomic::WriteError),
 }
 
 /// Write an image as a float32 EXR: channels R, G, B (missing ones 0) and A (only when C = 4).
@@ -72,8 +53,9 @@ pub fn write_exr(path: &Path, img: &FloatImage) -> Result<(), ImageError> {
             channels: img.channels,
         });
     }
-    let tmp = tmp_name(path);
-    // The `.exr` extension must stay last: the exr crate checks nothing, but tools sniff it.
+    // Written under a temporary name, renamed into place once complete and synced (crate::atomic).
+    let file = crate::atomic::AtomicFile::reserve(path);
+    let tmp = file.tmp_path().to_path_buf();
     let c = img.channels;
     let px = |x: usize, y: usize, k: usize| {
         if k < c {
@@ -95,7 +77,8 @@ pub fn write_exr(path: &Path, img: &FloatImage) -> Result<(), ImageError> {
         path: path.to_path_buf(),
         message: e.to_string(),
     })?;
-    rename(&tmp, path)
+    file.commit()?;
+    Ok(())
 }
 
 /// Read the first RGBA layer of an EXR as a 4-channel f32 image (alpha 1 where the file has none).
@@ -150,13 +133,14 @@ pub fn write_png(
             buf.put_pixel(x as u32, y as u32, image::Rgb(rgb));
         }
     }
-    let tmp = tmp_name(path);
-    buf.save_with_format(&tmp, image::ImageFormat::Png)
+    let file = crate::atomic::AtomicFile::reserve(path);
+    buf.save_with_format(file.tmp_path(), image::ImageFormat::Png)
         .map_err(|e| ImageError::Png {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
-    rename(&tmp, path)
+    file.commit()?;
+    Ok(())
 }
 
 #[cfg(test)]
@@ -187,7 +171,11 @@ mod tests {
                     }
                 }
             }
-            assert!(!dir.path().join(format!("t{c}.exr.tmp")).exists());
+            assert_eq!(
+                std::fs::read_dir(dir.path()).unwrap().count(),
+                c - 2,
+                "a temporary was left"
+            );
         }
     }
 

@@ -84,11 +84,11 @@ impl ContactSheet {
     pub fn write_png(&self, path: &Path) -> Result<(), SheetError> {
         use image::ImageEncoder as _;
         let img = self.compose();
-        let file = |e: crate::cache::CacheError| SheetError::File {
+        let file = |e: crate::atomic::WriteError| SheetError::File {
             path: path.to_path_buf(),
             message: e.to_string(),
         };
-        let mut f = crate::cache::atomic::AtomicFile::create(path).map_err(file)?;
+        let mut f = crate::atomic::AtomicFile::create(path).map_err(file)?;
         image::codecs::png::PngEncoder::new(f.out())
             .write_image(
                 &img.rgb,

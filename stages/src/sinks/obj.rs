@@ -1,23 +1,25 @@
 //! `ObjFramesSink`: one Wavefront OBJ per frame for tools that read nothing else. An output `DIR/shot.obj`
 //! becomes the folder `DIR/shot/` of `shot.NNNN.obj` (motion frame numbers), garment then body as `o`
-//! groups. The folder is filled under a hidden temporary name and renamed into place when complete.
+//! groups. The folder is filled under a hidden temporary name and renamed into place when complete
+//! (drape_formats::atomic::AtomicDir).
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use drape_formats::atomic::AtomicDir;
 use drape_pipeline::{FrameMeta, Sink, StageError};
 
 use crate::frame::DrapedFrame;
 use crate::sequence::{Sequence, output_kind};
 use crate::sinks::completion::Completion;
 
-/// An OBJ output being filled: (temporary folder, final folder, file stem).
-type OpenFolder = (PathBuf, PathBuf, String);
+/// An OBJ output being filled: (its folder, under a temporary name until committed; file stem).
+type OpenFolder = (AtomicDir, String);
 
 pub struct ObjFramesSink {
     pub completion: Arc<Completion>,
-    /// (sequence id, [(temporary folder, final folder, stem)]).
+    /// (sequence id, its OBJ outputs).
     open: Option<(u64, Vec<OpenFolder>)>,
 }
 
@@ -39,12 +41,9 @@ impl ObjFramesSink {
                 .file_name()
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_else(|| "frame".into());
-            let tmp = dir.with_file_name(format!(".{stem}.{}.partial", std::process::id()));
-            if tmp.exists() {
-                std::fs::remove_dir_all(&tmp).map_err(|e| format!("{}: {e}", tmp.display()))?;
-            }
-            std::fs::create_dir_all(&tmp).map_err(|e| format!("{}: {e}", tmp.display()))?;
-            v.push((tmp, dir, stem));
+            // What a killed run left of this folder goes first.
+            drape_formats::atomic::remove_stale_temporaries(&dir);
+            v.push((AtomicDir::create(&dir).map_err(|e| e.to_string())?, stem));
         }
         Ok(v)
     }
@@ -89,8 +88,8 @@ impl Sink for ObjFramesSink {
             self.open = Some((seq.id, dirs));
         }
         let (_, dirs) = self.open.as_ref().expect("set above");
-        for (tmp, _, stem) in dirs {
-            let path = tmp.join(format!("{stem}.{:04}.obj", f.motion_frame));
+        for (tmp, stem) in dirs {
+            let path = tmp.path().join(format!("{stem}.{:04}.obj", f.motion_frame));
             write_obj(&path, f).map_err(|e| {
                 StageError::new(format!(
                     "{}: frame {}: {}: {e}",
@@ -103,14 +102,11 @@ impl Sink for ObjFramesSink {
         if meta.last {
             let (_, dirs) = self.open.take().expect("open");
             let mut files = Vec::new();
-            for (tmp, dir, _) in dirs {
-                if dir.exists() {
-                    std::fs::remove_dir_all(&dir)
-                        .map_err(|e| StageError::new(format!("{}: replacing {}: {e}", seq.name(), dir.display())))?;
-                }
-                std::fs::rename(&tmp, &dir)
-                    .map_err(|e| StageError::new(format!("{}: {}: {e}", seq.name(), dir.display())))?;
-                files.push(dir);
+            for (tmp, _) in dirs {
+                files.push(
+                    tmp.commit()
+                        .map_err(|e| StageError::new(format!("{}: {e}", seq.name())))?,
+                );
             }
             self.completion.report(seq, files, None)?;
         }
@@ -118,10 +114,7 @@ impl Sink for ObjFramesSink {
     }
 
     fn abort(&mut self) {
-        if let Some((_, dirs)) = self.open.take() {
-            for (tmp, _, _) in dirs {
-                let _ = std::fs::remove_dir_all(tmp);
-            }
-        }
+        // Dropping an uncommitted folder removes it.
+        self.open.take();
     }
 }

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{Value, json};
 
-use crate::cache::atomic::{AtomicFile, temp_name};
+use crate::atomic::{AtomicFile, temp_name};
 use crate::cache::error::{CacheError, CacheResult};
 
 pub(crate) const FLOAT: u32 = 5126;
@@ -121,7 +121,7 @@ impl BinSpool {
         let copied = std::io::copy(&mut r, o).map_err(io)?;
         debug_assert_eq!(copied, self.len);
         o.write_all(&[0u8; 4][..(bin_len - self.len) as usize]).map_err(io)?;
-        file.commit()
+        Ok(file.commit()?)
     }
 }
 

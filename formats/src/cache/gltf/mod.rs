@@ -26,10 +26,10 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{Value, json};
 
-use super::atomic::temp_name;
 use super::error::{CacheError, CacheResult};
 use super::mesh::CacheMeta;
 use super::mesh::{AnimatedMeshWriter, MeshDesc, MeshFrame, MeshTopology, UvSet, check_identifier, validate_frames};
+use crate::atomic::temp_name;
 use glb::{ARRAY_BUFFER, BinSpool, ELEMENT_ARRAY_BUFFER, FLOAT, UNSIGNED_INT, UNSIGNED_SHORT, min_max};
 
 /// A 128 × 128 PNG of 16 × 16 squares in two greys with a red and a green edge (v grows away from the

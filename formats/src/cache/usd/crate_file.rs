@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 
 use super::intcode::{compress_i32, fast_compress};
 use super::layer::{AttrSpec, LayerSpec, PrimSpec, Specifier, Value};
-use crate::cache::atomic::AtomicFile;
+use crate::atomic::AtomicFile;
 use crate::cache::error::{CacheError, CacheResult};
 
 const BOOTSTRAP_BYTES: usize = 88;
@@ -433,7 +433,7 @@ impl CrateWriter {
         out.seek(SeekFrom::Start(0))
             .map_err(|e| CacheError::io(self.file.final_path(), "seek", e))?;
         self.file.out().write_all(&boot).map_err(|e| self.io(e))?;
-        self.file.commit()
+        Ok(self.file.commit()?)
     }
 
     fn tokens_section(&self) -> Vec<u8> {

@@ -10,7 +10,7 @@ use std::io::{BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use super::layer::{AttrSpec, LayerSpec, PrimSpec, Specifier, Value};
-use crate::cache::atomic::{AtomicFile, temp_name};
+use crate::atomic::{AtomicFile, temp_name};
 use crate::cache::error::{CacheError, CacheResult};
 
 struct Spool {
@@ -77,7 +77,7 @@ impl UsdaWriter {
         for p in &layer.prims {
             self.prim(p, 0, true)?;
         }
-        self.file.commit()
+        Ok(self.file.commit()?)
     }
 
     fn prim(&mut self, p: &PrimSpec, depth: usize, blank_line: bool) -> CacheResult<()> {
