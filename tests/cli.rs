@@ -239,3 +239,49 @@ fn garment_register_keeps_its_files_in_out_and_never_over_its_input() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(out.join("coat2.obj").is_file() && out.join("coat2.garment.json").is_file());
 }
+
+/// Honest messages (issue 17 class 6): a missing or folder input says so in the OS's words before any
+/// work (no graph is built, nothing is printed on stdout), and an upper-case extension is the same
+/// format everywhere (accepted up front means written, never refused later).
+#[test]
+fn missing_inputs_say_why_before_work_and_upper_case_extensions_are_formats() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("nope.bvh");
+    std::fs::create_dir(dir.path().join("folder.bvh")).unwrap();
+    for (motion, reason) in [
+        (missing, "No such file"),
+        (dir.path().join("folder.bvh"), "is a folder"),
+    ] {
+        let out = drape()
+            .args(["run", "--garment", "t-shirt", "--baseline", "--motion"])
+            .arg(&motion)
+            .arg("--out")
+            .arg(dir.path().join("a.usdc"))
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{stderr}");
+        assert!(stderr.contains("--motion") && stderr.contains(reason), "{stderr}");
+        assert!(
+            out.stdout.is_empty(),
+            "work was started: {}",
+            String::from_utf8_lossy(&out.stdout)
+        );
+    }
+    let walk = dir.path().join("WALK.TXT");
+    std::fs::copy(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("samples/motions/humanoid3d_walk.txt"),
+        &walk,
+    )
+    .unwrap();
+    let usd = dir.path().join("POSE.USDC");
+    let out = drape()
+        .args(["body", "pose", "--quiet", "--frames", "0..2", "--motion"])
+        .arg(&walk)
+        .arg("--out")
+        .arg(&usd)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(&std::fs::read(&usd).unwrap()[..8], b"PXR-USDC", "not a crate file");
+}

@@ -84,3 +84,52 @@ fn an_amass_npz_drapes_and_moves_the_legs() {
     // Root travel in 4 frames is 6.7 cm; the swing adds to it at the ankles.
     assert!(moved > 0.08, "lower legs moved only {moved} m");
 }
+
+/// drape's own outputs given back as motions: the skinned body of a `--with-body` GLB is the motion it
+/// was draped on (the posed body from it equals the posed body from the original clip, to float
+/// precision), and a morph-target cache, which has no skeleton, is refused saying so.
+#[test]
+fn drapes_own_glb_reads_back_as_its_motion_and_a_mesh_cache_is_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let glb = dir.path().join("run.glb");
+    ok(drape()
+        .args(["run", "--garment", "shorts", "--baseline", "--quiet", "--with-body"])
+        .args(["--frames", &format!("0..{FRAMES}")])
+        .arg("--motion")
+        .arg(motion("walk"))
+        .arg("--out")
+        .arg(&glb));
+    let pose = |m: &std::path::Path, out: &str| {
+        let p = dir.path().join(out);
+        ok(drape()
+            .args(["body", "pose", "--quiet", "--motion"])
+            .arg(m)
+            .arg("--out")
+            .arg(&p));
+        common::read_pc2(&p)
+    };
+    let back = pose(&glb, "back.pc2");
+    let original = pose(&motion("walk"), "original.pc2");
+    assert_eq!(back.len(), FRAMES);
+    let d = max_diff(&back, &original[..FRAMES]);
+    assert!(
+        d < 1e-5,
+        "the body posed from drape's GLB is {d} m from the original motion's"
+    );
+    // A body-pose GLB is morph targets only: no skin to read.
+    let cache = dir.path().join("cache.glb");
+    ok(drape()
+        .args(["body", "pose", "--quiet", "--motion"])
+        .arg(motion("walk"))
+        .args(["--frames", "0..3"])
+        .arg("--out")
+        .arg(&cache));
+    let out = drape()
+        .args(["body", "pose", "--motion"])
+        .arg(&cache)
+        .arg("--out")
+        .arg(dir.path().join("x.pc2"))
+        .output()
+        .unwrap();
+    common::refused(&out, &["cache.glb", "skins", "mesh cache", "no skin"]);
+}

@@ -13,7 +13,7 @@ use crate::model::{BodyModel, JointRegressor, SkinWeights};
 
 #[derive(Debug, thiserror::Error)]
 pub enum SmplLoadError {
-    #[error("{}: cannot read", path.display())]
+    #[error("{}: cannot read: {source}", path.display())]
     Io {
         path: PathBuf,
         #[source]

@@ -51,6 +51,16 @@ impl std::error::Error for QualityFailed {}
 
 /// Write a quality report, say its verdict (unless quiet) and turn a failed one into
 /// [`QualityFailed`].
+/// An input file named by `flag`, checked before any work: it exists and is a file, or the error says
+/// why not in the OS's words (a missing motion must not first build a graph and print its table).
+pub fn check_input_file(flag: &str, path: &std::path::Path) -> anyhow::Result<()> {
+    match std::fs::metadata(path) {
+        Ok(m) if m.is_dir() => anyhow::bail!("{flag} {}: is a folder, not a file", path.display()),
+        Ok(_) => Ok(()),
+        Err(e) => anyhow::bail!("{flag} {}: cannot read: {e}", path.display()),
+    }
+}
+
 pub fn write_report(
     r: &drape_stages::report::QualityReport,
     path: &std::path::Path,

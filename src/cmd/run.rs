@@ -223,6 +223,7 @@ fn sample_path(p: &Path, k: usize) -> PathBuf {
 }
 
 pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
+    super::check_input_file("--motion", &a.motion)?;
     let garment = GarmentSpec::parse(&a.garment)?;
     let frames = match &a.frames {
         Some(s) => FrameRange::parse(s).map_err(anyhow::Error::msg).context("--frames")?,

@@ -10,7 +10,7 @@ use serde::Deserialize;
 
 #[derive(Debug, thiserror::Error)]
 pub enum AssetError {
-    #[error("{}: cannot read", path.display())]
+    #[error("{}: cannot read: {source}", path.display())]
     Io {
         path: PathBuf,
         #[source]

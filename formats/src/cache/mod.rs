@@ -45,6 +45,12 @@ pub use mesh::{AnimatedMeshWriter, CacheMeta, MeshDesc, MeshFrame, MeshTopology,
 pub use pc2::{Pc2Cache, Pc2Writer, read_pc2, read_pc16};
 pub use usd::{UsdCacheOptions, UsdCacheWriter, UsdEncoding};
 
+/// A path's extension in lower case: `SHOT.USDC` is a `.usdc` everywhere, never accepted in one place
+/// and refused in another.
+pub fn lower_extension(path: &Path) -> Option<String> {
+    Some(path.extension()?.to_str()?.to_ascii_lowercase())
+}
+
 /// Opens the writer the extension asks for: `.usda`/`.usdc`/`.usd` (clip chunks of `clip_frames` if
 /// given), `.pc2` (one mesh) or `.glb` (every mesh as morph targets; a skinned body needs
 /// [`GltfCacheWriter::create`] with a [`SkinnedMeshDesc`]).
@@ -60,7 +66,7 @@ pub fn create_writer(
             UsdCacheOptions { encoding, clip_frames },
         )?));
     }
-    match path.extension().and_then(|e| e.to_str()) {
+    match lower_extension(path).as_deref() {
         Some("pc2") => Ok(Box::new(Pc2Writer::create(path, meta)?)),
         Some("glb") => Ok(Box::new(GltfCacheWriter::create(
             path,

@@ -45,10 +45,15 @@ impl<'a> Tokens<'a> {
         Tokens { words, i: 0, path }
     }
 
+    /// The line of the token read last (the one an error is about), or of the first one.
     fn line(&self) -> usize {
-        self.words
-            .get(self.i.min(self.words.len().saturating_sub(1)))
-            .map_or(0, |w| w.0)
+        self.words.get(self.i.saturating_sub(1)).map_or(0, |w| w.0)
+    }
+
+    /// The line of the next token and how many tokens that line holds from here.
+    fn next_row(&self) -> Option<(usize, usize)> {
+        let line = self.words.get(self.i)?.0;
+        Some((line, self.words[self.i..].iter().take_while(|w| w.0 == line).count()))
     }
 
     fn err(&self, field: &str, msg: impl Into<String>) -> MotionError {
@@ -260,6 +265,31 @@ pub fn parse(path: &Path, bytes: &[u8], opts: &BvhOptions) -> Result<Motion, Mot
     let mut rotations = Vec::with_capacity(frames * jn);
     let mut translations = animated_t.then(|| Vec::with_capacity(frames * jn));
     for f in 0..frames {
+        // One line per frame, one value per channel (the BVH convention every exporter follows): a
+        // short or long row is reported at its own line and frame, not where the values run out.
+        let at = |line| At {
+            line: Some(line),
+            frame: Some(f),
+        };
+        match t.next_row() {
+            None => {
+                return Err(MotionError::invalid(
+                    path,
+                    at(t.line()),
+                    "MOTION",
+                    format!("the file ends after {f} of {frames} frames (truncated?)"),
+                ));
+            }
+            Some((line, n)) if n != total => {
+                return Err(MotionError::invalid(
+                    path,
+                    at(line),
+                    "MOTION",
+                    format!("{n} values on the frame's line; the hierarchy has {total} channels"),
+                ));
+            }
+            Some(_) => {}
+        }
         for j in 0..jn {
             let mut pos = skeleton.offsets[j];
             let mut q = Quat::IDENTITY;
@@ -466,9 +496,35 @@ Frame Time: 0.04
             .unwrap_err()
             .to_string();
         assert!(
-            e.contains("t.bvh") && e.contains("frame 1") && e.contains("truncated"),
+            e.contains("t.bvh") && e.contains("line 25") && e.contains("frame 1") && e.contains("12 values"),
             "{e}"
         );
+        // A whole row missing: the end of the file, frame 1.
+        let rows: Vec<&str> = SMALL.lines().collect();
+        let short = rows[..rows.len() - 1].join("\n");
+        let e = parse(Path::new("t.bvh"), short.as_bytes(), &BvhOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("frame 1") && e.contains("after 1 of 2 frames"), "{e}");
+        // A short row in the middle is reported at its own line and frame, not where the values run
+        // out (four values short on the first of two rows, the second row whole).
+        let mid = SMALL.replace("0 90 0 0 0 0   10 0 0 0 0 0   0\n", "0 90 0 0 0 0   10 0 0\n");
+        let e = parse(Path::new("t.bvh"), mid.as_bytes(), &BvhOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("line 24") && e.contains("frame 0") && e.contains("9 values"),
+            "{e}"
+        );
+        // Errors name the line of the bad token (line 23 holds the frame time).
+        let e = parse(
+            Path::new("t.bvh"),
+            SMALL.replace("Frame Time: 0.04", "Frame Time: x").as_bytes(),
+            &BvhOptions::default(),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("line 23") && e.contains("Frame Time"), "{e}");
         let nan = SMALL.replace("12 0 0 0 0 0   90", "12 0 0 nan 0 0   90");
         let e = parse(Path::new("t.bvh"), nan.as_bytes(), &BvhOptions::default())
             .unwrap_err()

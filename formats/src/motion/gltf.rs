@@ -113,10 +113,24 @@ pub fn parse(path: &Path, bytes: &[u8], opts: &GltfOptions) -> Result<Motion, Mo
         }
         buffers.push(data);
     }
-    let skin = doc
-        .skins()
-        .nth(opts.skin)
-        .ok_or_else(|| bad("skins", format!("no skin {}", opts.skin)))?;
+    let skin = doc.skins().nth(opts.skin).ok_or_else(|| {
+        let n = doc.skins().len();
+        let morphs = doc
+            .meshes()
+            .any(|m| m.primitives().any(|p| p.morph_targets().len() > 0));
+        bad(
+            "skins",
+            match (n, morphs) {
+                (0, true) => "no skin: this is a mesh cache (morph-target animation, as `drape run` and \
+                                  `drape body pose` write it), not a skeleton; a motion is read from a skin \
+                                  and its animation (export the armature, or use the drape run's skinned \
+                                  `--with-body` GLB)"
+                    .into(),
+                (0, false) => "no skin: a motion is read from a skin (skeleton) and its animation".into(),
+                _ => format!("no skin {} (the file has {n})", opts.skin),
+            },
+        )
+    })?;
     let joint_nodes: Vec<gltf::Node> = skin.joints().collect();
     let nodes: Vec<gltf::Node> = doc.nodes().collect();
     let mut node_parent = vec![None; nodes.len()];

@@ -312,7 +312,7 @@ impl fmt::Display for At {
 /// and the field.
 #[derive(Debug, thiserror::Error)]
 pub enum MotionError {
-    #[error("{}: cannot read", path.display())]
+    #[error("{}: cannot read: {source}", path.display())]
     Io {
         path: PathBuf,
         #[source]

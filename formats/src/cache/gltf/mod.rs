@@ -197,7 +197,7 @@ pub struct GltfCacheWriter {
 
 impl GltfCacheWriter {
     pub fn create(path: &Path, desc: &GltfCacheDesc) -> CacheResult<Self> {
-        if path.extension().and_then(|e| e.to_str()) != Some("glb") {
+        if crate::cache::lower_extension(path).as_deref() != Some("glb") {
             return Err(CacheError::invalid(
                 path,
                 "extension",
@@ -682,14 +682,17 @@ fn morph_mesh(bin: &mut BinSpool, m: &MeshDesc) -> CacheResult<MorphMesh> {
     })
 }
 
-/// A morph-target accessor for `[n][3]` displacements: none (all zero), sparse (when the moved vertices'
-/// index + value take less than the dense array) or dense. `bounds`: POSITION targets need min/max.
+/// A morph-target accessor for `[n][3]` displacements: sparse (when the moved vertices' index + value
+/// take less than the dense array) or dense. All zero is a sparse accessor of one zero entry: glTF
+/// allows an accessor with neither buffer view nor sparse (zeros), but strict readers (gltf-rs, so
+/// drape's own motion reader) refuse it. `bounds`: POSITION targets need min/max.
 fn displacement(bin: &mut BinSpool, d: &[[f32; 3]], bounds: bool) -> CacheResult<usize> {
     let n = d.len();
-    let moved: Vec<u32> = (0..n as u32).filter(|&i| d[i as usize] != [0.0; 3]).collect();
-    let mut a = if moved.is_empty() {
-        json!({"componentType": FLOAT, "count": n, "type": "VEC3"})
-    } else if moved.len() * 16 < n * 12 {
+    let mut moved: Vec<u32> = (0..n as u32).filter(|&i| d[i as usize] != [0.0; 3]).collect();
+    if moved.is_empty() && n > 0 {
+        moved.push(0);
+    }
+    let mut a = if moved.len() * 16 < n * 12 || moved.len() == 1 {
         let vals: Vec<[f32; 3]> = moved.iter().map(|&i| d[i as usize]).collect();
         let iv = bin.view(bytemuck::cast_slice(&moved), None)?;
         let vv = bin.view(bytemuck::cast_slice(&vals), None)?;

@@ -57,7 +57,7 @@ pub enum UsdEncoding {
 impl UsdEncoding {
     /// `.usda` is text; `.usdc` and `.usd` are crate.
     pub fn from_path(path: &Path) -> Option<Self> {
-        match path.extension()?.to_str()? {
+        match crate::cache::lower_extension(path)?.as_str() {
             "usda" => Some(UsdEncoding::Usda),
             "usdc" | "usd" => Some(UsdEncoding::Usdc),
             _ => None,
