@@ -285,3 +285,49 @@ fn missing_inputs_say_why_before_work_and_upper_case_extensions_are_formats() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(&std::fs::read(&usd).unwrap()[..8], b"PXR-USDC", "not a crate file");
 }
+
+/// Shape coefficients are checked before work (issue 17 class 4): too many, non-finite or beyond the
+/// shape space's ±5 σ are refused naming `--betas` (a NaN was blamed on the motion, ±50 ran), while a
+/// shape inside the range drapes.
+#[test]
+fn out_of_range_betas_are_refused_before_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let walk = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("samples/motions/humanoid3d_walk.txt");
+    let run = |betas: &str| {
+        drape()
+            .args([
+                "run",
+                "--quiet",
+                "--garment",
+                "shorts",
+                "--baseline",
+                "--frames",
+                "0..2",
+            ])
+            .arg(format!("--betas={betas}"))
+            .arg("--motion")
+            .arg(&walk)
+            .arg("--out")
+            .arg(dir.path().join("b.pc2"))
+            .output()
+            .unwrap()
+    };
+    let many = vec!["0.1"; 40].join(",");
+    for (betas, needle) in [
+        ("50", "±5"),
+        ("NaN", "not a finite"),
+        ("-6", "±5"),
+        (many.as_str(), "40 shape"),
+    ] {
+        let out = run(betas);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "--betas {betas}: {stderr}");
+        assert!(
+            stderr.contains("--betas") && stderr.contains(needle),
+            "--betas {betas}: {stderr}"
+        );
+        assert!(!dir.path().join("b.pc2").exists(), "--betas {betas} wrote a cache");
+    }
+    let out = run("2.5,-1");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}

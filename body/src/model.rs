@@ -95,6 +95,9 @@ impl SkinWeights {
     }
 }
 
+/// The largest shape coefficient taken, in standard deviations (see [`BodyModel::check_betas`]).
+pub const MAX_BETA: f32 = 5.0;
+
 /// An SMPL-style body model. Rest frames of all joints are world-aligned (SMPL's convention): a pose's
 /// local rotations turn bones about their joints in the parent's world-aligned frame.
 #[derive(Clone, Debug, PartialEq)]
@@ -132,6 +135,30 @@ impl BodyModel {
 
     pub fn joint(&self, name: &str) -> Option<usize> {
         self.joint_names.iter().position(|n| n == name)
+    }
+
+    /// Checks shape coefficients before any work: no more than the body has, finite, and within
+    /// ±[`MAX_BETA`] (the coefficients are principal components scaled to unit variance, for the
+    /// MakeHuman body as for SMPL; past a few standard deviations the linear shape space leaves human
+    /// proportions, and at ±50 the body is metres wide and the run spends minutes and gigabytes).
+    pub fn check_betas(&self, betas: &[f32]) -> Result<(), String> {
+        if betas.len() > self.num_betas {
+            return Err(format!(
+                "{} shape coefficients given; the body `{}` has {}",
+                betas.len(),
+                self.name,
+                self.num_betas
+            ));
+        }
+        if let Some((i, b)) = betas.iter().enumerate().find(|(_, b)| !b.is_finite()) {
+            return Err(format!("coefficient {i} is {b}, not a finite number"));
+        }
+        if let Some((i, b)) = betas.iter().enumerate().find(|(_, b)| b.abs() > MAX_BETA) {
+            return Err(format!(
+                "coefficient {i} is {b}; shapes are within ±{MAX_BETA} (standard deviations of the body's shape space)"
+            ));
+        }
+        Ok(())
     }
 
     /// [V] vertices shaped by `betas` (missing betas are 0, extra ones ignored).

@@ -58,8 +58,11 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     if let (Some(w), false) = (warning, ctx.quiet) {
         eprintln!("warning: {w}");
     }
+    let body = load_body(s.body.as_deref())?;
+    body.check_betas(&s.betas)
+        .map_err(|e| anyhow::anyhow!("{}: betas: {e}", a.job.display()))?;
     let opts = RunOptions {
-        assets: Arc::new(BodyAssets::new(load_body(s.body.as_deref())?)),
+        assets: Arc::new(BodyAssets::new(body)),
         betas: s.betas.clone(),
         model: models,
         levels: s.levels,

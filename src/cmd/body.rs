@@ -154,6 +154,13 @@ fn pose(a: PoseArgs, ctx: &Ctx) -> anyhow::Result<()> {
     } else {
         a.betas.clone()
     };
+    model.check_betas(&betas).map_err(|e| {
+        if a.betas.is_empty() {
+            anyhow::anyhow!("{}: field `betas`: {e}", a.motion.display())
+        } else {
+            anyhow::anyhow!("--betas: {e}")
+        }
+    })?;
     let poses = retarget::retarget(&model, &betas, &m, range.clone())?;
     let fps = motion::standard_rate(m.fps as f64);
     if kind == "obj" {

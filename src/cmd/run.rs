@@ -199,8 +199,12 @@ impl ModeArgs {
         if let (Some(w), false) = (warning, ctx.quiet) {
             eprintln!("warning: {w}");
         }
+        let model = load_body(body)?;
+        model
+            .check_betas(&self.betas)
+            .map_err(|e| anyhow::anyhow!("--betas: {e}"))?;
         Ok(RunOptions {
-            assets: Arc::new(BodyAssets::new(load_body(body)?)),
+            assets: Arc::new(BodyAssets::new(model)),
             betas: self.betas.clone(),
             model: models,
             levels: self.levels,
