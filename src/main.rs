@@ -43,8 +43,12 @@ enum Command {
     Train(cmd::train::Args),
     /// Evaluate drapes against ground truth (V2V, Chamfer, collisions, ...).
     Eval(cmd::eval::Args),
-    /// Split a batch into render-farm tasks.
+    /// Render-farm jobs: a batch as an OpenJD job bundle (AWS Deadline Cloud) of chunk tasks.
     Farm(cmd::farm::Args),
+    /// A farm task: drape one frame chunk of one item of a batch job.
+    Chunk(cmd::chunk::Args),
+    /// A farm job's last step: assemble items from their chunks, write the summary.
+    Stitch(cmd::stitch::Args),
     /// Render posed or draped frames to a PNG contact sheet.
     Preview(cmd::preview::Args),
 }
@@ -60,6 +64,8 @@ fn main() -> ExitCode {
         cli.command,
         Command::Run(_)
             | Command::Batch(_)
+            | Command::Chunk(_)
+            | Command::Stitch(_)
             | Command::Dataset(_)
             | Command::Demo(_)
             | Command::Eval(_)
@@ -99,6 +105,8 @@ fn main() -> ExitCode {
         Command::Train(a) => cmd::train::run(a, &ctx),
         Command::Eval(a) => cmd::eval::run(a, &ctx),
         Command::Farm(a) => cmd::farm::run(a, &ctx),
+        Command::Chunk(a) => cmd::chunk::run(a, &ctx),
+        Command::Stitch(a) => cmd::stitch::run(a, &ctx),
         Command::Preview(a) => cmd::preview::run(a, &ctx),
     };
     match result {

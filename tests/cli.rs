@@ -1,4 +1,4 @@
-//! End-to-end checks of the `drape` binary: version, unbuilt subcommands, the demo run, Ctrl-C.
+//! End-to-end checks of the `drape` binary: version, farm commands' bad input, the demo run, Ctrl-C.
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -18,22 +18,17 @@ fn version_is_the_crate_version() {
 }
 
 #[test]
-fn unbuilt_subcommands_say_so_and_fail() {
-    // Those a later issue fills; each must fail loudly rather than succeed doing nothing.
-    {
-        let cmd = "farm";
-        let out = drape().args([cmd, "--some-flag", "value"]).output().unwrap();
+fn farm_commands_name_a_missing_job_file_and_fail() {
+    // Every subcommand is built now; a bad call fails loudly with the file named, never a silent success.
+    for args in [
+        &["farm", "openjd", "no-such-job.toml", "--out", "bundle"][..],
+        &["chunk", "no-such-job.toml", "--item", "a", "--frames", "0..8"][..],
+        &["stitch", "no-such-job.toml"][..],
+    ] {
+        let out = drape().args(args).output().unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(
-            out.status.code(),
-            Some(1),
-            "`drape {cmd}` exited {:?}: {stderr}",
-            out.status
-        );
-        assert!(
-            stderr.contains(&format!("`drape {cmd}` is not built yet")),
-            "{cmd}: {stderr}"
-        );
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {stderr}");
+        assert!(stderr.contains("no-such-job.toml"), "{args:?}: {stderr}");
     }
 }
 

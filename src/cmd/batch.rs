@@ -64,6 +64,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         model: models,
         levels: s.levels,
         with_body: s.with_body,
+        clean_temporaries: true,
     };
     anyhow::ensure!(
         s.clip_frames != Some(0),

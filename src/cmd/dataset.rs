@@ -4,10 +4,9 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use anyhow::Context as _;
 use drape_stages::body::default_body::load_body;
 use drape_stages::sim::SequenceConfig;
-use drape_stages::simulate::{self, DatasetJob, GarmentSpec, ItemOutcome};
+use drape_stages::simulate::{self, DatasetJob, DatasetMode, GarmentSpec, ItemOutcome};
 
 use super::Ctx;
 
@@ -67,9 +66,16 @@ pub struct SimulateArgs {
     /// Body model (.dbody or SMPL .npz); default the embedded MakeHuman body.
     #[arg(long)]
     pub body: Option<PathBuf>,
+    /// A farm's first step: write only the garment templates (garments/).
+    #[arg(long, conflicts_with_all = ["item", "index_only"])]
+    pub garments_only: bool,
+    /// A farm task: simulate only this item (MOTION__GARMENT__FABRIC); no index.
+    #[arg(long, conflicts_with = "index_only")]
+    pub item: Option<String>,
+    /// A farm's last step: write only the index, of the items complete; fails if one is not.
+    #[arg(long)]
+    pub index_only: bool,
 }
-
-const MOTION_EXTENSIONS: [&str; 6] = ["txt", "npz", "bvh", "glb", "gltf", "mat"];
 
 pub fn run(args: Args, ctx: &Ctx) -> anyhow::Result<()> {
     match args.command {
@@ -79,22 +85,7 @@ pub fn run(args: Args, ctx: &Ctx) -> anyhow::Result<()> {
 }
 
 fn simulate_cmd(a: SimulateArgs, ctx: &Ctx) -> anyhow::Result<()> {
-    let motions: Vec<PathBuf> = if a.motions.is_dir() {
-        let mut m: Vec<PathBuf> = std::fs::read_dir(&a.motions)
-            .with_context(|| format!("reading {}", a.motions.display()))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| {
-                p.extension()
-                    .and_then(|e| e.to_str())
-                    .is_some_and(|e| MOTION_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
-            })
-            .collect();
-        m.sort();
-        m
-    } else {
-        vec![a.motions.clone()]
-    };
-    anyhow::ensure!(!motions.is_empty(), "{}: no motion files in it", a.motions.display());
+    let motions = simulate::motion_files(&a.motions)?;
     let garments = a
         .garments
         .iter()
@@ -129,6 +120,12 @@ fn simulate_cmd(a: SimulateArgs, ctx: &Ctx) -> anyhow::Result<()> {
             out: a.out.clone(),
             jobs,
             config: SequenceConfig::default(),
+            mode: match (&a.item, a.garments_only, a.index_only) {
+                (Some(id), ..) => DatasetMode::Item(id.clone()),
+                (None, true, _) => DatasetMode::Garments,
+                (None, _, true) => DatasetMode::Index,
+                _ => DatasetMode::All,
+            },
         },
         &ctx.cancel,
         |o| {

@@ -3,6 +3,7 @@
 
 pub mod batch;
 pub mod body;
+pub mod chunk;
 pub mod dataset;
 pub mod demo;
 pub mod eval;
@@ -12,6 +13,7 @@ pub mod model;
 pub mod preview;
 pub mod run;
 pub mod simulate;
+pub mod stitch;
 pub mod train;
 pub mod uv;
 
@@ -73,17 +75,4 @@ pub fn write_report(
         ))
     );
     Ok(())
-}
-
-/// Arguments of a subcommand that is not built yet: accept anything, so that `drape X --help` and
-/// `drape X ...` both reach `not_built` and say so instead of failing on a parse error.
-#[derive(clap::Args, Debug)]
-pub struct Pending {
-    #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
-    pub rest: Vec<String>,
-}
-
-/// The error of a subcommand that a later issue fills: never a silent success.
-pub fn not_built(command: &str, what: &str) -> anyhow::Result<()> {
-    anyhow::bail!("`drape {command}` is not built yet ({what}); nothing was done")
 }

@@ -205,6 +205,7 @@ impl ModeArgs {
             model: models,
             levels: self.levels,
             with_body,
+            clean_temporaries: true,
         })
     }
 }

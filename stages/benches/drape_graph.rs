@@ -50,6 +50,7 @@ fn run(
         model,
         levels: None,
         with_body: false,
+        clean_temporaries: true,
     };
     let spec = SequenceSpec {
         name: garment.into(),

@@ -345,8 +345,8 @@ impl Job {
 }
 
 /// FNV-1a 64: a fast content hash for "is this the file we wrote" (not a security hash).
-const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
-fn fnv1a(bytes: &[u8], mut h: u64) -> u64 {
+pub(crate) const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+pub(crate) fn fnv1a(bytes: &[u8], mut h: u64) -> u64 {
     for &b in bytes {
         h ^= b as u64;
         h = h.wrapping_mul(0x0000_0100_0000_01b3);
@@ -372,7 +372,7 @@ pub struct Manifest {
 }
 
 /// Every plain file under `path` (itself if a file; OBJ outputs are folders), sorted.
-fn files_under(path: &Path) -> std::io::Result<Vec<PathBuf>> {
+pub(crate) fn files_under(path: &Path) -> std::io::Result<Vec<PathBuf>> {
     if path.is_dir() {
         let mut v = Vec::new();
         for e in std::fs::read_dir(path)? {
@@ -385,7 +385,7 @@ fn files_under(path: &Path) -> std::io::Result<Vec<PathBuf>> {
     }
 }
 
-fn record(path: &Path) -> std::io::Result<FileRecord> {
+pub(crate) fn record(path: &Path) -> std::io::Result<FileRecord> {
     let mut h = FNV_OFFSET;
     let mut f = std::fs::File::open(path)?;
     let mut buf = vec![0u8; 1 << 20];

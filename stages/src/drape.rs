@@ -39,6 +39,20 @@ pub struct GraphOptions {
     pub push_out: Option<f32>,
     /// Count the garment vertices inside the body after the push-out too (for a quality report).
     pub recount_inside: bool,
+    /// A farm chunk of a one-sequence run (`crate::farm`); `None`: every frame is written.
+    pub chunk: Option<ChunkWindow>,
+}
+
+/// A farm task's share of a shot. The sequence streams these frames plus one on each side where the
+/// shot has them: those context frames are never written, but they are the neighbours that the USD
+/// velocities (central differences) and the jitter (second differences) of the chunk's first and last
+/// frames need, so a chunk holds exactly the bits a run of the whole shot writes for its frames.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ChunkWindow {
+    /// The motion frames written, `A..B`.
+    pub frames: std::ops::Range<usize>,
+    /// The value-clip index of the chunk in the shot (USD `chunk_NNNNN`; `clip_frames` frames each).
+    pub clip: usize,
 }
 
 impl Default for GraphOptions {
@@ -50,6 +64,7 @@ impl Default for GraphOptions {
             preview_frames: 8,
             push_out: Some(0.004),
             recount_inside: false,
+            chunk: None,
         }
     }
 }
@@ -130,7 +145,7 @@ pub fn build(
         })
         .sink(
             SinkSpec::new("cache").capacity(cap),
-            CacheSink::new(g.clip_frames, completion.clone()),
+            CacheSink::new(g.clip_frames, completion.clone()).with_chunk(g.chunk.clone()),
         )
         .sink(
             SinkSpec::new("obj").capacity(cap),
@@ -142,7 +157,7 @@ pub fn build(
         )
         .sink(
             SinkSpec::new("metrics").capacity(cap),
-            MetricsSink::new(completion.clone()),
+            MetricsSink::new(completion.clone(), g.chunk.as_ref().map(|c| c.frames.clone())),
         )
         .build()?;
     Ok(DrapeRun { graph, log, completion })

@@ -278,6 +278,7 @@ pub fn evaluate(
         model: job.model.clone(),
         levels: job.levels,
         with_body: true,
+        clean_temporaries: true,
     };
     let graph_opts = GraphOptions {
         push_out: None,

@@ -18,6 +18,7 @@ pub mod demo;
 pub mod drape;
 pub mod encode;
 pub mod eval;
+pub mod farm;
 pub mod frame;
 pub mod garment;
 pub mod level;

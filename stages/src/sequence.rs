@@ -176,6 +176,10 @@ pub struct RunOptions {
     /// Stop after this many pyramid levels (detail control); `None`: all.
     pub levels: Option<usize>,
     pub with_body: bool,
+    /// Remove what killed runs left beside the outputs (temporaries of processes no longer alive).
+    /// Off for a farm chunk: other hosts' live writers share the folder and `/proc` knows nothing of
+    /// them; the stitch, which runs when every chunk task has ended, cleans instead.
+    pub clean_temporaries: bool,
 }
 
 impl Sequence {
@@ -241,7 +245,7 @@ impl Sequence {
         }
         check_distinct(&spec.outputs, opts.with_body).map_err(fail)?;
         // What a killed run of these outputs left behind goes now (a USD's value clips included).
-        for out in &spec.outputs {
+        for out in spec.outputs.iter().filter(|_| opts.clean_temporaries) {
             for p in written_paths(out, opts.with_body) {
                 drape_formats::cache::remove_stale_temporaries(&p);
                 drape_formats::cache::remove_stale_temporaries_in(&p.with_extension("clips"));

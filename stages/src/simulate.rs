@@ -451,6 +451,69 @@ pub struct DatasetJob {
     /// Parallel items (threads), each a one-worker simulation graph.
     pub jobs: usize,
     pub config: SequenceConfig,
+    /// All of it, or one farm step's part.
+    pub mode: DatasetMode,
+}
+
+/// Motion file extensions a data set reads from a folder.
+pub const MOTION_EXTENSIONS: [&str; 6] = ["txt", "npz", "bvh", "glb", "gltf", "mat"];
+
+/// The motions of a data set: every motion file in the folder `path` (sorted), or `path` itself.
+pub fn motion_files(path: &Path) -> Result<Vec<PathBuf>, SimulateError> {
+    if !path.is_dir() {
+        return Ok(vec![path.to_path_buf()]);
+    }
+    let mut m: Vec<PathBuf> = std::fs::read_dir(path)
+        .map_err(|e| io_err(path, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.extension()
+                .and_then(|e| e.to_str())
+                .is_some_and(|e| MOTION_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
+        })
+        .collect();
+    m.sort();
+    if m.is_empty() {
+        return Err(io_err(path, "no motion files in it"));
+    }
+    Ok(m)
+}
+
+/// The id of every item of a data set, in plan order (motion × garment × fabric).
+pub fn item_ids(motions: &[PathBuf], garments: &[GarmentSpec], fabrics: &[String]) -> Vec<String> {
+    let mut ids = Vec::new();
+    for m in motions {
+        for g in garments {
+            for f in fabrics {
+                let key = ItemKey {
+                    motion: m.to_string_lossy().into_owned(),
+                    garment: match g {
+                        GarmentSpec::Kind(..) => g.to_string(),
+                        GarmentSpec::Obj(p) => p.to_string_lossy().into_owned(),
+                    },
+                    fabric: f.clone(),
+                };
+                ids.push(key.id());
+            }
+        }
+    }
+    ids
+}
+
+/// Which part of a data set a run does. A farm runs one item per task (a simulation steps frame after
+/// frame, so an item cannot be cut in time), after a task that writes the shared garment files and
+/// before one that writes the index: concurrent tasks then never write the same file.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub enum DatasetMode {
+    /// Garments, every item not complete yet, the index.
+    #[default]
+    All,
+    /// Only the garment templates (`garments/`).
+    Garments,
+    /// Only the item with this id (`MOTION__GARMENT__FABRIC`); the garments must be there, no index.
+    Item(String),
+    /// Only the index, of the items complete and verified; the others are listed as failed.
+    Index,
 }
 
 /// What happened to one item.
@@ -511,7 +574,19 @@ pub fn run_dataset(
     let mut garments = Vec::new();
     for spec in &job.garments {
         let lg = load_garment(&job.model, spec)?;
-        let path = file::write(&garments_dir, &lg.garment, &lg.topology, None, &[], None)?;
+        let path = match job.mode {
+            DatasetMode::All | DatasetMode::Garments => {
+                file::write(&garments_dir, &lg.garment, &lg.topology, None, &[], None)?
+            }
+            // Written by the garments task; a task never rewrites what another may be reading.
+            DatasetMode::Item(_) | DatasetMode::Index => {
+                let p = garments_dir.join(format!("{}.obj", lg.garment.name));
+                if !p.is_file() {
+                    return Err(io_err(&p, "missing: run the data set's garments step first"));
+                }
+                p
+            }
+        };
         let rel = path
             .strip_prefix(&job.out)
             .map_or_else(|_| path.clone(), Path::to_path_buf);
@@ -535,6 +610,22 @@ pub fn run_dataset(
                     fabric: f.clone(),
                 });
             }
+        }
+    }
+    if job.mode == DatasetMode::Garments {
+        return Ok(DatasetReport {
+            index: job.out.join(dataset::INDEX_FILE),
+            outcomes: Vec::new(),
+        });
+    }
+    if let DatasetMode::Item(id) = &job.mode {
+        let ids: Vec<String> = plan.iter().map(|i| i.key.id()).collect();
+        plan.retain(|i| i.key.id() == *id);
+        if plan.is_empty() {
+            return Err(io_err(
+                &job.out,
+                format!("no item `{id}` in this data set (its items: {})", ids.join(", ")),
+            ));
         }
     }
     let motions: Vec<Mutex<Option<Arc<Motion>>>> = job.motions.iter().map(|_| Mutex::new(None)).collect();
@@ -564,6 +655,9 @@ pub fn run_dataset(
             && dataset::verify_item(&job.out, &rec, &item.key, frames.start, frames.len()).is_ok()
         {
             return Ok(ItemOutcome::Skipped(rec));
+        }
+        if job.mode == DatasetMode::Index {
+            return Err(format!("{id}: not complete (its simulate task has not run or failed)"));
         }
         // Not complete: whatever is there is stale or partial and is replaced.
         let _ = std::fs::remove_file(&record_path);
@@ -637,7 +731,10 @@ pub fn run_dataset(
         }
     }
     let index = job.out.join(dataset::INDEX_FILE);
-    dataset::write_json_atomic(&index, &DatasetIndex::new(job.body_name.clone(), items, failed))?;
+    // One item's task leaves the index to the index task (concurrent tasks would each list only theirs).
+    if !matches!(job.mode, DatasetMode::Item(_)) {
+        dataset::write_json_atomic(&index, &DatasetIndex::new(job.body_name.clone(), items, failed))?;
+    }
     if cancel.is_cancelled() {
         return Err(PipelineError::Cancelled.into());
     }

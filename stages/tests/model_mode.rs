@@ -87,6 +87,7 @@ fn staged(dir: &Path, out: &Path, frames: &str, levels: Option<usize>) -> Vec<Ve
         model: Some(Arc::new(set)),
         levels,
         with_body: false,
+        clean_temporaries: true,
     };
     let spec = SequenceSpec {
         name: "walk".into(),

@@ -44,7 +44,7 @@ pub use error::{CacheError, CacheResult};
 pub use gltf::{GltfCacheDesc, GltfCacheWriter, Skeleton, SkinnedMeshDesc, Trs};
 pub use mesh::{AnimatedMeshWriter, CacheMeta, MeshDesc, MeshFrame, MeshTopology, UvSet};
 pub use pc2::{Pc2Cache, Pc2Writer, read_pc2, read_pc16};
-pub use usd::{UsdCacheOptions, UsdCacheWriter, UsdEncoding};
+pub use usd::{ClipChunk, UsdCacheOptions, UsdCacheWriter, UsdEncoding, write_clip_set};
 
 /// Opens the writer the extension asks for: `.usda`/`.usdc`/`.usd` (clip chunks of `clip_frames` if
 /// given), `.pc2` (one mesh) or `.glb` (every mesh as morph targets; a skinned body needs

@@ -17,10 +17,11 @@ use drape_body::BodyModel;
 use drape_body::garment::mesh::{CornerUv, vertex_normals};
 use drape_formats::cache::{
     AnimatedMeshWriter, CacheMeta, GltfCacheDesc, GltfCacheWriter, MeshDesc, MeshFrame, MeshTopology, Skeleton,
-    SkinnedMeshDesc, Trs, UvSet, create_writer,
+    SkinnedMeshDesc, Trs, UsdCacheOptions, UsdCacheWriter, UsdEncoding, UvSet, create_writer,
 };
 use drape_pipeline::{FrameMeta, Sink, StageError};
 
+use crate::drape::ChunkWindow;
 use crate::frame::DrapedFrame;
 use crate::sequence::{Sequence, output_kind};
 use crate::sinks::completion::Completion;
@@ -91,6 +92,8 @@ pub struct CacheSink {
     /// it (garment, body).
     held: Option<DrapedFrame>,
     before: Option<MeshPoints>,
+    /// A farm chunk: only its frames are written (USD as value-clip pieces), the others are context.
+    chunk: Option<ChunkWindow>,
 }
 
 /// The body as a glTF skinned mesh: bind pose = the shaped rest body, one glTF joint per body joint
@@ -176,63 +179,66 @@ impl CacheSink {
             open: None,
             held: None,
             before: None,
+            chunk: None,
         }
     }
 
-    fn open_caches(&self, seq: &Sequence) -> Result<Vec<Cache>, String> {
-        let garment = MeshDesc {
-            name: "garment".into(),
-            topology: MeshTopology {
-                uvs: seq.garment_uv.as_ref().map(uv_set),
-                ..MeshTopology::triangles(seq.garment.num_vertices(), &seq.garment.faces)
-            },
-            has_normals: true,
-            has_velocities: false,
-        };
-        let model = &seq.assets.model;
-        let body_uvs = seq.assets.body_uv().map(uv_set);
-        let body = MeshDesc {
-            name: "body".into(),
-            topology: MeshTopology {
-                uvs: body_uvs.clone(),
-                ..MeshTopology::triangles(model.num_vertices(), &model.faces)
-            },
-            has_normals: true,
-            has_velocities: false,
-        };
-        let moving = |m: &MeshDesc| MeshDesc {
+    /// Write only a farm chunk of the sequence (see [`ChunkWindow`]).
+    pub fn with_chunk(mut self, chunk: Option<ChunkWindow>) -> CacheSink {
+        self.chunk = chunk;
+        self
+    }
+
+    /// The USD cache's description of a sequence, as [`CacheSink`] writes it: the garment (and the body)
+    /// with velocities, frames from `start_frame`; `draped_with` is "model" or "baseline". `drape stitch`
+    /// writes a farm job's clip-set layers from it.
+    pub fn usd_meta(seq: &Sequence, start_frame: usize, draped_with: &str) -> CacheMeta {
+        let (garment, body) = mesh_descs(seq);
+        let moving = |m: MeshDesc| MeshDesc {
             has_velocities: true,
-            ..m.clone()
+            ..m
         };
-        let provenance = provenance(
-            &seq.spec.motion,
-            [
-                ("sequence", seq.name().to_string()),
-                ("garment", seq.spec.garment.to_string()),
-                (
-                    "draped_with",
-                    if seq.model.is_some() { "model" } else { "baseline" }.into(),
-                ),
-            ],
-        );
-        let meta = |meshes: Vec<MeshDesc>| CacheMeta {
-            root_name: "Drape".into(),
-            fps: seq.fps,
-            start_frame: seq.frames.start as i64,
-            meshes,
-            provenance: provenance.clone(),
-        };
+        let mut meshes = vec![moving(garment)];
+        if seq.with_body {
+            meshes.push(moving(body));
+        }
+        cache_meta(seq, start_frame, draped_with, meshes)
+    }
+
+    /// The PC2 cache of the garment (or, with `body`, of the body) of a sequence from `start_frame`.
+    pub fn pc2_meta(seq: &Sequence, start_frame: usize, body: bool) -> CacheMeta {
+        let (garment, body_mesh) = mesh_descs(seq);
+        let draped_with = if seq.model.is_some() { "model" } else { "baseline" };
+        cache_meta(seq, start_frame, draped_with, vec![if body { body_mesh } else { garment }])
+    }
+
+    fn open_caches(&self, seq: &Sequence) -> Result<Vec<Cache>, String> {
+        let (garment, body) = mesh_descs(seq);
+        let model = &seq.assets.model;
+        let body_uvs = body.topology.uvs.clone();
+        let draped_with = if seq.model.is_some() { "model" } else { "baseline" };
+        let start = self.chunk.as_ref().map_or(seq.frames.start, |c| c.frames.start);
+        let meta = |meshes: Vec<MeshDesc>| cache_meta(seq, start, draped_with, meshes);
         let mut caches: Vec<Cache> = Vec::new();
         let result = (|| {
             for out in &seq.spec.outputs {
                 match output_kind(out) {
                     Some("usdc" | "usda" | "usd") => {
-                        let mut meshes = vec![moving(&garment)];
-                        if seq.with_body {
-                            meshes.push(moving(&body));
-                        }
+                        let meta = CacheSink::usd_meta(seq, start, draped_with);
+                        let writer: Box<dyn AnimatedMeshWriter> = match (&self.chunk, UsdEncoding::from_path(out)) {
+                            (Some(c), Some(encoding)) => Box::new(UsdCacheWriter::create_piece(
+                                out,
+                                &meta,
+                                UsdCacheOptions {
+                                    encoding,
+                                    clip_frames: self.clip_frames,
+                                },
+                                c.clip,
+                            )?),
+                            _ => create_writer(out, &meta, self.clip_frames)?,
+                        };
                         caches.push(Cache {
-                            writer: Writer::Any(create_writer(out, &meta(meshes), self.clip_frames)?),
+                            writer: Writer::Any(writer),
                             garment: true,
                             body_points: seq.with_body,
                             velocities: true,
@@ -300,6 +306,48 @@ impl CacheSink {
     }
 }
 
+/// The garment's and the body's mesh descriptions (normals, no velocities).
+fn mesh_descs(seq: &Sequence) -> (MeshDesc, MeshDesc) {
+    let garment = MeshDesc {
+        name: "garment".into(),
+        topology: MeshTopology {
+            uvs: seq.garment_uv.as_ref().map(uv_set),
+            ..MeshTopology::triangles(seq.garment.num_vertices(), &seq.garment.faces)
+        },
+        has_normals: true,
+        has_velocities: false,
+    };
+    let model = &seq.assets.model;
+    let body = MeshDesc {
+        name: "body".into(),
+        topology: MeshTopology {
+            uvs: seq.assets.body_uv().map(uv_set),
+            ..MeshTopology::triangles(model.num_vertices(), &model.faces)
+        },
+        has_normals: true,
+        has_velocities: false,
+    };
+    (garment, body)
+}
+
+/// A cache of `meshes` of the sequence, its first frame `start_frame`, with its provenance.
+fn cache_meta(seq: &Sequence, start_frame: usize, draped_with: &str, meshes: Vec<MeshDesc>) -> CacheMeta {
+    CacheMeta {
+        root_name: "Drape".into(),
+        fps: seq.fps,
+        start_frame: start_frame as i64,
+        meshes,
+        provenance: provenance(
+            &seq.spec.motion,
+            [
+                ("sequence", seq.name().to_string()),
+                ("garment", seq.spec.garment.to_string()),
+                ("draped_with", draped_with.to_string()),
+            ],
+        ),
+    }
+}
+
 /// `STEM.body.pc2` beside a `.pc2` garment cache (`drape run` and `drape simulate` with the body).
 pub fn body_cache_path(out: &Path) -> PathBuf {
     let stem = out
@@ -364,6 +412,9 @@ impl CacheSink {
     /// Writes `f` to every open cache; with `moving`, its velocities from the frame before it
     /// (`self.before`) and `next` (one-sided where either is missing).
     fn write_to_caches(&mut self, f: &DrapedFrame, next: Option<&DrapedFrame>, moving: bool) -> Result<(), StageError> {
+        if self.chunk.as_ref().is_some_and(|c| !c.frames.contains(&f.motion_frame)) {
+            return Ok(()); // a context frame: only a neighbour of the chunk's own
+        }
         let seq = &f.seq;
         let fail = |e: String| StageError::new(format!("{}: frame {}: {e}", seq.name(), f.motion_frame));
         let before = self.before.as_ref();

@@ -62,6 +62,34 @@ impl SequenceMetrics {
     pub fn jitter(&self) -> f64 {
         self.garment_acceleration - self.body_acceleration
     }
+
+    /// A sequence's figures from its frames' (in frame order) and the vertices the push-out moved:
+    /// means over frames (accelerations over the frames that have one), the largest strain. The one
+    /// definition for a whole run and for the chunks of a farm job stitched together (`crate::farm`),
+    /// so both give the same bits: every sum runs over the frames in order.
+    pub fn from_frames(per_frame: Vec<FrameQuality>, garment_vertices: usize, pushed: u64) -> SequenceMetrics {
+        let frames = per_frame.len();
+        let n = frames.max(1) as f64;
+        let mean = |v: &mut dyn Iterator<Item = f64>| v.sum::<f64>() / n;
+        let after: Vec<f64> = per_frame.iter().filter_map(|f| f.inside_after_percent).collect();
+        let acc: Vec<(f64, f64)> = per_frame
+            .iter()
+            .filter_map(|f| Some((f.garment_acceleration?, f.body_acceleration?)))
+            .collect();
+        let acc_n = acc.len().max(1) as f64;
+        SequenceMetrics {
+            frames,
+            garment_vertices,
+            inside_percent: mean(&mut per_frame.iter().map(|f| f.inside_percent)),
+            pushed,
+            garment_acceleration: acc.iter().map(|a| a.0).sum::<f64>() / acc_n,
+            body_acceleration: acc.iter().map(|a| a.1).sum::<f64>() / acc_n,
+            inside_after_percent: (!after.is_empty()).then(|| after.iter().sum::<f64>() / n),
+            mean_strain_percent: mean(&mut per_frame.iter().map(|f| f.mean_strain_percent)),
+            max_strain_percent: per_frame.iter().map(|f| f.max_strain_percent).fold(0.0, f64::max),
+            per_frame,
+        }
+    }
 }
 
 /// Mean |a − 2b + c| over points, in units of the inputs per frame².
@@ -83,27 +111,28 @@ type Points = (Vec<[f32; 3]>, Vec<[f32; 3]>);
 
 struct Running {
     id: u64,
-    m: SequenceMetrics,
-    inside_sum: f64,
+    garment_vertices: usize,
+    pushed: u64,
+    per_frame: Vec<FrameQuality>,
     /// The last two frames' (garment, body), oldest first.
     history: Vec<Points>,
-    acc_sum: (f64, f64),
-    acc_frames: usize,
     /// The garment's edges with their rest lengths on the shaped template, m.
     edges: Vec<Link>,
-    strain_sum: f64,
-    inside_after_sum: Option<f64>,
 }
 
 pub struct MetricsSink {
     pub completion: Arc<Completion>,
+    /// A farm chunk: only these motion frames count; the frames around them are the accelerations'
+    /// neighbours (`crate::drape::ChunkWindow`).
+    pub window: Option<std::ops::Range<usize>>,
     running: Option<Running>,
 }
 
 impl MetricsSink {
-    pub fn new(completion: Arc<Completion>) -> MetricsSink {
+    pub fn new(completion: Arc<Completion>, window: Option<std::ops::Range<usize>>) -> MetricsSink {
         MetricsSink {
             completion,
+            window,
             running: None,
         }
     }
@@ -126,34 +155,23 @@ impl Sink for MetricsSink {
                 .collect();
             self.running = Some(Running {
                 id: f.seq.id,
-                m: SequenceMetrics {
-                    garment_vertices: f.garment.len(),
-                    ..Default::default()
-                },
-                inside_sum: 0.0,
+                garment_vertices: f.garment.len(),
+                pushed: 0,
+                per_frame: Vec::new(),
                 history: Vec::with_capacity(3),
-                acc_sum: (0.0, 0.0),
-                acc_frames: 0,
                 edges,
-                strain_sum: 0.0,
-                inside_after_sum: None,
             });
         }
         let r = self.running.as_mut().expect("set above");
         let nv = f.garment.len().max(1) as f64;
-        r.m.frames += 1;
-        let inside = 100.0 * f.inside as f64 / nv;
-        r.inside_sum += inside;
-        r.m.pushed += f.pushed as u64;
-        let inside_after = f.inside_after.map(|n| 100.0 * n as f64 / nv);
-        if let Some(a) = inside_after {
-            *r.inside_after_sum.get_or_insert(0.0) += a;
+        let counted = self.window.as_ref().is_none_or(|w| w.contains(&f.motion_frame));
+        if counted {
+            r.pushed += f.pushed as u64;
         }
+        let inside = 100.0 * f.inside as f64 / nv;
+        let inside_after = f.inside_after.map(|n| 100.0 * n as f64 / nv);
         let points: Vec<glam::Vec3> = f.garment.iter().map(|&p| p.into()).collect();
         let (mean_strain, max_strain) = edge_strain(&points, &r.edges);
-        let (mean_strain, max_strain) = (mean_strain as f64, max_strain as f64);
-        r.strain_sum += mean_strain;
-        r.m.max_strain_percent = r.m.max_strain_percent.max(100.0 * max_strain);
         if r.history.len() == 2 {
             let fps2 = f.seq.fps * f.seq.fps;
             let (g0, b0) = &r.history[0];
@@ -162,36 +180,31 @@ impl Sink for MetricsSink {
                 mean_second_difference(g0, g1, &f.garment) * fps2,
                 mean_second_difference(b0, b1, &f.body) * fps2,
             );
-            r.acc_sum.0 += ga;
-            r.acc_sum.1 += ba;
-            r.acc_frames += 1;
             r.history.remove(0);
             // The difference is centred on the previous frame.
-            if let Some(prev) = r.m.per_frame.last_mut() {
+            if let Some(prev) = r.per_frame.last_mut() {
                 prev.garment_acceleration = Some(ga);
                 prev.body_acceleration = Some(ba);
             }
         }
         r.history.push((f.garment.clone(), f.body.clone()));
-        r.m.per_frame.push(FrameQuality {
+        r.per_frame.push(FrameQuality {
             frame: f.motion_frame,
             inside_percent: inside,
             inside_after_percent: inside_after,
-            mean_strain_percent: 100.0 * mean_strain,
-            max_strain_percent: 100.0 * max_strain,
+            mean_strain_percent: 100.0 * mean_strain as f64,
+            max_strain_percent: 100.0 * max_strain as f64,
             garment_acceleration: None,
             body_acceleration: None,
         });
         if meta.last {
-            let mut r = self.running.take().expect("running");
-            let frames = r.m.frames as f64;
-            r.m.inside_percent = r.inside_sum / frames;
-            r.m.inside_after_percent = r.inside_after_sum.map(|s| s / frames);
-            r.m.mean_strain_percent = 100.0 * r.strain_sum / frames;
-            let n = r.acc_frames.max(1) as f64;
-            r.m.garment_acceleration = r.acc_sum.0 / n;
-            r.m.body_acceleration = r.acc_sum.1 / n;
-            self.completion.report(&f.seq, Vec::new(), Some(r.m))?;
+            let r = self.running.take().expect("running");
+            let mut per_frame = r.per_frame;
+            if let Some(w) = &self.window {
+                per_frame.retain(|q| w.contains(&q.frame));
+            }
+            let m = SequenceMetrics::from_frames(per_frame, r.garment_vertices, r.pushed);
+            self.completion.report(&f.seq, Vec::new(), Some(m))?;
         }
         Ok(())
     }

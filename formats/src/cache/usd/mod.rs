@@ -28,6 +28,11 @@
 //! chunk renamed into place only when complete); `finish` stitches: `<stem>.clips/manifest.<ext>` declares
 //! the animated attributes, and the file at `path` holds the topology and the clip set (`assetPaths`,
 //! `active`, identity `times`, `manifestAssetPath`, `primPath`) so one stage reads every chunk.
+//!
+//! A render farm writes one shot's clips in separate processes: [`UsdCacheWriter::create_piece`] writes
+//! only chunks, numbered from a given index, each under its final name `chunk_NNNNN` exactly as the
+//! single-process writer would have written it (same bytes); [`write_clip_set`] then writes the manifest
+//! and the clip-set layer once every chunk is there (`drape stitch`).
 
 mod crate_file;
 mod intcode;
@@ -161,9 +166,11 @@ impl Encoder {
     }
 }
 
-struct Chunk {
-    path: PathBuf,
-    start: f64,
+/// One value-clip chunk of a shot: its file and the stage time of its first sample.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ClipChunk {
+    pub path: PathBuf,
+    pub start: f64,
 }
 
 /// Writes a USD cache frame by frame (see the module docs for the layout and the streaming contract).
@@ -174,11 +181,13 @@ pub struct UsdCacheWriter {
     frames: u64,
     /// The single layer, or the chunk being filled, with the time of its first sample.
     current: Option<(Encoder, f64)>,
-    chunks: Vec<Chunk>,
+    chunks: Vec<ClipChunk>,
     clip_dir: Option<PathBuf>,
     done: bool,
     /// Frame at which a write failed: the files are in an unknown state, only `abort` is left.
     failed: Option<u64>,
+    /// A piece of a shot: the index of its first chunk; `finish` writes no manifest or clip set.
+    piece: Option<usize>,
 }
 
 impl UsdCacheWriter {
@@ -197,6 +206,7 @@ impl UsdCacheWriter {
             clip_dir: None,
             done: false,
             failed: None,
+            piece: None,
         };
         if opts.clip_frames.is_none() {
             // Open the file now so an unwritable path fails at create, not at the first frame.
@@ -207,6 +217,22 @@ impl UsdCacheWriter {
             fs::create_dir_all(&dir).map_err(|e| CacheError::io(&dir, "create clip directory", e))?;
             w.clip_dir = Some(dir);
         }
+        Ok(w)
+    }
+
+    /// A piece of the shot at `path`: value-clip chunks only, the first numbered `first_chunk` (frame 0
+    /// of `meta` is that chunk's first frame, so `meta.start_frame` is the shot's start plus
+    /// `first_chunk × clip_frames`). `finish` returns the chunks; [`write_clip_set`] completes the shot.
+    pub fn create_piece(path: &Path, meta: &CacheMeta, opts: UsdCacheOptions, first_chunk: usize) -> CacheResult<Self> {
+        if opts.clip_frames.is_none() {
+            return Err(CacheError::invalid(
+                path,
+                "clip_frames",
+                "a piece of a shot is made of value clips: give clip_frames",
+            ));
+        }
+        let mut w = UsdCacheWriter::create(path, meta, opts)?;
+        w.piece = Some(first_chunk);
         Ok(w)
     }
 
@@ -324,7 +350,7 @@ impl UsdCacheWriter {
             let layer = self.layer((start, end), Specifier::Def, true, false, None);
             let path = enc.path().to_path_buf();
             enc.finish(&layer)?;
-            self.chunks.push(Chunk { path, start });
+            self.chunks.push(ClipChunk { path, start });
         }
         Ok(())
     }
@@ -335,8 +361,11 @@ impl UsdCacheWriter {
             let _ = fs::remove_file(&c.path);
         }
         if let Some(dir) = self.clip_dir.take() {
-            for name in ["manifest.usda", "manifest.usdc"] {
-                let _ = fs::remove_file(dir.join(name));
+            // A piece never wrote the manifest: it is the stitch's (or an earlier whole run's).
+            if self.piece.is_none() {
+                for name in ["manifest.usda", "manifest.usdc"] {
+                    let _ = fs::remove_file(dir.join(name));
+                }
             }
             let _ = fs::remove_dir(&dir); // only if empty: never delete what we did not write
         }
@@ -347,12 +376,25 @@ impl UsdCacheWriter {
             return Err(CacheError::invalid(&self.path, "frames", "no frame was written"));
         }
         let range = (self.time(0), self.time(self.frames - 1));
-        let Some(dir) = self.clip_dir.clone() else {
+        if self.clip_dir.is_none() {
             let (enc, _) = self.current.take().expect("single-layer encoder open");
             let layer = self.layer(range, Specifier::Def, true, true, None);
             return Ok(vec![enc.finish(&layer)?]);
-        };
+        }
         self.close_chunk()?;
+        if self.piece.is_some() {
+            return Ok(self.chunks.iter().map(|c| c.path.clone()).collect());
+        }
+        let chunks = std::mem::take(&mut self.chunks);
+        let r = self.write_clip_set(range, &chunks);
+        self.chunks = chunks; // removed by Drop if the clip set failed
+        r
+    }
+
+    /// The manifest `<stem>.clips/manifest.<ext>` and the top layer at `path` (topology and the clip
+    /// set over `chunks`, in time order); returns them and the chunks, as `finish` does.
+    fn write_clip_set(&self, range: (f64, f64), chunks: &[ClipChunk]) -> CacheResult<Vec<PathBuf>> {
+        let dir = self.clip_dir_path();
         let ext = self.opts.encoding.ext();
         let manifest = dir.join(format!("manifest.{ext}"));
         let layer = self.layer(range, Specifier::Over, false, false, None);
@@ -363,7 +405,7 @@ impl UsdCacheWriter {
                 (
                     "active".into(),
                     Value::Vec2dArray(
-                        self.chunks
+                        chunks
                             .iter()
                             .enumerate()
                             .map(|(i, c)| [c.start, i as f64])
@@ -372,7 +414,7 @@ impl UsdCacheWriter {
                 ),
                 (
                     "assetPaths".into(),
-                    Value::AssetPathArray(self.chunks.iter().map(|c| self.clip_rel(&c.path)).collect()),
+                    Value::AssetPathArray(chunks.iter().map(|c| self.clip_rel(&c.path)).collect()),
                 ),
                 ("manifestAssetPath".into(), Value::AssetPath(self.clip_rel(&manifest))),
                 ("primPath".into(), Value::String(format!("/{}", self.meta.root_name))),
@@ -382,9 +424,41 @@ impl UsdCacheWriter {
         let layer = self.layer(range, Specifier::Def, false, true, Some(clips));
         let top = Encoder::create(self.opts.encoding, &self.path, 0)?.finish(&layer)?;
         let mut files = vec![top, manifest];
-        files.extend(self.chunks.iter().map(|c| c.path.clone()));
+        files.extend(chunks.iter().map(|c| c.path.clone()));
         Ok(files)
     }
+}
+
+/// Completes a shot whose value-clip `chunks` were written as pieces ([`UsdCacheWriter::create_piece`]):
+/// writes its manifest and top layer, byte for byte what one writer of all its frames would have, and
+/// returns every file of the shot (top layer, manifest, chunks). `meta` is the whole shot's (its
+/// `start_frame` the first frame), `frames` its length; `chunks` must tile it in order, each file
+/// complete (the caller checks them: this writes only the two layers that reference them).
+pub fn write_clip_set(
+    path: &Path,
+    meta: &CacheMeta,
+    opts: UsdCacheOptions,
+    frames: u64,
+    chunks: &[ClipChunk],
+) -> CacheResult<Vec<PathBuf>> {
+    meta.validate(path)?;
+    if frames == 0 || chunks.is_empty() {
+        return Err(CacheError::invalid(path, "frames", "no frame was written"));
+    }
+    let w = UsdCacheWriter {
+        path: path.to_path_buf(),
+        meta: meta.clone(),
+        opts,
+        frames,
+        current: None,
+        chunks: Vec::new(),
+        clip_dir: None,
+        done: true, // nothing of its own to remove on drop
+        failed: None,
+        piece: None,
+    };
+    let range = (w.time(0), w.time(frames - 1));
+    w.write_clip_set(range, chunks)
 }
 
 /// Clip samples are authored at stage times, so clip time = stage time; a repeated pair would mean a
