@@ -64,13 +64,12 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     };
     if !ctx.quiet {
         println!(
-            "{}: {} tasks in {} steps; check it with `openjd check {}`, run it here with `openjd run {}`, \
-             submit it with `deadline bundle submit {}`",
+            "{}: {} tasks in {} steps\n  check:  openjd check {}\n  run it here:  {}\n  submit:  deadline bundle submit {}",
             bundle.dir.display(),
             bundle.tasks,
             bundle.steps,
             bundle.files[0].display(),
-            bundle.files[0].display(),
+            bundle.local_run(),
             bundle.dir.display()
         );
     }

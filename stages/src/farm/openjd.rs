@@ -35,6 +35,19 @@ pub struct Bundle {
     /// Tasks of the drape (or simulate) steps.
     pub tasks: usize,
     pub steps: usize,
+    /// The job parameter values the bundle was made with (parameter_values.yaml).
+    pub values: Vec<(String, String)>,
+}
+
+impl Bundle {
+    /// The `openjd run` command line that runs the whole job here with the bundle's values.
+    pub fn local_run(&self) -> String {
+        let mut c = format!("openjd run {}", self.files[0].display());
+        for (k, v) in &self.values {
+            c.push_str(&format!(" -p '{k}={v}'"));
+        }
+        c
+    }
 }
 
 /// The bundle's job parameters beyond the job file and output folder.
@@ -54,15 +67,17 @@ fn path_str(p: &Path) -> String {
     abs(p).display().to_string()
 }
 
-/// The job parameters every bundle has: the job file, the output folder, the drape command.
-pub(crate) fn common_parameters(job_file: &Path, out: &Path, drape: &str, what: &str) -> Vec<Yaml> {
+/// The job parameters every bundle has: the job file, the output folder, the drape command. The two
+/// paths have no default: OpenJD joins a PATH default to the template's folder and refuses one outside
+/// it, so their values are in parameter_values.yaml (what `deadline bundle submit` reads) and
+/// `openjd run` takes them as `-p NAME=VALUE` ([`Bundle::local_run`]).
+pub(crate) fn common_parameters(drape: &str, what: &str) -> Vec<Yaml> {
     vec![
         map([
             ("name", s("JobFile")),
             ("type", s("PATH")),
             ("objectType", s("FILE")),
             ("dataFlow", s("IN")),
-            ("default", s(path_str(job_file))),
             ("description", s(format!("The {what} job file (TOML); its paths are relative to it."))),
             (
                 "userInterface",
@@ -84,7 +99,6 @@ pub(crate) fn common_parameters(job_file: &Path, out: &Path, drape: &str, what: 
             ("type", s("PATH")),
             ("objectType", s("DIRECTORY")),
             ("dataFlow", s("OUT")),
-            ("default", s(path_str(out))),
             ("description", s("Output folder (replaces the job file's `out`).")),
             (
                 "userInterface",
@@ -240,7 +254,7 @@ pub fn write_drape_bundle(farm: &FarmJob, dir: &Path, o: &BundleOptions) -> Resu
         ("dependencies", depends_on(&stitch_steps)),
         ("script", action(args, None)),
     ]));
-    let mut params = common_parameters(&job.file, &job.out, &o.drape_command, "drape batch");
+    let mut params = common_parameters(&o.drape_command, "drape batch");
     params.push(map([
         ("name", s("Device")),
         ("type", s("STRING")),
@@ -262,10 +276,9 @@ pub fn write_drape_bundle(farm: &FarmJob, dir: &Path, o: &BundleOptions) -> Resu
         (
             "description",
             Yaml::Block(format!(
-                "drape: {} items of {} in chunks of {} frames ({tasks} drape tasks), then a stitch per item and a summary.\n\
+                "drape: {} items in chunks of {} frames ({tasks} drape tasks), then a stitch per item and a summary.\n\
                  Made by `drape farm openjd` from {}.\n",
                 job.items.len(),
-                job.file.display(),
                 farm.chunk_frames,
                 path_str(&job.file)
             )),
@@ -318,6 +331,7 @@ pub(crate) fn write_bundle(
     steps: usize,
 ) -> Result<Bundle, FarmError> {
     std::fs::create_dir_all(dir).map_err(|e| FarmError::io(dir, e))?;
+    let values_in = values;
     let values = map([(
         "parameterValues",
         Yaml::List(
@@ -352,6 +366,7 @@ pub(crate) fn write_bundle(
         files,
         tasks,
         steps,
+        values: values_in.iter().map(|(k, v)| (k.to_string(), v.clone())).collect(),
     })
 }
 

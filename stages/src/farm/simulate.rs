@@ -200,13 +200,12 @@ pub fn write_simulate_bundle(job: &SimulateJobFile, dir: &Path, o: &BundleOption
         ),
         ("script", action(with(&["--index-only"]))),
     ]));
-    let mut params = openjd::common_parameters(&job.file, &sp.out, &o.drape_command, "data-set");
+    let mut params = openjd::common_parameters(&o.drape_command, "data-set");
     params.push(map([
         ("name", s("Motions")),
         ("type", s("PATH")),
         ("objectType", s(if sp.motions.is_dir() { "DIRECTORY" } else { "FILE" })),
         ("dataFlow", s("IN")),
-        ("default", s(sp.motions.display().to_string())),
         ("description", s("The motions: a folder of motion files, or one file.")),
     ]));
     let stem = job

@@ -62,6 +62,7 @@ pub fn stitch_item(farm: &FarmJob, item: &SequenceSpec, opts: &RunOptions) -> Re
     };
     // Every chunk task has ended (the stitch step depends on them): what they left is stale.
     let seq = Sequence::prepare(0, item.clone(), None, opts).map_err(|e| fail(e.message))?;
+    drape_formats::cache::remove_stale_temporaries_in(&farm.farm_dir(&item.name));
     let records = chunk_records(farm, item, &seq)?;
     let start = seq.frames.start;
     let draped_with = records[0].draped_with.clone();

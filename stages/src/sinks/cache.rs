@@ -205,11 +205,17 @@ impl CacheSink {
         cache_meta(seq, start_frame, draped_with, meshes)
     }
 
-    /// The PC2 cache of the garment (or, with `body`, of the body) of a sequence from `start_frame`.
+    /// The PC2 cache of the garment (or, with `body`, of the body) of a sequence from `start_frame`, as
+    /// frames of points.
     pub fn pc2_meta(seq: &Sequence, start_frame: usize, body: bool) -> CacheMeta {
         let (garment, body_mesh) = mesh_descs(seq);
         let draped_with = if seq.model.is_some() { "model" } else { "baseline" };
-        cache_meta(seq, start_frame, draped_with, vec![if body { body_mesh } else { garment }])
+        // Points only: PC2 stores nothing else (its header is the same either way).
+        let mesh = MeshDesc {
+            has_normals: false,
+            ..if body { body_mesh } else { garment }
+        };
+        cache_meta(seq, start_frame, draped_with, vec![mesh])
     }
 
     fn open_caches(&self, seq: &Sequence) -> Result<Vec<Cache>, String> {

@@ -533,7 +533,8 @@ impl UsdCacheWriter {
         let (frame, time) = (self.frames, self.time(self.frames));
         if self.current.is_none() {
             let dir = self.clip_dir.clone().expect("clip mode");
-            let p = dir.join(format!("chunk_{:05}.{}", self.chunks.len(), self.opts.encoding.ext()));
+            let index = self.piece.unwrap_or(0) + self.chunks.len();
+            let p = dir.join(format!("chunk_{index:05}.{}", self.opts.encoding.ext()));
             let enc =
                 Encoder::create(self.opts.encoding, &p, self.n_streams()).map_err(|e| e.at_frame(frame, "chunk"))?;
             self.current = Some((enc, time));
