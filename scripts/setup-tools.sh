@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Installs the external reference tools the tests compare against, locally in the repo:
-#   .venv/         Python packages from tests/requirements.txt (usd-core, OpenEXR, torch CPU, ...)
+#   .venv/         Python packages from tests/requirements.txt (usd-core, OpenEXR, openjd-cli, ...)
 #   node_modules/  npm packages from package.json / package-lock.json (gltf-validator)
 # Idempotent: a second run only checks that what is there matches the requirement files.
 set -euo pipefail
