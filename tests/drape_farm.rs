@@ -127,7 +127,8 @@ fn an_openjd_job_of_chunks_equals_single_runs_bit_for_bit() {
             .arg("--out")
             .arg(r.with_extension("pc2"))
             .arg("--report")
-            .arg(r.with_extension("json")));
+            .arg(r.with_extension("json"))
+            .args(["--max-inside-pct", "off", "--max-mean-strain-pct", "off", "--max-jitter", "off"]));
         let (a, b) = frames.split_once("..").unwrap();
         let n = b.parse::<usize>().unwrap() - a.parse::<usize>().unwrap();
         let report = validator(
