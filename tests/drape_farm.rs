@@ -108,7 +108,10 @@ fn an_openjd_job_of_chunks_equals_single_runs_bit_for_bit() {
     let j = job(d, "farm", &head, &items);
     let t = bundle(&j, &d.join("bundle"), 6, &[]);
     let yaml = std::fs::read_to_string(&t).unwrap();
-    assert!(yaml.contains("\"0..6\"") && yaml.contains("\"18..20\"") && yaml.contains("\"11..17\""), "{yaml}");
+    assert!(
+        yaml.contains("\"0..6\"") && yaml.contains("\"18..20\"") && yaml.contains("\"11..17\""),
+        "{yaml}"
+    );
     let out = d.join("out");
     let run = openjd_run(&t, &j, &out, &[]);
     assert!(run.status.success(), "{}", text(&run));
@@ -128,7 +131,14 @@ fn an_openjd_job_of_chunks_equals_single_runs_bit_for_bit() {
             .arg(r.with_extension("pc2"))
             .arg("--report")
             .arg(r.with_extension("json"))
-            .args(["--max-inside-pct", "off", "--max-mean-strain-pct", "off", "--max-jitter", "off"]));
+            .args([
+                "--max-inside-pct",
+                "off",
+                "--max-mean-strain-pct",
+                "off",
+                "--max-jitter",
+                "off",
+            ]));
         let (a, b) = frames.split_once("..").unwrap();
         let n = b.parse::<usize>().unwrap() - a.parse::<usize>().unwrap();
         let report = validator(
@@ -153,7 +163,10 @@ fn an_openjd_job_of_chunks_equals_single_runs_bit_for_bit() {
             s.as_object_mut().unwrap().remove("sequence");
             s
         };
-        assert_eq!(shot(&r.with_extension("json")), shot(&out.join(format!("{item}.report.json"))));
+        assert_eq!(
+            shot(&r.with_extension("json")),
+            shot(&out.join(format!("{item}.report.json")))
+        );
         assert!(out.join(format!("{item}.done.json")).is_file());
     }
     let summary = json(&out.join("summary.json"));
@@ -192,7 +205,10 @@ fn an_openjd_job_of_chunks_equals_single_runs_bit_for_bit() {
     // Many items: steps of at most N tasks, each stitch step after its own drape step.
     let t2 = bundle(&j, &d.join("bundle2"), 6, &["--max-tasks-per-step", "4"]);
     let yaml = std::fs::read_to_string(&t2).unwrap();
-    assert!(yaml.contains("name: \"Drape-2\"") && yaml.contains("dependsOn: \"Drape-2\""), "{yaml}");
+    assert!(
+        yaml.contains("name: \"Drape-2\"") && yaml.contains("dependsOn: \"Drape-2\""),
+        "{yaml}"
+    );
 }
 
 /// A chunk that cannot be written fails alone and names itself; the stitch then names the missing
@@ -203,7 +219,12 @@ fn an_openjd_job_of_chunks_equals_single_runs_bit_for_bit() {
 fn a_failed_chunk_fails_alone_and_its_rerun_replaces_only_it() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let j = job(d, "fail", "garments = [\"t-shirt\"]\nbaseline = true\n", &[("walk", "walk", "0..18")]);
+    let j = job(
+        d,
+        "fail",
+        "garments = [\"t-shirt\"]\nbaseline = true\n",
+        &[("walk", "walk", "0..18")],
+    );
     let t = bundle(&j, &d.join("bundle"), 6, &[]);
     let out = d.join("out");
     let farm = out.join("walk_t-shirt.farm");
@@ -213,7 +234,14 @@ fn a_failed_chunk_fails_alone_and_its_rerun_replaces_only_it() {
             &t,
             &j,
             &out,
-            &["--step", "Drape", "-tp", "Item=walk_t-shirt", "-tp", &format!("Frames={frames}")],
+            &[
+                "--step",
+                "Drape",
+                "-tp",
+                "Item=walk_t-shirt",
+                "-tp",
+                &format!("Frames={frames}"),
+            ],
         )
     };
     let chunks = ["0..6", "6..12", "12..18"];
@@ -238,20 +266,39 @@ fn a_failed_chunk_fails_alone_and_its_rerun_replaces_only_it() {
 
     std::fs::remove_dir(farm.join("chunk_00001.pc2")).unwrap();
     let others = |s: &[(PathBuf, Vec<u8>, std::time::SystemTime)]| -> Vec<(PathBuf, Vec<u8>, std::time::SystemTime)> {
-        s.iter().filter(|f| !f.0.to_string_lossy().contains("chunk_00001")).cloned().collect()
+        s.iter()
+            .filter(|f| !f.0.to_string_lossy().contains("chunk_00001"))
+            .cloned()
+            .collect()
     };
     let before = snapshot(&out);
     assert!(task("6..12").status.success());
     let r = task("0..6");
-    assert!(text(&r).contains("complete from an earlier run, nothing to do"), "{}", text(&r));
-    assert_eq!(others(&snapshot(&out)), others(&before), "a re-run touched another chunk");
+    assert!(
+        text(&r).contains("complete from an earlier run, nothing to do"),
+        "{}",
+        text(&r)
+    );
+    assert_eq!(
+        others(&snapshot(&out)),
+        others(&before),
+        "a re-run touched another chunk"
+    );
 
     // Killed with SIGKILL while it drapes: no record, no partial file under a final name.
     std::fs::remove_file(farm.join("chunk_00002.json")).unwrap();
     let mut child = drape()
         .arg("chunk")
         .arg(&j)
-        .args(["--item", "walk_t-shirt", "--frames", "12..18", "--chunk-frames", "6", "--out"])
+        .args([
+            "--item",
+            "walk_t-shirt",
+            "--frames",
+            "12..18",
+            "--chunk-frames",
+            "6",
+            "--out",
+        ])
         .arg(&out)
         .spawn()
         .unwrap();
@@ -286,7 +333,15 @@ fn a_failed_chunk_fails_alone_and_its_rerun_replaces_only_it() {
     assert!(hidden.is_empty(), "left behind: {hidden:?}");
     let single = d.join("single.usdc");
     ok(drape()
-        .args(["run", "--garment", "t-shirt", "--baseline", "--with-body", "--frames", "0..18"])
+        .args([
+            "run",
+            "--garment",
+            "t-shirt",
+            "--baseline",
+            "--with-body",
+            "--frames",
+            "0..18",
+        ])
         .arg("--motion")
         .arg(motion("walk"))
         .arg("--out")
@@ -306,7 +361,12 @@ fn a_failed_chunk_fails_alone_and_its_rerun_replaces_only_it() {
 fn the_stitch_refuses_bad_chunks_and_is_idempotent() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let j = job(d, "st", "garments = [\"t-shirt\"]\nbaseline = true\n", &[("run", "run", "0..12")]);
+    let j = job(
+        d,
+        "st",
+        "garments = [\"t-shirt\"]\nbaseline = true\n",
+        &[("run", "run", "0..12")],
+    );
     let out = d.join("out");
     for frames in ["0..4", "4..8", "8..12"] {
         ok(drape()
@@ -348,7 +408,11 @@ fn the_stitch_refuses_bad_chunks_and_is_idempotent() {
     let clip_bytes = std::fs::read(&clip2).unwrap();
     type Break<'a> = (&'a str, Box<dyn Fn() + 'a>, &'a [&'a str]);
     let cases: Vec<Break<'_>> = vec![
-        ("missing", Box::new(|| std::fs::remove_file(rec(1)).unwrap()), &["chunks are missing: 1 (frames 4..8)"]),
+        (
+            "missing",
+            Box::new(|| std::fs::remove_file(rec(1)).unwrap()),
+            &["chunks are missing: 1 (frames 4..8)"],
+        ),
         (
             "duplicated",
             Box::new(|| std::fs::copy(rec(0), rec(1)).map(|_| ()).unwrap()),
@@ -372,7 +436,11 @@ fn the_stitch_refuses_bad_chunks_and_is_idempotent() {
             Box::new(|| edit(2, &|v| v["fingerprint"] = serde_json::json!("0000000000000000"))),
             &["chunk 2 (frames 8..12)", "other settings", "fingerprint"],
         ),
-        ("frame rate", Box::new(|| edit(0, &|v| v["fps"] = serde_json::json!(24.0))), &["chunk 0", "frame rate 24 fps"]),
+        (
+            "frame rate",
+            Box::new(|| edit(0, &|v| v["fps"] = serde_json::json!(24.0))),
+            &["chunk 0", "frame rate 24 fps"],
+        ),
         (
             "topology",
             Box::new(|| edit(1, &|v| v["topology"] = serde_json::json!("ffff"))),

@@ -46,7 +46,9 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         farm.job.spec.device = d.clone();
     }
     let item = farm.item(&a.item)?.clone();
-    let range = FrameRange::parse(&a.frames).map_err(anyhow::Error::msg).context("--frames")?;
+    let range = FrameRange::parse(&a.frames)
+        .map_err(anyhow::Error::msg)
+        .context("--frames")?;
     let (Some(start), Some(end)) = (range.start, range.end) else {
         anyhow::bail!("--frames {}: give both ends, A..B", a.frames);
     };
@@ -115,7 +117,11 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     if let Some(e) = log.failed.first() {
         anyhow::bail!("{what}: {e}");
     }
-    let record = written.lock().expect("record").take().context("no record was written")?;
+    let record = written
+        .lock()
+        .expect("record")
+        .take()
+        .context("no record was written")?;
     if !ctx.quiet {
         for f in &record.files {
             println!("wrote {}", farm.job.out.join(&f.path).display());

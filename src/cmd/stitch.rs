@@ -39,7 +39,11 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         (None, true) => Vec::new(),
         (None, false) => farm.job.items.clone(),
     };
-    let opts = if items.is_empty() { None } else { Some(run_options(&farm)?) };
+    let opts = if items.is_empty() {
+        None
+    } else {
+        Some(run_options(&farm)?)
+    };
     let mut now: Vec<CompletedSequence> = Vec::new();
     let mut failed = Vec::new();
     for item in &items {

@@ -4,7 +4,8 @@
 //!
 //! One component per file (DESIGN.md §5): [`read_motion`] (the source), [`pose_body`], [`encode`],
 //! [`level`], [`skin`], [`post`], the [`sinks`]; [`drape`] assembles them; [`sequence`] and [`garment`]
-//! prepare what a sequence needs; [`pyramids`] holds the trained pyramids; [`batch`] runs job files.
+//! prepare what a sequence needs; [`pyramids`] holds the trained pyramids; [`batch`] runs job files;
+//! [`farm`] splits them into render-farm tasks (OpenJD bundles, chunks, the stitch).
 
 // The binary depends on this crate alone (DESIGN.md §4); it reaches the lower crates through these.
 pub use drape_body as body;

@@ -137,9 +137,7 @@ impl FarmJob {
             field,
             message,
         };
-        let chunk_frames = chunk_frames
-            .or(job.spec.clip_frames)
-            .unwrap_or(DEFAULT_CHUNK_FRAMES);
+        let chunk_frames = chunk_frames.or(job.spec.clip_frames).unwrap_or(DEFAULT_CHUNK_FRAMES);
         if chunk_frames == 0 {
             return Err(field("chunk_frames", "must be at least 1".into()));
         }
@@ -210,7 +208,11 @@ impl FarmJob {
         let item_frames = self.item_frames(item)?;
         let chunks = self.chunks(&item_frames);
         let Some(chunk) = chunks.iter().position(|c| *c == frames) else {
-            let list: Vec<String> = chunks.iter().take(4).map(|c| format!("{}..{}", c.start, c.end)).collect();
+            let list: Vec<String> = chunks
+                .iter()
+                .take(4)
+                .map(|c| format!("{}..{}", c.start, c.end))
+                .collect();
             return Err(FarmError::Item {
                 item: item.name.clone(),
                 message: format!(
@@ -320,7 +322,9 @@ impl FarmJob {
         let mut files = Vec::new();
         for f in &done.files {
             let mut r = record(f).map_err(|e| format!("{}: {e}", f.display()))?;
-            r.path = f.strip_prefix(&self.job.out).map_or_else(|_| f.clone(), Path::to_path_buf);
+            r.path = f
+                .strip_prefix(&self.job.out)
+                .map_or_else(|_| f.clone(), Path::to_path_buf);
             files.push(r);
         }
         let metrics = done.metrics.clone().unwrap_or_default();
@@ -439,12 +443,30 @@ frames = "3..20"
     }
 
     #[test]
+    fn the_shipped_farm_jobs_read() {
+        let jobs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../samples/jobs");
+        let f = FarmJob::read(&jobs.join("farm.toml"), None, None).unwrap();
+        assert_eq!((f.chunk_frames, f.job.items.len()), (30, 4));
+        let walk = f.item("humanoid3d_walk_t-shirt").unwrap();
+        assert_eq!(f.item_frames(walk).unwrap(), 0..39);
+        assert_eq!(f.chunks(&(0..39)), [0..30, 30..39]);
+        let s = simulate::SimulateJobFile::read(&jobs.join("simulate.toml")).unwrap();
+        assert!(simulate::is_simulate_job(&jobs.join("simulate.toml")).unwrap());
+        assert!(!simulate::is_simulate_job(&jobs.join("farm.toml")).unwrap());
+        assert_eq!(s.items.len(), 2);
+        assert!(s.items.contains(&"humanoid3d_walk__shorts__cotton".to_string()));
+    }
+
+    #[test]
     fn formats_that_cannot_be_assembled_are_refused() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("j.toml");
         std::fs::write(&p, JOB.replace("\"pc2\"", "\"glb\"")).unwrap();
         let e = FarmJob::read(&p, None, None).unwrap_err().to_string();
-        assert!(e.contains("j.toml") && e.contains("formats") && e.contains("glb"), "{e}");
+        assert!(
+            e.contains("j.toml") && e.contains("formats") && e.contains("glb"),
+            "{e}"
+        );
         std::fs::write(&p, JOB).unwrap();
         let e = FarmJob::read(&p, None, Some(0)).unwrap_err().to_string();
         assert!(e.contains("chunk_frames"), "{e}");
@@ -452,6 +474,9 @@ frames = "3..20"
         let e = FarmJob::read(&p, None, None).unwrap_err().to_string();
         assert!(e.contains("model") && e.contains("samples/models/trained"), "{e}");
         std::fs::write(&p, JOB).unwrap();
-        assert_eq!(FarmJob::read(&p, None, None).unwrap().chunk_frames, DEFAULT_CHUNK_FRAMES);
+        assert_eq!(
+            FarmJob::read(&p, None, None).unwrap().chunk_frames,
+            DEFAULT_CHUNK_FRAMES
+        );
     }
 }

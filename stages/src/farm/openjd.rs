@@ -78,7 +78,10 @@ pub(crate) fn common_parameters(drape: &str, what: &str) -> Vec<Yaml> {
             ("type", s("PATH")),
             ("objectType", s("FILE")),
             ("dataFlow", s("IN")),
-            ("description", s(format!("The {what} job file (TOML); its paths are relative to it."))),
+            (
+                "description",
+                s(format!("The {what} job file (TOML); its paths are relative to it.")),
+            ),
             (
                 "userInterface",
                 map([
@@ -109,7 +112,10 @@ pub(crate) fn common_parameters(drape: &str, what: &str) -> Vec<Yaml> {
             ("name", s("DrapeCommand")),
             ("type", s("STRING")),
             ("default", s(drape)),
-            ("description", s("The drape executable on the workers (a path, or a name on their PATH).")),
+            (
+                "description",
+                s("The drape executable on the workers (a path, or a name on their PATH)."),
+            ),
             ("minLength", Yaml::Int(1)),
         ]),
     ]
@@ -123,7 +129,10 @@ fn action(args: Vec<String>, timeout_s: Option<i64>) -> Yaml {
         ("args".to_string(), list(args)),
         (
             "cancelation".to_string(),
-            map([("mode", s("NOTIFY_THEN_TERMINATE")), ("notifyPeriodInSeconds", Yaml::Int(30))]),
+            map([
+                ("mode", s("NOTIFY_THEN_TERMINATE")),
+                ("notifyPeriodInSeconds", Yaml::Int(30)),
+            ]),
         ),
     ];
     if let Some(t) = timeout_s {
@@ -138,7 +147,11 @@ fn depends_on(names: &[String]) -> Yaml {
 
 /// The step name of group `g` (0-based): `Drape`, `Drape-2`, ...
 fn step_name(base: &str, g: usize) -> String {
-    if g == 0 { base.into() } else { format!("{base}-{}", g + 1) }
+    if g == 0 {
+        base.into()
+    } else {
+        format!("{base}-{}", g + 1)
+    }
 }
 
 /// Write the bundle of a drape farm job into `dir` (made if missing; its three files replaced).
@@ -176,9 +189,16 @@ pub fn write_drape_bundle(farm: &FarmJob, dir: &Path, o: &BundleOptions) -> Resu
     }
     let chunk = farm.chunk_frames.to_string();
     let common = |cmd: &str| -> Vec<String> {
-        [cmd, "{{Param.JobFile}}", "--out", "{{Param.OutDir}}", "--chunk-frames", &chunk]
-            .map(String::from)
-            .to_vec()
+        [
+            cmd,
+            "{{Param.JobFile}}",
+            "--out",
+            "{{Param.OutDir}}",
+            "--chunk-frames",
+            &chunk,
+        ]
+        .map(String::from)
+        .to_vec()
     };
     let mut steps = Vec::new();
     let mut stitch_steps = Vec::new();
@@ -190,8 +210,15 @@ pub fn write_drape_bundle(farm: &FarmJob, dir: &Path, o: &BundleOptions) -> Resu
         let drape = step_name("Drape", g);
         let mut args = common("chunk");
         args.extend(
-            ["--device", "{{Param.Device}}", "--item", "{{Task.Param.Item}}", "--frames", "{{Task.Param.Frames}}"]
-                .map(String::from),
+            [
+                "--device",
+                "{{Param.Device}}",
+                "--item",
+                "{{Task.Param.Item}}",
+                "--frames",
+                "{{Task.Param.Frames}}",
+            ]
+            .map(String::from),
         );
         steps.push(map([
             ("name", s(drape.clone())),
@@ -260,7 +287,10 @@ pub fn write_drape_bundle(farm: &FarmJob, dir: &Path, o: &BundleOptions) -> Resu
         ("type", s("STRING")),
         ("default", s(job.spec.device.clone())),
         ("allowedValues", list(["cpu", "gpu"])),
-        ("description", s("Where the network runs (gpu: a drape built with the wgpu feature).")),
+        (
+            "description",
+            s("Where the network runs (gpu: a drape built with the wgpu feature)."),
+        ),
         (
             "userInterface",
             map([("control", s("DROPDOWN_LIST")), ("label", s("Device"))]),
@@ -293,7 +323,16 @@ pub fn write_drape_bundle(farm: &FarmJob, dir: &Path, o: &BundleOptions) -> Resu
         ("Device", job.spec.device.clone()),
     ];
     let (inputs, dirs) = drape_inputs(farm);
-    write_bundle(dir, &template, &values, &inputs, &dirs, &job.out, tasks, groups.len() * 2 + 1)
+    write_bundle(
+        dir,
+        &template,
+        &values,
+        &inputs,
+        &dirs,
+        &job.out,
+        tasks,
+        groups.len() * 2 + 1,
+    )
 }
 
 /// The files and folders a drape job reads: the job file, motions, garment OBJs (and their
@@ -345,7 +384,10 @@ pub(crate) fn write_bundle(
     let assets = map([(
         "assetReferences",
         map([
-            ("inputs", map([("filenames", strs(inputs)), ("directories", strs(input_dirs))])),
+            (
+                "inputs",
+                map([("filenames", strs(inputs)), ("directories", strs(input_dirs))]),
+            ),
             ("outputs", map([("directories", strs(&[abs(out)]))])),
             ("referencedPaths", Yaml::List(vec![])),
         ]),
@@ -357,7 +399,10 @@ pub(crate) fn write_bundle(
         ("asset_references.yaml", &assets),
     ] {
         let path = dir.join(name);
-        let text = format!("# Made by `drape farm openjd`; see `drape farm openjd --help`.\n{}", doc.to_document());
+        let text = format!(
+            "# Made by `drape farm openjd`; see `drape farm openjd --help`.\n{}",
+            doc.to_document()
+        );
         write_atomic(&path, text.as_bytes())?;
         files.push(path);
     }

@@ -111,8 +111,7 @@ impl SimulateJobFile {
                 k => k.to_string(),
             })
             .collect();
-        let motion_files =
-            crate::simulate::motion_files(&spec.motions).map_err(|e| field("motions", e.to_string()))?;
+        let motion_files = crate::simulate::motion_files(&spec.motions).map_err(|e| field("motions", e.to_string()))?;
         let items = crate::simulate::item_ids(&motion_files, &garments, &spec.fabrics);
         Ok(SimulateJobFile {
             file: path.into(),
@@ -157,7 +156,10 @@ pub fn write_simulate_bundle(job: &SimulateJobFile, dir: &Path, o: &BundleOption
                     ("args", list(args)),
                     (
                         "cancelation",
-                        map([("mode", s("NOTIFY_THEN_TERMINATE")), ("notifyPeriodInSeconds", Yaml::Int(30))]),
+                        map([
+                            ("mode", s("NOTIFY_THEN_TERMINATE")),
+                            ("notifyPeriodInSeconds", Yaml::Int(30)),
+                        ]),
                     ),
                 ]),
             )]),
@@ -171,10 +173,17 @@ pub fn write_simulate_bundle(job: &SimulateJobFile, dir: &Path, o: &BundleOption
     ])];
     let mut names = Vec::new();
     for (g, chunk) in job.items.chunks(per_step).enumerate() {
-        let name = if g == 0 { "Simulate".to_string() } else { format!("Simulate-{}", g + 1) };
+        let name = if g == 0 {
+            "Simulate".to_string()
+        } else {
+            format!("Simulate-{}", g + 1)
+        };
         steps.push(map([
             ("name", s(name.clone())),
-            ("description", s("Simulate one item (motion × garment × fabric) per task.")),
+            (
+                "description",
+                s("Simulate one item (motion × garment × fabric) per task."),
+            ),
             ("dependencies", Yaml::List(vec![map([("dependsOn", s("Garments"))])])),
             (
                 "parameterSpace",
@@ -187,7 +196,10 @@ pub fn write_simulate_bundle(job: &SimulateJobFile, dir: &Path, o: &BundleOption
                     ])]),
                 )]),
             ),
-            ("script", action(with(&["--jobs", "1", "--item", "{{Task.Param.Item}}"]))),
+            (
+                "script",
+                action(with(&["--jobs", "1", "--item", "{{Task.Param.Item}}"])),
+            ),
         ]));
         names.push(name);
     }

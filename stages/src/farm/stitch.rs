@@ -119,7 +119,10 @@ pub fn stitch_item(farm: &FarmJob, item: &SequenceSpec, opts: &RunOptions) -> Re
 
 /// `ITEM.clips/chunk_NNNNN.EXT` beside a USD output, as the piece writer names it.
 fn clip_path(out: &Path, encoding: UsdEncoding, chunk: usize) -> PathBuf {
-    let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let stem = out
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let ext = match encoding {
         UsdEncoding::Usda => "usda",
         UsdEncoding::Usdc => "usdc",
@@ -195,7 +198,9 @@ fn chunk_records(farm: &FarmJob, item: &SequenceSpec, seq: &Sequence) -> Result<
             return Err(bad(format!("frame rate {} fps, the item's is {}", r.fps, seq.fps)));
         }
         if r.topology != sig {
-            return Err(bad("its meshes' topology differs from the item's garment and body".into()));
+            return Err(bad(
+                "its meshes' topology differs from the item's garment and body".into()
+            ));
         }
         if r.per_frame.len() != frames.len() {
             return Err(bad(format!(

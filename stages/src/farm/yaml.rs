@@ -148,7 +148,13 @@ script: |
     fn strings_are_quoted_so_nothing_changes_type() {
         let doc = map([("v", list(["yes", "0..8", "# no comment", "line\nbreak", "{{Param.X}}"]))]);
         let t = doc.to_document();
-        for want in [r#""yes""#, r#""0..8""#, r##""# no comment""##, r#""line\nbreak""#, r#""{{Param.X}}""#] {
+        for want in [
+            r#""yes""#,
+            r#""0..8""#,
+            r##""# no comment""##,
+            r#""line\nbreak""#,
+            r#""{{Param.X}}""#,
+        ] {
             assert!(t.contains(want), "{t}");
         }
     }

@@ -404,13 +404,7 @@ impl UsdCacheWriter {
             Value::Dictionary(vec![
                 (
                     "active".into(),
-                    Value::Vec2dArray(
-                        chunks
-                            .iter()
-                            .enumerate()
-                            .map(|(i, c)| [c.start, i as f64])
-                            .collect(),
-                    ),
+                    Value::Vec2dArray(chunks.iter().enumerate().map(|(i, c)| [c.start, i as f64]).collect()),
                 ),
                 (
                     "assetPaths".into(),
