@@ -415,7 +415,8 @@ frames = "3..20"
     fn chunks_tile_the_range_from_its_start() {
         let f = farm(JOB);
         assert_eq!(f.chunks(&(3..20)), [3..11, 11..19, 19..20]);
-        assert_eq!(f.chunks(&(0..8)), [0..8]);
+        assert_eq!(f.chunks(&(0..8)).len(), 1);
+        assert_eq!(f.chunks(&(0..8))[0], 0..8);
         assert_eq!(f.job.spec.clip_frames, Some(8), "the chunks are the clips");
         assert_eq!(f.job.items[0].outputs[1], Path::new("/farm/out/walk_t-shirt.pc2"));
         assert_eq!(
