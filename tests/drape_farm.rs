@@ -9,14 +9,11 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use common::{drape, motion, ok, python, repo, tree, validator};
+use common::{drape, motion, ok, repo, tree, validator};
 
 /// `openjd` from the test virtualenv (openjd-cli, tests/requirements.txt).
 fn openjd() -> Command {
-    python();
-    let p = repo().join(".venv/bin/openjd");
-    assert!(p.exists(), "{} missing: run scripts/setup-tools.sh", p.display());
-    Command::new(p)
+    Command::new(common::openjd())
 }
 
 fn text(o: &Output) -> String {

@@ -42,6 +42,14 @@ pub fn python() -> PathBuf {
     p
 }
 
+/// The test virtualenv's `openjd` (openjd-cli: checks and runs OpenJD job templates).
+pub fn openjd() -> PathBuf {
+    python();
+    let p = repo().join(".venv/bin/openjd");
+    ensure(&p);
+    p
+}
+
 /// Runs `cmd`, panicking with its output unless it succeeds.
 pub fn ok(cmd: &mut Command) -> Output {
     let out = cmd.output().expect("spawn");
