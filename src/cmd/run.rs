@@ -209,6 +209,7 @@ impl ModeArgs {
             model: models,
             levels: self.levels,
             with_body,
+            clean_temporaries: true,
         })
     }
 }

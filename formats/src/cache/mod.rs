@@ -43,7 +43,7 @@ pub use error::{CacheError, CacheResult};
 pub use gltf::{GltfCacheDesc, GltfCacheWriter, Skeleton, SkinnedMeshDesc, Trs};
 pub use mesh::{AnimatedMeshWriter, CacheMeta, MeshDesc, MeshFrame, MeshTopology, UvSet};
 pub use pc2::{Pc2Cache, Pc2Writer, read_pc2, read_pc16};
-pub use usd::{UsdCacheOptions, UsdCacheWriter, UsdEncoding};
+pub use usd::{ClipChunk, UsdCacheOptions, UsdCacheWriter, UsdEncoding, write_clip_set};
 
 /// A path's extension in lower case: `SHOT.USDC` is a `.usdc` everywhere, never accepted in one place
 /// and refused in another.
