@@ -5,6 +5,7 @@
 
 pub mod cache;
 pub mod image;
+pub mod mesh;
 pub mod motion;
 pub mod names;
 pub mod preview;

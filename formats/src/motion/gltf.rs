@@ -38,7 +38,7 @@ pub fn read(path: &Path, opts: &GltfOptions) -> Result<Motion, MotionError> {
     parse(path, &super::read_bytes(path)?, opts)
 }
 
-fn base64_decode(s: &str) -> Option<Vec<u8>> {
+pub(crate) fn base64_decode(s: &str) -> Option<Vec<u8>> {
     let val = |c: u8| -> Option<u32> {
         Some(match c {
             b'A'..=b'Z' => c - b'A',
@@ -329,7 +329,7 @@ pub fn parse(path: &Path, bytes: &[u8], opts: &GltfOptions) -> Result<Motion, Mo
 /// Index and enum checks the gltf crate's validation leaves to its accessors, which unwrap (fuzzed
 /// files with a channel aimed at node 99999, or with an unknown `path` string, panicked inside
 /// `Target::node` and `Target::property`).
-fn check_indices(doc: &gltf::Document) -> Result<(), String> {
+pub(crate) fn check_indices(doc: &gltf::Document) -> Result<(), String> {
     let j = doc.as_json();
     let (nodes, accessors, views) = (j.nodes.len(), j.accessors.len(), j.buffer_views.len());
     for (ai, a) in j.animations.iter().enumerate() {
