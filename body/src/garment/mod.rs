@@ -9,6 +9,7 @@
 
 pub mod ease;
 pub mod file;
+pub mod foreign;
 pub mod mesh;
 pub mod parts;
 pub mod register;
