@@ -16,6 +16,7 @@ pub mod cloth;
 pub mod collider;
 pub mod dataset;
 pub mod fabric;
+pub mod fit;
 pub mod geometry;
 pub mod metrics;
 pub mod partition;

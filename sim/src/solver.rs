@@ -117,6 +117,9 @@ pub struct Simulator {
     p: Vec<Vec3>,
     /// [V] inverse masses, 1/kg; 0 pins a vertex.
     w: Vec<f32>,
+    /// [V] external accelerations added to gravity, m/s² (zero unless set: the fit's pull toward the
+    /// body, `crate::fit`).
+    accel: Vec<Vec3>,
     /// The constraints, split into parts that threads project at once.
     stretch: Parts<Link>,
     hinges: Parts<Hinge>,
@@ -159,6 +162,7 @@ impl Simulator {
             v: vec![Vec3::ZERO; n],
             p: mesh.rest.clone(),
             w,
+            accel: vec![Vec3::ZERO; n],
             lambda_stretch: vec![0.0; stretch.items.len()],
             lambda_hinge: vec![0.0; hinges.items.len()],
             stretch,
@@ -263,6 +267,19 @@ impl Simulator {
         self.v[i] -= normal * inward;
         self.memory[i] = ContactMemory::unknown(to);
         true
+    }
+
+    /// Per-vertex accelerations (m/s², [V]) added to gravity from the next step on, until set again.
+    pub fn set_accelerations(&mut self, a: &[Vec3]) -> Result<(), SimError> {
+        if a.len() != self.accel.len() {
+            return Err(SimError::Size {
+                what: "accelerations",
+                got: a.len(),
+                want: self.accel.len(),
+            });
+        }
+        self.accel.copy_from_slice(a);
+        Ok(())
     }
 
     /// Pin vertex `i` where it is (infinite mass).
@@ -377,7 +394,7 @@ impl Simulator {
         for sub in 0..substeps {
             for i in 0..self.x.len() {
                 if self.w[i] > 0.0 {
-                    self.v[i] = (self.v[i] + gravity * h) * keep;
+                    self.v[i] = (self.v[i] + (gravity + self.accel[i]) * h) * keep;
                     self.p[i] = self.x[i] + self.v[i] * h;
                 } else {
                     self.p[i] = self.x[i];

@@ -37,11 +37,17 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<StaticMesh, MeshFileError> {
             let ok = p.attributes.values().all(|a| a.value() < j.accessors.len())
                 && p.indices.is_none_or(|a| a.value() < j.accessors.len());
             if !ok {
-                return Err(bad("meshes", format!("mesh {mi}: a primitive names an accessor that does not exist")));
+                return Err(bad(
+                    "meshes",
+                    format!("mesh {mi}: a primitive names an accessor that does not exist"),
+                ));
             }
         }
     }
-    if j.nodes.iter().any(|n| n.mesh.is_some_and(|m| m.value() >= j.meshes.len())) {
+    if j.nodes
+        .iter()
+        .any(|n| n.mesh.is_some_and(|m| m.value() >= j.meshes.len()))
+    {
         return Err(bad("nodes", "a node names a mesh that does not exist".into()));
     }
     let mut buffers: Vec<Vec<u8>> = Vec::new();
@@ -67,7 +73,12 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<StaticMesh, MeshFileError> {
         if data.len() < b.length() {
             return Err(bad(
                 "buffers",
-                format!("buffer {} holds {} bytes, declares {}", b.index(), data.len(), b.length()),
+                format!(
+                    "buffer {} holds {} bytes, declares {}",
+                    b.index(),
+                    data.len(),
+                    b.length()
+                ),
             ));
         }
         buffers.push(data);
@@ -78,7 +89,9 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<StaticMesh, MeshFileError> {
         Some(s) => s.nodes().collect(),
         None => {
             let mut child = vec![false; j.nodes.len()];
-            doc.nodes().flat_map(|n| n.children()).for_each(|c| child[c.index()] = true);
+            doc.nodes()
+                .flat_map(|n| n.children())
+                .for_each(|c| child[c.index()] = true);
             doc.nodes().filter(|n| !child[n.index()]).collect()
         }
     };
@@ -121,13 +134,21 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<StaticMesh, MeshFileError> {
             if tris.len() % 3 != 0 {
                 return Err(bad(
                     "meshes",
-                    format!("mesh {}: {} indices is not a whole number of triangles", mesh.index(), tris.len()),
+                    format!(
+                        "mesh {}: {} indices is not a whole number of triangles",
+                        mesh.index(),
+                        tris.len()
+                    ),
                 ));
             }
             if let Some(&i) = tris.iter().find(|&&i| i as usize >= pos.len()) {
                 return Err(bad(
                     "meshes",
-                    format!("mesh {}: index {i} refers to no vertex ({} in the primitive)", mesh.index(), pos.len()),
+                    format!(
+                        "mesh {}: index {i} refers to no vertex ({} in the primitive)",
+                        mesh.index(),
+                        pos.len()
+                    ),
                 ));
             }
             // A node mirrored by a negative scale turns its triangles inside out: flip them back.
@@ -224,7 +245,10 @@ mod tests {
     fn bad_glb_files_name_the_field() {
         // Non-indexed: the first 3 vertices make one triangle, the 4th is left over: not whole triangles.
         let e = parse(Path::new("quad.glb"), &glb(1.0, false)).unwrap_err().to_string();
-        assert!(e.contains("quad.glb: meshes:") && e.contains("whole number of triangles"), "{e}");
+        assert!(
+            e.contains("quad.glb: meshes:") && e.contains("whole number of triangles"),
+            "{e}"
+        );
         let e = parse(Path::new("x.glb"), b"glTF junk").unwrap_err().to_string();
         assert!(e.contains("x.glb: gltf: not a valid glTF/GLB"), "{e}");
     }

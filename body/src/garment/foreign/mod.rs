@@ -22,4 +22,4 @@ pub use place::{PlaceError, PlaceOptions, Placement};
 pub use pose::{ArmPose, PoseChoice};
 pub use read::{ForeignMesh, ReadError};
 pub use repair::{RepairError, RepairReport};
-pub use units::{UnitsError, Units, UpAxis};
+pub use units::{Units, UnitsError, UpAxis};

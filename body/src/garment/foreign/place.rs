@@ -13,11 +13,12 @@
 //! 4. the lowest score wins; the runner-up's score is kept, so the report can say how clear the choice
 //!    of facing was (front and back of a garment differ by the chest, the seat and the neckline).
 //!
-//! Scale (only with `allow_scale`, as garments are made for a size): a golden-section search over
-//! 0.8–1.25 of the step-3 fit at each scale, minimising how uneven the gap is (its mean absolute
-//! deviation from the median over the nearest 70 %), with cloth inside the body counted three times.
-//! A garment made for a larger avatar has its gap grow with the distance from the centre; at its size
-//! the gap is as even as its ease.
+//! Scale (only with `allow_scale`, as garments are made for a size): a garment rests on the body it
+//! was made on (a top on the shoulders, trousers at the waistband), so its nearest few percent lie at
+//! about the cloth's thickness from it. The scale is found by bisection over 0.8–1.25 (the step-3 fit
+//! at each) so that they do on ours: a garment made for a larger avatar stands off everywhere, one for
+//! a smaller goes into the body. (Making the gap most even instead chose 1.19 for a garment 6 % too
+//! large: a larger garment's gap is also more even, relative to the body's curvature.)
 
 use std::f32::consts::FRAC_PI_2;
 
@@ -122,13 +123,17 @@ fn score(body: &BodySurface, p: impl Iterator<Item = Vec3>) -> f32 {
     trimmed_mean(&mut d, KEEP)
 }
 
-/// Find the placement of `vertices` (metres, file axes) on `body` (the rest body; `landmarks` its joints).
+/// Find the placement of `vertices` (metres, file axes) on the best of `bodies` (the body in the poses
+/// the garment may have been made in: a T-pose garment placed on an A-pose body would slide down until
+/// its sleeves lie on the hanging arms); `landmarks` are the rest body's joints. Returns the placement
+/// and which body it is on.
 pub fn place(
     vertices: &[Vec3],
-    body: &BodySurface,
+    bodies: &[BodySurface],
     landmarks: &Landmarks,
     opts: &PlaceOptions,
-) -> Result<Placement, PlaceError> {
+) -> Result<(Placement, usize), PlaceError> {
+    let body = &bodies[0];
     let ups: Vec<UpAxis> = match opts.up {
         Some(u) => vec![u],
         None => vec![UpAxis::Y, UpAxis::Z],
@@ -144,52 +149,58 @@ pub fn place(
         .fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), p| (l.min(p.z), h.max(p.z)));
     let torso_z = if torso.is_empty() { 0.0 } else { 0.5 * (zlo + zhi) };
     let (_, body_hi) = bbox(body.vertices);
-    let mut candidates: Vec<Placement> = Vec::new();
-    for &up in &ups {
-        let y_up: Vec<Vec3> = vertices.iter().map(|&p| up.to_y_up(p)).collect();
-        let (lo, hi) = bbox(&y_up);
-        let centre = 0.5 * (lo + hi);
-        let scan = sample(vertices, SCAN_SAMPLE);
-        for q in 0..4 {
-            let mut p = Placement {
-                up,
-                yaw: q as f32 * FRAC_PI_2,
-                scale: 1.0,
-                centre,
-                translation: Vec3::ZERO,
-                score: f32::INFINITY,
-                runner_up: f32::INFINITY,
-            };
-            // The garment's top after the turn, relative to its centre.
-            let top = vertices.iter().map(|&v| p.apply(v).y).fold(f32::NEG_INFINITY, f32::max);
-            let mut best = (f32::INFINITY, 0.0f32);
-            let mut y_top = landmarks.hip[0].y - 0.15;
-            while y_top <= body_hi.y + 0.1 {
-                p.translation = Vec3::new(0.0, y_top - top, torso_z);
-                let s = score(body, scan.iter().map(|&v| p.apply(v)));
-                if s < best.0 {
-                    best = (s, y_top);
+    // (placement, body, how uneven its gap is): the trimmed mean finds the height, the evenness of the
+    // gap tells front from back (a garment worn back to front has its chest over the shoulder blades:
+    // about as near the body on average, but not evenly).
+    let mut candidates: Vec<(Placement, usize, f32)> = Vec::new();
+    for (bi, body) in bodies.iter().enumerate() {
+        for &up in &ups {
+            let y_up: Vec<Vec3> = vertices.iter().map(|&p| up.to_y_up(p)).collect();
+            let (lo, hi) = bbox(&y_up);
+            let centre = 0.5 * (lo + hi);
+            let scan = sample(vertices, SCAN_SAMPLE);
+            for q in 0..4 {
+                let mut p = Placement {
+                    up,
+                    yaw: q as f32 * FRAC_PI_2,
+                    scale: 1.0,
+                    centre,
+                    translation: Vec3::ZERO,
+                    score: f32::INFINITY,
+                    runner_up: f32::INFINITY,
+                };
+                // The garment's top after the turn, relative to its centre.
+                let top = vertices.iter().map(|&v| p.apply(v).y).fold(f32::NEG_INFINITY, f32::max);
+                let mut best = (f32::INFINITY, 0.0f32);
+                let mut y_top = landmarks.hip[0].y - 0.15;
+                while y_top <= body_hi.y + 0.1 {
+                    p.translation = Vec3::new(0.0, y_top - top, torso_z);
+                    let s = score(body, scan.iter().map(|&v| p.apply(v)));
+                    if s < best.0 {
+                        best = (s, y_top);
+                    }
+                    y_top += 0.02;
                 }
-                y_top += 0.02;
+                p.translation = Vec3::new(0.0, best.1 - top, torso_z);
+                let p = refine(&p, vertices, body, 6);
+                candidates.push((p, bi, unevenness(&p, vertices, body)));
             }
-            p.translation = Vec3::new(0.0, best.1 - top, torso_z);
-            let p = refine(&p, vertices, body, 6);
-            candidates.push(p);
         }
     }
-    let best = candidates
+    let (best, bi, uneven) = candidates
         .iter()
         .copied()
-        .min_by(|a, b| a.score.total_cmp(&b.score))
+        .min_by(|a, b| a.2.total_cmp(&b.2))
         .expect("at least one candidate");
     let runner_up = candidates
         .iter()
-        .filter(|c| (c.yaw - best.yaw).abs() > 0.5 || c.up != best.up)
-        .map(|c| c.score)
+        .filter(|c| (c.0.yaw - best.yaw).abs() > 0.5 || c.0.up != best.up)
+        .map(|c| c.2)
         .fold(f32::INFINITY, f32::min);
+    let runner_up = best.score + (runner_up - uneven);
     let mut best = Placement { runner_up, ..best };
     if opts.allow_scale {
-        best = fit_scale(&best, vertices, body);
+        best = fit_scale(&best, vertices, &bodies[bi]);
     }
     if best.score > MAX_SCORE {
         return Err(PlaceError::NoPlacement {
@@ -198,7 +209,7 @@ pub fn place(
             mean_mm: best.score * 1e3,
         });
     }
-    Ok(best)
+    Ok((best, bi))
 }
 
 /// Point-to-plane steps that even out the gap (module doc, step 3): `iterations` of a 4-unknown least
@@ -270,39 +281,51 @@ pub fn unevenness(p: &Placement, vertices: &[Vec3], body: &BodySurface) -> f32 {
     let mut s = d.clone();
     let mid = s.len() / 2;
     let median = *s.select_nth_unstable_by(mid, f32::total_cmp).1;
-    d.iter()
-        .map(|&g| (g - median).abs() + 2.0 * (-g).max(0.0))
-        .sum::<f32>()
-        / d.len() as f32
+    d.iter().map(|&g| (g - median).abs() + 2.0 * (-g).max(0.0)).sum::<f32>() / d.len() as f32
 }
 
-/// The scale (and its refined placement) that makes the gap most even, by golden-section search.
+/// The nearest share of a garment that rests on the body (shoulders, waistband), and the gap it rests
+/// at after the even-gap refinement (metres). Calibrated on the built-in regular garments, whose
+/// nearest 3 % lie 6–8 mm off the body once refined (the 4 mm clearance, the shoulders' 6 mm ease, and
+/// the lift an even gap gives); a garment that rests tighter (knitwear) comes out a little large, one
+/// that rests looser (a coat) a little small, by about 1 % per 1.3 mm.
+pub const CONTACT_SHARE: f32 = 0.03;
+pub const CONTACT_GAP: f32 = 0.007;
+
+/// The `CONTACT_SHARE` percentile of the signed gap of placement `p` (inside the body: negative).
+pub fn contact_gap(p: &Placement, vertices: &[Vec3], body: &BodySurface) -> f32 {
+    let pts = sample(vertices, REFINE_SAMPLE);
+    let mut d: Vec<f32> = pts
+        .iter()
+        .filter_map(|&v| body.closest(p.apply(v)).map(|h| h.distance))
+        .collect();
+    if d.is_empty() {
+        return f32::INFINITY;
+    }
+    let k = ((d.len() as f32 * CONTACT_SHARE) as usize).min(d.len() - 1);
+    *d.select_nth_unstable_by(k, f32::total_cmp).1
+}
+
+/// The scale at which the garment rests on the body as it rested on the avatar it was made on: its
+/// nearest [`CONTACT_SHARE`] at [`CONTACT_GAP`] (module doc). The contact gap grows with the scale, so
+/// bisection finds it; the placement is refined at each scale tried.
 pub fn fit_scale(p: &Placement, vertices: &[Vec3], body: &BodySurface) -> Placement {
     let at = |s: f32| {
         let q = refine(&Placement { scale: s, ..*p }, vertices, body, 6);
-        (unevenness(&q, vertices, body), q)
+        (contact_gap(&q, vertices, body), q)
     };
-    let g = 0.618_034f32;
     let (mut a, mut b) = SCALE_RANGE;
-    let mut c = b - g * (b - a);
-    let mut d = a + g * (b - a);
-    let (mut fc, mut fd) = (at(c), at(d));
-    for _ in 0..14 {
-        if fc.0 < fd.0 {
-            b = d;
-            d = c;
-            fd = fc;
-            c = b - g * (b - a);
-            fc = at(c);
+    let mut best = at(p.scale.clamp(a, b)).1;
+    for _ in 0..16 {
+        let m = 0.5 * (a + b);
+        let (g, q) = at(m);
+        best = q;
+        if g > CONTACT_GAP {
+            b = m;
         } else {
-            a = c;
-            c = d;
-            fc = fd;
-            d = a + g * (b - a);
-            fd = at(d);
+            a = m;
         }
     }
-    let best = if fc.0 < fd.0 { fc.1 } else { fd.1 };
     Placement {
         runner_up: p.runner_up,
         ..best

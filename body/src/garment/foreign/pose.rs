@@ -143,6 +143,19 @@ fn below_horizontal(d: Vec3) -> f32 {
     (-d.normalize_or_zero().y).clamp(-1.0, 1.0).asin().to_degrees()
 }
 
+/// The rest pose with both upper arms raised a share `t` of the way to horizontal (0: rest, 1: T-pose),
+/// the candidates the placement tries before the sleeves are found.
+pub fn raised(l: &Landmarks, t: f32) -> ArmPose {
+    let full = arm_pose(l, PoseChoice::T, [None; 2]);
+    let rotations = full.rotations.map(|q| Quat::IDENTITY.slerp(q, t));
+    let arm_deg = [0, 1].map(|s| below_horizontal(rotations[s] * (l.elbow[s] - l.shoulder[s])));
+    ArmPose {
+        rotations,
+        sleeve_deg: [None; 2],
+        arm_deg,
+    }
+}
+
 /// The arms' pose for `choice`, from the sleeve `openings` when it is [`PoseChoice::Auto`].
 pub fn arm_pose(l: &Landmarks, choice: PoseChoice, openings: [Option<Vec3>; 2]) -> ArmPose {
     let mut rotations = [Quat::IDENTITY; 2];

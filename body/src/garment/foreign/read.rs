@@ -3,8 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::garment::mesh::{CornerUv, ObjError, read_obj_mesh};
 use crate::garment::foreign::repair::{RepairError, RepairReport, repair};
+use crate::garment::mesh::{CornerUv, ObjError, read_obj_mesh};
 
 /// A mesh as stored (file units and axes), repaired.
 #[derive(Clone, Debug)]

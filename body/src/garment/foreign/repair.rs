@@ -227,7 +227,10 @@ pub fn repair(vertices: &[Vec3], faces: &[[u32; 3]], uv: Option<&CornerUv>) -> R
     let out_f = new_faces.iter().map(|f| f.map(|i| remap[i as usize])).collect();
     let out_uv = uv.filter(|u| u.indices.len() == 3 * faces.len()).map(|u| CornerUv {
         values: u.values.clone(),
-        indices: kept.iter().flat_map(|&fi| u.indices[3 * fi..3 * fi + 3].iter().copied()).collect(),
+        indices: kept
+            .iter()
+            .flat_map(|&fi| u.indices[3 * fi..3 * fi + 3].iter().copied())
+            .collect(),
     });
     Ok(Repaired {
         vertices: out_v,
@@ -272,7 +275,11 @@ mod tests {
         let (mut v, mut f) = split_strip();
         // A 1 cm² label far away: 0.5 % of the area.
         let b = v.len() as u32;
-        v.extend([Vec3::new(5.0, 5.0, 5.0), Vec3::new(5.1, 5.0, 5.0), Vec3::new(5.0, 5.1, 5.0)]);
+        v.extend([
+            Vec3::new(5.0, 5.0, 5.0),
+            Vec3::new(5.1, 5.0, 5.0),
+            Vec3::new(5.0, 5.1, 5.0),
+        ]);
         f.push([b, b + 1, b + 2]);
         let uv = CornerUv {
             values: vec![glam::Vec2::ZERO],
@@ -289,7 +296,13 @@ mod tests {
         let mut f = f2.clone();
         f.extend(f2.iter().map(|t| t.map(|i| i + 8)));
         let e = repair(&v, &f, None).unwrap_err();
-        assert_eq!(e, RepairError::Disconnected { pieces: 2, largest: 0.5 });
+        assert_eq!(
+            e,
+            RepairError::Disconnected {
+                pieces: 2,
+                largest: 0.5
+            }
+        );
     }
 
     #[test]
@@ -298,7 +311,18 @@ mod tests {
         v.push(Vec3::new(0.5, 0.5, 1.0));
         f.push([0, 2, 8]);
         let e = repair(&v, &f, None).unwrap_err();
-        assert!(matches!(e, RepairError::NonManifold { a: 0, b: 2, faces: 3, .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                RepairError::NonManifold {
+                    a: 0,
+                    b: 2,
+                    faces: 3,
+                    ..
+                }
+            ),
+            "{e}"
+        );
         assert!(e.to_string().contains("vertices 0 and 2"), "{e}");
         let (v, mut f) = split_strip();
         f.push([0, 0, 1]);

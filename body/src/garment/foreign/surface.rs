@@ -49,7 +49,8 @@ impl<'a> BodySurface<'a> {
         let (face, w, _) = self.grid.closest(p, self.radius)?;
         let t = self.faces[face as usize].map(|i| i as usize);
         let point = self.vertices[t[0]] * w[0] + self.vertices[t[1]] * w[1] + self.vertices[t[2]] * w[2];
-        let normal = (self.normals[t[0]] * w[0] + self.normals[t[1]] * w[1] + self.normals[t[2]] * w[2]).normalize_or_zero();
+        let normal =
+            (self.normals[t[0]] * w[0] + self.normals[t[1]] * w[1] + self.normals[t[2]] * w[2]).normalize_or_zero();
         Some(SurfaceHit {
             face,
             bary: w,
