@@ -1,13 +1,17 @@
-//! `drape garment`: make built-in garment templates, register a garment OBJ.
+//! `drape garment`: make built-in garment templates, register a garment OBJ, fit one made elsewhere.
 
-use std::path::PathBuf;
+use std::io::IsTerminal as _;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
 use drape_stages::body::BodyModel;
 use drape_stages::body::default_body::load_body;
+use drape_stages::body::garment::foreign::{self, PoseChoice, Units, UpAxis};
 use drape_stages::body::garment::{
     self, Fit, Garment, GarmentKind, GarmentParams, Topology, TopologyKind, ease, file, mesh, register, template,
 };
+use drape_stages::sim::fit::{self, FitOptions, FitProgress, FitReport};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use super::Ctx;
 
@@ -24,6 +28,34 @@ pub enum GarmentCommand {
     Make(MakeArgs),
     /// Register your own garment OBJ (rest pose, metres, on the default body) onto the body topology.
     Register(RegisterArgs),
+    /// Fit a garment made elsewhere (another tool's units or axes, a T-pose, another avatar's size) onto
+    /// the default body: units, axes, facing, height and pose found, settled on the body by the
+    /// simulator, unposed and registered. Writes NAME.obj + NAME.garment.json (what `drape run
+    /// --garment NAME.obj` drapes), NAME.fit.json (the report) and NAME.fit.png (before and after).
+    Fit(FitArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct FitArgs {
+    /// The garment: .obj, .gltf or .glb.
+    pub input: PathBuf,
+    /// The fitted garment, NAME.obj (its mask, report and preview go beside it).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// The file's units: m, cm, mm, or auto (from its size: a garment is 0.3-2.5 m across).
+    #[arg(long, default_value = "auto")]
+    pub units: String,
+    /// The file's up axis: Y (glTF, Maya, Marvelous Designer, CLO), Z (Blender, 3ds Max), or auto.
+    #[arg(long, default_value = "auto")]
+    pub up: String,
+    /// The arms' pose it was made in: a (our rest A-pose), t (T-pose), or auto (from the sleeves).
+    #[arg(long, default_value = "auto", value_parser = parse_pose)]
+    pub pose: PoseChoice,
+    /// Fit its size too (a uniform scale): garments are made for a size, so off unless asked.
+    #[arg(long)]
+    pub allow_scale: bool,
+    #[arg(long)]
+    pub body: Option<PathBuf>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -77,7 +109,182 @@ pub fn run(args: Args, ctx: &Ctx) -> anyhow::Result<()> {
     match args.command {
         GarmentCommand::Make(a) => make(a, ctx),
         GarmentCommand::Register(a) => register_cmd(a, ctx),
+        GarmentCommand::Fit(a) => {
+            let opts = FitOptions {
+                units: parse_units(&a.units).map_err(anyhow::Error::msg).context("--units")?,
+                up: parse_up(&a.up).map_err(anyhow::Error::msg).context("--up")?,
+                pose: a.pose,
+                allow_scale: a.allow_scale,
+                threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+                ..FitOptions::default()
+            };
+            let model = load_body(a.body.as_deref())?;
+            fit_cmd(&a.input, &a.out, &model, &opts, ctx).map(|_| ())
+        }
     }
+}
+
+fn parse_units(s: &str) -> Result<Option<Units>, String> {
+    if s == "auto" {
+        return Ok(None);
+    }
+    Units::parse(s)
+        .map(Some)
+        .ok_or_else(|| format!("unknown units `{s}` (m, cm, mm, auto)"))
+}
+
+fn parse_up(s: &str) -> Result<Option<UpAxis>, String> {
+    if s == "auto" {
+        return Ok(None);
+    }
+    UpAxis::parse(s)
+        .map(Some)
+        .ok_or_else(|| format!("unknown up axis `{s}` (Y, Z, auto)"))
+}
+
+fn parse_pose(s: &str) -> Result<PoseChoice, String> {
+    PoseChoice::parse(s).ok_or_else(|| format!("unknown pose `{s}` (auto, a, t)"))
+}
+
+/// `drape garment fit` (and `drape run --fit-garment`): fit `input` onto `model` and write `out`
+/// (NAME.obj) with its mask, `NAME.fit.json` and `NAME.fit.png`. Everything is checked and computed
+/// before the first file is written; each file is written under a temporary name and renamed.
+pub fn fit_cmd(input: &Path, out: &Path, model: &BodyModel, opts: &FitOptions, ctx: &Ctx) -> anyhow::Result<FitReport> {
+    anyhow::ensure!(
+        out.extension().is_some_and(|e| e.eq_ignore_ascii_case("obj")),
+        "--out {}: the fitted garment is an OBJ; name it NAME.obj",
+        out.display()
+    );
+    let name = out
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    drape_stages::formats::names::check_file_name("garment name", &name)?;
+    let dir = out
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    anyhow::ensure!(
+        dir.is_dir(),
+        "--out {}: the folder {} does not exist",
+        out.display(),
+        dir.display()
+    );
+    let same = |p: &Path| std::fs::canonicalize(p).ok();
+    anyhow::ensure!(
+        !(out.exists() && same(out) == same(input)),
+        "{}: --out is the input itself; give another name",
+        input.display()
+    );
+    let mesh = foreign::read::read(input)?;
+    // Milliseconds: a mesh no unit makes a garment is refused before any heavy work.
+    let units = fit::check_units(&mesh, opts.units)?;
+    let say = |s: String| {
+        if !ctx.quiet {
+            eprintln!("{s}");
+        }
+    };
+    say(format!(
+        "{}: {} vertices, {} triangles; repairs: {}; units {}{}",
+        input.display(),
+        mesh.vertices.len(),
+        mesh.faces.len(),
+        mesh.repair,
+        units.name(),
+        if opts.units.is_some() {
+            " (given)"
+        } else {
+            " (from its size)"
+        }
+    ));
+    let draw = !ctx.quiet && std::io::stderr().is_terminal();
+    let mut bar: Option<ProgressBar> = None;
+    let mut on_progress = |p: FitProgress| match p {
+        FitProgress::Phase(what) => {
+            if let Some(b) = bar.take() {
+                b.finish_and_clear();
+            }
+            say(format!("  {what}"));
+        }
+        FitProgress::Step { done, total } if draw => {
+            let b = bar.get_or_insert_with(|| {
+                let b = ProgressBar::with_draw_target(Some(total as u64), ProgressDrawTarget::stderr());
+                b.set_style(
+                    ProgressStyle::with_template("  simulating [{elapsed_precise}] {wide_bar} {pos}/{len} steps")
+                        .expect("static template"),
+                );
+                b
+            });
+            b.set_position(done as u64);
+        }
+        FitProgress::Step { .. } => {}
+    };
+    let fitted = fit::fit(model, &mesh, &name, opts, &mut on_progress)?;
+    if let Some(b) = bar.take() {
+        b.finish_and_clear();
+    }
+    let r = &fitted.registration;
+    let uv = fitted.uv.as_ref().map(|u| {
+        drape_stages::body::uv::texture::transfer(&fitted.unposed, &fitted.faces, u, &r.garment.rest, &r.garment.faces)
+    });
+    // Report and preview first (temporary names), the garment last: a failure leaves no garment.
+    let report_path = dir.join(format!("{name}.fit.json"));
+    let preview_path = dir.join(format!("{name}.fit.png"));
+    drape_stages::sim::dataset::write_json_atomic(&report_path, &fitted.report)?;
+    fitted.preview(model).write_png(&preview_path)?;
+    let path = file::write(dir, &r.garment, &fitted.topology, None, &[], uv.as_ref())?;
+    if !ctx.quiet {
+        print_fit(&fitted.report);
+        println!(
+            "wrote {} (and its mask), {} and {}",
+            path.display(),
+            report_path.display(),
+            preview_path.display()
+        );
+    }
+    Ok(fitted.report)
+}
+
+fn print_fit(r: &FitReport) {
+    let given = |g: bool| if g { "given" } else { "detected" };
+    println!(
+        "units {} ({}), up {} ({}), front was {} in the file (next-best facing {:.1} mm worse), scale {:.3}{}",
+        r.units,
+        given(r.units_given),
+        r.up,
+        given(r.up_given),
+        r.front_in_file,
+        r.facing_margin_mm,
+        r.scale,
+        if r.scale_allowed {
+            ""
+        } else {
+            " (not allowed: --allow-scale)"
+        }
+    );
+    let deg = |d: Option<f32>| d.map_or("none".to_string(), |d| format!("{d:.0}°"));
+    println!(
+        "pose: {} (sleeves {} / {} below horizontal; body's upper arms {:.0}° / {:.0}°)",
+        r.pose,
+        deg(r.sleeve_deg[0]),
+        deg(r.sleeve_deg[1]),
+        r.arm_deg[0],
+        r.arm_deg[1]
+    );
+    println!(
+        "gap to the body: before the fit mean {:.1} mm, max {:.1} mm, {:.1}% inside; after mean {:.1} mm, max {:.1} mm, {:.1}% inside ({} steps)",
+        r.gap_before.mean_mm,
+        r.gap_before.max_mm,
+        r.gap_before.inside_percent,
+        r.gap_after.mean_mm,
+        r.gap_after.max_mm,
+        r.gap_after.inside_percent,
+        r.sim_steps
+    );
+    println!(
+        "registered on the {} topology: error mean {:.2} mm, max {:.2} mm, {:.1}% of its vertices within 20 mm; {:.1} s",
+        r.topology, r.registration_mean_mm, r.registration_max_mm, r.registration_covered_percent, r.seconds.total
+    );
 }
 
 fn make(a: MakeArgs, ctx: &Ctx) -> anyhow::Result<()> {

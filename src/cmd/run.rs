@@ -27,6 +27,11 @@ pub struct Args {
     /// (with NAME.garment.json beside it) or a raw rest-pose mesh, registered now.
     #[arg(long)]
     pub garment: String,
+    /// Fit a raw garment OBJ made elsewhere onto the body first, as `drape garment fit` does (units,
+    /// axes, pose found; not its size). Named for the garment, not `--fit`: the garment spec's
+    /// `KIND:FIT` already means the ease (`t-shirt:loose`).
+    #[arg(long)]
+    pub fit_garment: bool,
     #[command(flatten)]
     pub mode: ModeArgs,
     /// Output file(s); the extension picks the format: .usdc .usda .usd .glb .pc2 .obj (a folder of
@@ -223,7 +228,28 @@ fn sample_path(p: &Path, k: usize) -> PathBuf {
 }
 
 pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
-    let garment = GarmentSpec::parse(&a.garment)?;
+    let mut garment = GarmentSpec::parse(&a.garment)?;
+    // A raw OBJ, before anything slow: fitted now with --fit-garment, else checked (milliseconds) so a
+    // mesh in centimetres or off the body is refused at once.
+    let _fitted_dir = match &garment {
+        GarmentSpec::Obj(p) if a.fit_garment && !drape_stages::body::garment::file::mask_path(p).is_file() => {
+            let dir = tempfile::tempdir().context("a folder for the fitted garment")?;
+            let out = dir.path().join(format!("{}.obj", garment.name()));
+            let model = load_body(a.body.as_deref())?;
+            let opts = drape_stages::sim::fit::FitOptions {
+                threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+                ..Default::default()
+            };
+            super::garment::fit_cmd(p, &out, &model, &opts, ctx)?;
+            garment = GarmentSpec::Obj(out);
+            Some(dir)
+        }
+        GarmentSpec::Obj(p) => {
+            drape_stages::garment::check_unfitted(p)?;
+            None
+        }
+        GarmentSpec::Kind(..) => None,
+    };
     let frames = match &a.frames {
         Some(s) => FrameRange::parse(s).map_err(anyhow::Error::msg).context("--frames")?,
         None => FrameRange::default(),

@@ -12,6 +12,7 @@ use drape_body::garment::{
     template,
 };
 use drape_body::uv::{UvAtlas, texture};
+use glam::Vec3;
 
 /// Why a garment could not be put on the body; every variant names the garment.
 #[derive(Debug, thiserror::Error)]
@@ -238,6 +239,7 @@ impl BodyAssets {
             });
         }
         // A raw OBJ: register it on the topology its shape asks for (the skirt rule of the paper).
+        check_unfitted(path)?;
         let obj = mesh::read_obj_mesh(path).map_err(|e| load(e.to_string()))?;
         let (verts, faces) = (&obj.vertices, &obj.faces);
         let joints = self.model.joints(&[]);
@@ -262,7 +264,13 @@ impl BodyAssets {
             &topo.topology,
             &register::RegisterOptions::default(),
         )
-        .map_err(|e| load(e.to_string()))?;
+        .map_err(|e| match e {
+            register::RegisterError::DoesNotFit { .. } | register::RegisterError::OffBody { .. } => load(format!(
+                "{e}; if it was made on another body, pose or size, fit it first: `drape garment fit {} --out FITTED.obj` (or --fit-garment)",
+                path.display()
+            )),
+            _ => load(e.to_string()),
+        })?;
         let uv = match &obj.uv {
             // The mesh's own layout, carried onto the registered surface.
             Some(u) => Some(texture::transfer(verts, faces, u, &r.garment.rest, &r.garment.faces)),
@@ -275,6 +283,46 @@ impl BodyAssets {
             registration: Some((r.error_mean, r.error_max)),
         })
     }
+}
+
+/// What a raw OBJ must be for `drape run` to register it as it is: metres and on the default body's
+/// rest pose. Checked in milliseconds from its size and place (no body, no registration), so a mesh in
+/// centimetres or far from the body is refused at once, pointing at `drape garment fit`.
+pub fn check_unfitted(path: &Path) -> Result<(), GarmentError> {
+    if !path.is_file() || file::mask_path(path).is_file() {
+        return Ok(()); // missing: said by the loader; registered: nothing to check
+    }
+    let hint = format!(
+        "fit it onto the body first: `drape garment fit {} --out FITTED.obj`, or add --fit-garment to fit it on the fly",
+        path.display()
+    );
+    let load = |message: String| GarmentError::Load {
+        path: path.into(),
+        message,
+    };
+    let (verts, _) = mesh::read_obj(path).map_err(|e| load(e.to_string()))?;
+    let e = garment::foreign::units::extent(&verts);
+    if !garment::foreign::units::GARMENT_SIZE_M.contains(&e) {
+        let guess = match garment::foreign::units::units(&verts, None) {
+            Ok(u) => format!(" (in {} it would be {:.2} m)", u.name(), e * u.metres()),
+            Err(_) => String::new(),
+        };
+        return Err(load(format!(
+            "it is {e} units across, not a garment in metres (0.3-2.5 m){guess}; {hint}"
+        )));
+    }
+    // On the default body (1.66 m tall, facing +Z, its feet at y = 0): most of it within 15 cm of the
+    // body's bounding box.
+    let (lo, hi) = (Vec3::new(-0.68, -0.15, -0.25), Vec3::new(0.68, 1.81, 0.48));
+    let near = verts.iter().filter(|p| p.cmpge(lo).all() && p.cmple(hi).all()).count();
+    if near * 2 < verts.len() {
+        let c = verts.iter().sum::<Vec3>() / verts.len().max(1) as f32;
+        return Err(load(format!(
+            "it is not on the default body's rest pose (its centre is at {:.2}, {:.2}, {:.2} m; the body stands at the origin, 1.66 m tall, facing +Z); {hint}",
+            c.x, c.y, c.z
+        )));
+    }
+    Ok(())
 }
 
 /// A garment on the body, ready to drape.
