@@ -3,10 +3,11 @@
 //! anything between.
 //!
 //! A sleeve ends in an opening, a boundary loop of the mesh beside the shoulder; its centroid lies on
-//! the arm's axis. The upper arm is turned (at the shoulder joint, the smallest rotation) so that the
-//! rest arm's point as far from the shoulder along the arm as the opening is lands on the opening: for a
-//! short sleeve that is the upper arm's direction, for a long one the whole arm's. The elbow keeps its
-//! rest bend: a garment made with straight arms drapes a little off the forearm (the simulator fits it).
+//! the arm's axis. The upper arm is turned at the shoulder joint, about the body's forward axis (arms
+//! are raised sideways), so that the rest arm's point as far from the shoulder along the arm as the
+//! opening is lands on the opening as seen from the front: for a short sleeve that is the upper arm's
+//! direction, for a long one the whole arm's. The elbow keeps its rest bend: a garment made with
+//! straight arms drapes a little off the forearm (the simulator fits it).
 
 use glam::{Quat, Vec3};
 
@@ -139,6 +140,15 @@ fn at_arc(a: Vec3, b: Vec3, c: Vec3, dist: f32) -> Vec3 {
     }
 }
 
+/// The turn about the body's forward axis (Z) that takes `from` to `to` seen from the front. Arms go
+/// from an A- to a T-pose by raising them sideways; the smallest rotation between the two directions
+/// would also twist the arm about itself where the elbow is bent (the rest forearm points forward), and
+/// a long sleeve then unposes onto a forearm where the garment's is not.
+fn frontal_turn(from: Vec3, to: Vec3) -> Quat {
+    let (a, b) = (from.truncate(), to.truncate());
+    Quat::from_rotation_z(a.perp_dot(b).atan2(a.dot(b)))
+}
+
 fn below_horizontal(d: Vec3) -> f32 {
     (-d.normalize_or_zero().y).clamp(-1.0, 1.0).asin().to_degrees()
 }
@@ -168,15 +178,9 @@ pub fn arm_pose(l: &Landmarks, choice: PoseChoice, openings: [Option<Vec3>; 2]) 
         }
         rotations[s] = match choice {
             PoseChoice::A => Quat::IDENTITY,
-            PoseChoice::T => {
-                let flat = Vec3::new(rest.x, 0.0, rest.z).normalize_or_zero();
-                Quat::from_rotation_arc(rest, flat)
-            }
+            PoseChoice::T => frontal_turn(rest, Vec3::new(rest.x.signum(), 0.0, 0.0)),
             PoseChoice::Auto => match openings[s] {
-                Some(c) => {
-                    let r = at_arc(sh, el, wr, c.distance(sh));
-                    Quat::from_rotation_arc((r - sh).normalize_or_zero(), (c - sh).normalize_or_zero())
-                }
+                Some(c) => frontal_turn(at_arc(sh, el, wr, c.distance(sh)) - sh, c - sh),
                 None => Quat::IDENTITY,
             },
         };
