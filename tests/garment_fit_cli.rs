@@ -27,7 +27,11 @@ fn tube(c: [f32; 3], r: f32, h: f32) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
     for j in 0..m {
         for i in 0..n {
             let a = std::f32::consts::TAU * i as f32 / n as f32;
-            v.push([c[0] + r * a.sin(), c[1] + h * j as f32 / (m - 1) as f32, c[2] + r * a.cos()]);
+            v.push([
+                c[0] + r * a.sin(),
+                c[1] + h * j as f32 / (m - 1) as f32,
+                c[2] + r * a.cos(),
+            ]);
         }
     }
     let mut f = vec![];
@@ -58,7 +62,10 @@ fn a_mesh_no_unit_makes_a_garment_is_refused_in_under_a_second() {
     let (v, f) = tube([0.0, 0.0, 0.0], 1.2, 6.0);
     obj(&dir.path().join("odd.obj"), &v, &f);
     let (e, took) = refused(&["garment", "fit", "odd.obj", "--out", "fitted.obj"], dir.path());
-    assert!(e.contains("odd.obj: units:") && e.contains("no unit makes that a garment"), "{e}");
+    assert!(
+        e.contains("odd.obj: units:") && e.contains("no unit makes that a garment"),
+        "{e}"
+    );
     // The check is milliseconds (bounding box); the second is the bound, with the process
     // start and a loaded machine inside it.
     assert!(took < Duration::from_secs(1), "refused after {took:?}");
@@ -66,7 +73,10 @@ fn a_mesh_no_unit_makes_a_garment_is_refused_in_under_a_second() {
     // Units given that make it absurd: named, with what would fit.
     let (v, f) = tube([0.0, 80.0, 0.0], 15.0, 60.0);
     obj(&dir.path().join("cm.obj"), &v, &f);
-    let (e, _) = refused(&["garment", "fit", "cm.obj", "--units", "m", "--out", "fitted.obj"], dir.path());
+    let (e, _) = refused(
+        &["garment", "fit", "cm.obj", "--units", "m", "--out", "fitted.obj"],
+        dir.path(),
+    );
     assert!(e.contains("--units m") && e.contains("give --units cm"), "{e}");
 }
 
@@ -78,20 +88,47 @@ fn drape_run_on_an_unfitted_mesh_points_at_garment_fit_at_once() {
     obj(&dir.path().join("skirt-cm.obj"), &v, &f);
     let walk = motion("walk");
     let (e, took) = refused(
-        &["run", "--motion", walk.to_str().unwrap(), "--garment", "skirt-cm.obj", "--baseline", "--out", "o.pc2"],
+        &[
+            "run",
+            "--motion",
+            walk.to_str().unwrap(),
+            "--garment",
+            "skirt-cm.obj",
+            "--baseline",
+            "--out",
+            "o.pc2",
+        ],
         dir.path(),
     );
-    assert!(e.contains("not a garment in metres") && e.contains("in cm it would be"), "{e}");
-    assert!(e.contains("drape garment fit skirt-cm.obj") && e.contains("--fit-garment"), "{e}");
+    assert!(
+        e.contains("not a garment in metres") && e.contains("in cm it would be"),
+        "{e}"
+    );
+    assert!(
+        e.contains("drape garment fit skirt-cm.obj") && e.contains("--fit-garment"),
+        "{e}"
+    );
     assert!(took < Duration::from_secs(2), "refused after {took:?}");
     // In metres but off the body (a scene's origin elsewhere): said too.
     let (v, f) = tube([3.0, 0.55, 2.0], 0.18, 0.45);
     obj(&dir.path().join("away.obj"), &v, &f);
     let (e, _) = refused(
-        &["run", "--motion", walk.to_str().unwrap(), "--garment", "away.obj", "--baseline", "--out", "o.pc2"],
+        &[
+            "run",
+            "--motion",
+            walk.to_str().unwrap(),
+            "--garment",
+            "away.obj",
+            "--baseline",
+            "--out",
+            "o.pc2",
+        ],
         dir.path(),
     );
-    assert!(e.contains("not on the default body's rest pose") && e.contains("drape garment fit"), "{e}");
+    assert!(
+        e.contains("not on the default body's rest pose") && e.contains("drape garment fit"),
+        "{e}"
+    );
     assert!(!dir.path().join("o.pc2").exists());
 }
 
@@ -104,7 +141,10 @@ fn broken_meshes_get_a_named_error_or_a_repair_never_a_panic() {
     f.push([f[0][0], f[0][2], v.len() as u32 - 1]);
     obj(&dir.path().join("flap.obj"), &v, &f);
     let (e, _) = refused(&["garment", "fit", "flap.obj", "--out", "fitted.obj"], dir.path());
-    assert!(e.contains("flap.obj: the mesh is non-manifold") && e.contains("shared by 3 triangles"), "{e}");
+    assert!(
+        e.contains("flap.obj: the mesh is non-manifold") && e.contains("shared by 3 triangles"),
+        "{e}"
+    );
     // Two sleeves never sewn to anything: two equal pieces.
     let (v1, f1) = tube([0.3, 1.1, 0.0], 0.06, 0.3);
     let (v2, f2) = tube([-0.3, 1.1, 0.0], 0.06, 0.3);
@@ -161,14 +201,24 @@ fn glb(path: &Path, v: &[[f32; 3]], f: &[[u32; 3]]) {
 #[test]
 fn a_game_asset_glb_in_centimetres_facing_x_is_fitted_and_drapes() {
     let dir = tempfile::tempdir().unwrap();
-    ok(drape().args(["garment", "make", "trousers", "--quiet", "--out"]).arg(dir.path()));
+    ok(drape()
+        .args(["garment", "make", "trousers", "--quiet", "--out"])
+        .arg(dir.path()));
     let (v, f) = drape_stages::body::garment::mesh::read_obj(&dir.path().join("trousers.obj")).unwrap();
     // Turned to face +X (a quarter turn about Y), in centimetres, 2 m to the side.
-    let moved: Vec<[f32; 3]> = v.iter().map(|p| [100.0 * p.z + 200.0, 100.0 * p.y, -100.0 * p.x]).collect();
+    let moved: Vec<[f32; 3]> = v
+        .iter()
+        .map(|p| [100.0 * p.z + 200.0, 100.0 * p.y, -100.0 * p.x])
+        .collect();
     glb(&dir.path().join("asset.glb"), &moved, &f);
-    let out = ok(drape().args(["garment", "fit", "asset.glb", "--out", "fitted.obj"]).current_dir(dir.path()));
+    let out = ok(drape()
+        .args(["garment", "fit", "asset.glb", "--out", "fitted.obj"])
+        .current_dir(dir.path()));
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(stdout.contains("units cm (detected), up Y (detected), front was +X"), "{stdout}");
+    assert!(
+        stdout.contains("units cm (detected), up Y (detected), front was +X"),
+        "{stdout}"
+    );
     for f in ["fitted.obj", "fitted.garment.json", "fitted.fit.json", "fitted.fit.png"] {
         assert!(dir.path().join(f).is_file(), "{f} missing: {stdout}");
     }
@@ -178,7 +228,17 @@ fn a_game_asset_glb_in_centimetres_facing_x_is_fitted_and_drapes() {
     // And it drapes as any registered garment.
     let walk = motion("walk");
     ok(drape()
-        .args(["run", "--quiet", "--baseline", "--frames", "0..3", "--garment", "fitted.obj", "--out", "d.pc2"])
+        .args([
+            "run",
+            "--quiet",
+            "--baseline",
+            "--frames",
+            "0..3",
+            "--garment",
+            "fitted.obj",
+            "--out",
+            "d.pc2",
+        ])
         .arg("--motion")
         .arg(&walk)
         .current_dir(dir.path()));
