@@ -131,7 +131,7 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<StaticMesh, MeshFileError> {
                 Some(ix) => ix.into_u32().collect(),
                 None => (0..pos.len() as u32).collect(),
             };
-            if tris.len() % 3 != 0 {
+            if !tris.len().is_multiple_of(3) {
                 return Err(bad(
                     "meshes",
                     format!(

@@ -115,13 +115,12 @@ pub fn sleeve_openings(placed: &[Vec3], faces: &[[u32; 3]], l: &Landmarks) -> [O
     let mut out = [None; 2];
     for lp in boundary_loops(placed.len(), faces) {
         let c = lp.iter().map(|&i| placed[i as usize]).sum::<Vec3>() / lp.len() as f32;
-        for s in 0..2 {
-            let sh = l.shoulder[s];
+        for (slot, sh) in out.iter_mut().zip(l.shoulder) {
             let outside = c.x * sh.x.signum() > sh.x.abs() + 0.04;
             if outside && c.y > l.hips.y + 0.1 && c.distance(sh) >= MIN_SLEEVE_REACH {
-                let far = out[s].is_none_or(|o: Vec3| c.distance(sh) > o.distance(sh));
+                let far = slot.is_none_or(|o: Vec3| c.distance(sh) > o.distance(sh));
                 if far {
-                    out[s] = Some(c);
+                    *slot = Some(c);
                 }
             }
         }

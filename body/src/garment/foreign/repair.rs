@@ -116,11 +116,11 @@ pub fn repair(vertices: &[Vec3], faces: &[[u32; 3]], uv: Option<&CornerUv>) -> R
         'search: for dx in -1..=1 {
             for dy in -1..=1 {
                 for dz in -1..=1 {
-                    if let Some(list) = grid.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
-                        if let Some(&j) = list.iter().find(|&&j| vertices[j as usize].distance(p) <= eps) {
-                            found = Some(j);
-                            break 'search;
-                        }
+                    if let Some(list) = grid.get(&[k[0] + dx, k[1] + dy, k[2] + dz])
+                        && let Some(&j) = list.iter().find(|&&j| vertices[j as usize].distance(p) <= eps)
+                    {
+                        found = Some(j);
+                        break 'search;
                     }
                 }
             }
