@@ -416,20 +416,6 @@ pub(crate) fn write_bundle(
 }
 
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), FarmError> {
-    use std::io::Write as _;
-    let tmp = path.with_file_name(format!(
-        ".{}.{}.tmp",
-        path.file_name().unwrap_or_default().to_string_lossy(),
-        std::process::id()
-    ));
-    let r = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    r.map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        FarmError::io(path, e)
-    })
+    drape_formats::atomic::write_bytes(path, bytes)
+        .map_err(|e| FarmError::io(path, format!("{}: {}", e.what, e.source)))
 }
