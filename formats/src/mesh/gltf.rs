@@ -9,7 +9,7 @@ use glam::{Mat4, Vec2, Vec3};
 use gltf::mesh::Mode;
 
 use super::{MeshFileError, StaticMesh};
-use crate::motion::gltf::{base64_decode, check_indices};
+use crate::motion::gltf::{BufferError, check_indices, load_buffers};
 
 /// Read a `.gltf` (buffers beside it or in data URIs) or `.glb`.
 pub fn read(path: &Path) -> Result<StaticMesh, MeshFileError> {
@@ -50,39 +50,10 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<StaticMesh, MeshFileError> {
     {
         return Err(bad("nodes", "a node names a mesh that does not exist".into()));
     }
-    let mut buffers: Vec<Vec<u8>> = Vec::new();
-    for b in doc.buffers() {
-        let data = match b.source() {
-            gltf::buffer::Source::Bin => g
-                .blob
-                .clone()
-                .ok_or_else(|| bad("buffers", "GLB has no binary chunk".into()))?,
-            gltf::buffer::Source::Uri(uri) => {
-                if let Some(rest) = uri.strip_prefix("data:") {
-                    let b64 = rest
-                        .split_once(";base64,")
-                        .map(|x| x.1)
-                        .ok_or_else(|| bad("buffers", "data URI is not base64".into()))?;
-                    base64_decode(b64).ok_or_else(|| bad("buffers", "bad base64 data URI".into()))?
-                } else {
-                    let p = path.parent().unwrap_or(Path::new(".")).join(uri);
-                    std::fs::read(&p).map_err(|source| MeshFileError::Io { path: p, source })?
-                }
-            }
-        };
-        if data.len() < b.length() {
-            return Err(bad(
-                "buffers",
-                format!(
-                    "buffer {} holds {} bytes, declares {}",
-                    b.index(),
-                    data.len(),
-                    b.length()
-                ),
-            ));
-        }
-        buffers.push(data);
-    }
+    let buffers = load_buffers(path, &g).map_err(|e| match e {
+        BufferError::Invalid(m) => bad("buffers", m),
+        BufferError::Io(path, source) => MeshFileError::Io { path, source },
+    })?;
     // (node, world matrix) of every node with a mesh, walking the default scene (or every root).
     let mut placed: Vec<(gltf::Node, Mat4)> = Vec::new();
     let roots: Vec<gltf::Node> = match doc.default_scene().or_else(|| doc.scenes().next()) {

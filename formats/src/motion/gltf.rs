@@ -38,6 +38,46 @@ pub fn read(path: &Path, opts: &GltfOptions) -> Result<Motion, MotionError> {
     parse(path, &super::read_bytes(path)?, opts)
 }
 
+/// Why a glTF's buffers could not be loaded: a bad buffer (the message), or an external file unread.
+pub(crate) enum BufferError {
+    Invalid(String),
+    Io(std::path::PathBuf, std::io::Error),
+}
+
+/// Every buffer of a parsed glTF/GLB: the GLB's binary chunk, a base64 data URI, or a file beside
+/// `path`; each at least as long as it declares. Shared by the motion and the static-mesh readers.
+pub(crate) fn load_buffers(path: &Path, g: &gltf::Gltf) -> Result<Vec<Vec<u8>>, BufferError> {
+    let bad = |m: &str| BufferError::Invalid(m.into());
+    let mut buffers = Vec::new();
+    for b in g.document.buffers() {
+        let data = match b.source() {
+            gltf::buffer::Source::Bin => g.blob.clone().ok_or_else(|| bad("GLB has no binary chunk"))?,
+            gltf::buffer::Source::Uri(uri) => {
+                if let Some(rest) = uri.strip_prefix("data:") {
+                    let b64 = rest
+                        .split_once(";base64,")
+                        .map(|x| x.1)
+                        .ok_or_else(|| bad("data URI is not base64"))?;
+                    base64_decode(b64).ok_or_else(|| bad("bad base64 data URI"))?
+                } else {
+                    let p = path.parent().unwrap_or(Path::new(".")).join(uri);
+                    std::fs::read(&p).map_err(|e| BufferError::Io(p, e))?
+                }
+            }
+        };
+        if data.len() < b.length() {
+            return Err(BufferError::Invalid(format!(
+                "buffer {} holds {} bytes, declares {}",
+                b.index(),
+                data.len(),
+                b.length()
+            )));
+        }
+        buffers.push(data);
+    }
+    Ok(buffers)
+}
+
 pub(crate) fn base64_decode(s: &str) -> Option<Vec<u8>> {
     let val = |c: u8| -> Option<u32> {
         Some(match c {
@@ -80,39 +120,10 @@ pub fn parse(path: &Path, bytes: &[u8], opts: &GltfOptions) -> Result<Motion, Mo
     let g = gltf::Gltf::from_slice(bytes).map_err(|e| bad("gltf", format!("not a valid glTF/GLB: {e}")))?;
     let doc = &g.document;
     check_indices(doc).map_err(|m| bad("gltf", m))?;
-    let mut buffers: Vec<Vec<u8>> = Vec::new();
-    for b in doc.buffers() {
-        let data = match b.source() {
-            gltf::buffer::Source::Bin => g
-                .blob
-                .clone()
-                .ok_or_else(|| bad("buffers", "GLB has no binary chunk".into()))?,
-            gltf::buffer::Source::Uri(uri) => {
-                if let Some(rest) = uri.strip_prefix("data:") {
-                    let b64 = rest
-                        .split_once(";base64,")
-                        .map(|x| x.1)
-                        .ok_or_else(|| bad("buffers", "data URI is not base64".into()))?;
-                    base64_decode(b64).ok_or_else(|| bad("buffers", "bad base64 data URI".into()))?
-                } else {
-                    let p = path.parent().unwrap_or(Path::new(".")).join(uri);
-                    std::fs::read(&p).map_err(|e| MotionError::io(&p, e))?
-                }
-            }
-        };
-        if data.len() < b.length() {
-            return Err(bad(
-                "buffers",
-                format!(
-                    "buffer {} holds {} bytes, declares {}",
-                    b.index(),
-                    data.len(),
-                    b.length()
-                ),
-            ));
-        }
-        buffers.push(data);
-    }
+    let buffers = load_buffers(path, &g).map_err(|e| match e {
+        BufferError::Invalid(m) => bad("buffers", m),
+        BufferError::Io(p, e) => MotionError::io(&p, e),
+    })?;
     let skin = doc.skins().nth(opts.skin).ok_or_else(|| {
         let n = doc.skins().len();
         let morphs = doc
