@@ -112,7 +112,8 @@ fn simulate_refuses_bad_arguments_and_leaves_no_file() {
     for (garment, fabric, out, want) in [
         ("poncho", "cotton", "a.pc2", "unknown garment"),
         ("shorts", "tweed", "a.pc2", "unknown fabric"),
-        ("shorts", "cotton", "a.abc", "expected a .usdc"),
+        ("shorts", "cotton", "a.abc", "unknown extension (expected .usdc"),
+        ("shorts", "cotton", "a.png", "writes no .png"),
     ] {
         let run = drape()
             .args(["simulate", "--garment", garment, "--fabric", fabric, "--frames", "0..2"])

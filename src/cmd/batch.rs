@@ -2,14 +2,10 @@
 //! format is documented in drape_stages::batch and shown in samples/jobs/example.toml.
 
 use std::path::PathBuf;
-use std::sync::Arc;
 
 use drape_stages::batch::{Job, OutLock};
-use drape_stages::body::default_body::load_body;
-use drape_stages::drape::{self, GraphOptions};
-use drape_stages::garment::BodyAssets;
-use drape_stages::pyramids::choose_models;
-use drape_stages::sequence::{RunOptions, SequenceSpec};
+use drape_stages::drape;
+use drape_stages::sequence::SequenceSpec;
 use drape_stages::summary;
 
 use super::Ctx;
@@ -26,7 +22,14 @@ pub struct Args {
 
 pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     let job = Job::read(&a.job)?;
-    let s = &job.spec;
+    // The body and models before the out folder is touched: a bad setting leaves nothing.
+    let prepared = job
+        .config
+        .prepare()
+        .map_err(|e| anyhow::anyhow!("{}: {e}", a.job.display()))?;
+    if let (Some(w), false) = (&prepared.warning, ctx.quiet) {
+        eprintln!("warning: {w}");
+    }
     let lock = OutLock::take(&job.out).map_err(anyhow::Error::msg)?;
     let cleaned = lock.clean_temporaries();
     if cleaned > 0 && !ctx.quiet {
@@ -38,7 +41,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     // Resume: skip items whose manifest and files check out.
     let mut todo: Vec<SequenceSpec> = Vec::new();
     let mut skipped = Vec::new();
-    for item in &job.items {
+    for item in job.items() {
         match (a.force, job.check_complete(item)) {
             (false, Ok(m)) => skipped.push(m),
             (_, _) => todo.push(item.clone()),
@@ -48,39 +51,11 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         println!(
             "{}: {} items, {} complete from an earlier run, {} to drape",
             a.job.display(),
-            job.items.len(),
+            job.items().len(),
             skipped.len(),
             todo.len()
         );
     }
-    let (models, warning) =
-        choose_models(s.baseline, s.model.as_deref(), &s.device, false).map_err(anyhow::Error::msg)?;
-    if let (Some(w), false) = (warning, ctx.quiet) {
-        eprintln!("warning: {w}");
-    }
-    let body = load_body(s.body.as_deref())?;
-    body.check_betas(&s.betas)
-        .map_err(|e| anyhow::anyhow!("{}: betas: {e}", a.job.display()))?;
-    let opts = RunOptions {
-        assets: Arc::new(BodyAssets::new(body)),
-        betas: s.betas.clone(),
-        model: models,
-        levels: s.levels,
-        with_body: s.with_body,
-        clean_temporaries: true,
-    };
-    anyhow::ensure!(
-        s.clip_frames != Some(0),
-        "{}: clip_frames must be at least 1",
-        a.job.display()
-    );
-    let graph_opts = GraphOptions {
-        clip_frames: s.clip_frames,
-        preview_frames: s.preview_frames,
-        push_out: s.push_out.then_some(s.push_out_mm * 1e-3),
-        recount_inside: s.report.is_some(),
-        ..GraphOptions::default()
-    };
     let by_name: std::collections::HashMap<String, SequenceSpec> =
         todo.iter().map(|i| (i.name.clone(), i.clone())).collect();
     let manifest_job = job.clone();
@@ -90,7 +65,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
             .ok_or_else(|| format!("unknown item {}", seq.name()))?;
         manifest_job.complete_item(item, done)
     });
-    let run = drape::build(todo.clone(), opts, &graph_opts, Some(on_complete))?;
+    let run = drape::build(todo.clone(), prepared.run, &prepared.graph, Some(on_complete))?;
     let result = run_graph(run.graph, ctx, "batch");
     let log = run.log.lock().expect("run log");
     let done = run.completion.completed();
@@ -121,7 +96,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         anyhow::bail!(
             "{} of {} items failed: {} (the others completed)",
             names.len(),
-            job.items.len(),
+            job.items().len(),
             names.join(", ")
         );
     }

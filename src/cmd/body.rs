@@ -49,8 +49,8 @@ pub struct PoseArgs {
     /// Shape coefficients, comma-separated; default the motion's betas if the body is SMPL, else 0.
     #[arg(long, value_delimiter = ',')]
     pub betas: Vec<f32>,
-    /// Output: an animation cache (.usdc .usda .usd .glb .pc2: every frame, with normals, UVs and, in
-    /// USD, velocities) or an OBJ (with several frames `NAME_0000.obj`, ... beside it).
+    /// Output: an animation cache, every frame with normals and UVs (.usdc .usda .usd with velocities,
+    /// .glb, .pc2, or .obj: the folder NAME/ of NAME.NNNN.obj, as `drape run` writes it).
     #[arg(long)]
     pub out: PathBuf,
 }
@@ -138,14 +138,9 @@ fn build(from: &Path, out: &Path, betas: usize, samples: usize, ctx: &Ctx) -> an
 }
 
 fn pose(a: PoseArgs, ctx: &Ctx) -> anyhow::Result<()> {
-    use drape_stages::sequence::output_kind;
+    use drape_stages::output::{Output, OutputKind};
     // The format first: a wrong one is refused before any work.
-    let kind = output_kind(&a.out).filter(|k| *k != "png").with_context(|| {
-        format!(
-            "--out {}: `drape body pose` writes .usdc, .usda, .usd, .glb, .pc2 or .obj",
-            a.out.display()
-        )
-    })?;
+    let out = Output::among(a.out.clone(), &OutputKind::caches()).context("--out")?;
     let m = motion::read_motion(&a.motion)?;
     let model = body::default_body::load_body(a.body.as_deref())?;
     let range = frame_range(a.frames.as_deref(), m.frames())?;
@@ -163,25 +158,7 @@ fn pose(a: PoseArgs, ctx: &Ctx) -> anyhow::Result<()> {
     })?;
     let poses = retarget::retarget(&model, &betas, &m, range.clone())?;
     let fps = motion::standard_rate(m.fps as f64);
-    if kind == "obj" {
-        let many = poses.len() > 1;
-        for (f, p) in range.zip(&poses) {
-            let posed = model.pose(&betas, p);
-            let path = if many {
-                let stem = a
-                    .out
-                    .file_stem()
-                    .map_or("frame".into(), |s| s.to_string_lossy().into_owned());
-                a.out.with_file_name(format!("{stem}_{f:04}.obj"))
-            } else {
-                a.out.clone()
-            };
-            let note = format!("drape body pose: {} frame {f} on {}", a.motion.display(), model.name);
-            body::obj::write_obj(&path, &posed.vertices, &model.faces, &note)?;
-        }
-    } else {
-        write_body_cache(&a, &model, &betas, &poses, range.start, fps)?;
-    }
+    write_body_cache(&a, &out, &model, &betas, &poses, range.start, fps)?;
     if !ctx.quiet {
         println!(
             "wrote {} frame(s) of {} ({fps} fps) to {}",
@@ -197,16 +174,17 @@ fn pose(a: PoseArgs, ctx: &Ctx) -> anyhow::Result<()> {
 /// USD per-second velocities (central differences, one-sided at the ends).
 fn write_body_cache(
     a: &PoseArgs,
+    out: &drape_stages::output::Output,
     model: &body::BodyModel,
     betas: &[f32],
     poses: &[body::BodyPose],
     start: usize,
     fps: f64,
 ) -> anyhow::Result<()> {
-    use drape_stages::formats::cache::{CacheMeta, MeshDesc, MeshFrame, MeshTopology, UsdEncoding, create_writer};
+    use drape_stages::formats::cache::{CacheMeta, MeshDesc, MeshFrame, MeshTopology, create_writer};
     use drape_stages::sinks::cache::{point_velocities, provenance, uv_set};
     let assets = drape_stages::garment::BodyAssets::new(model.clone());
-    let usd = UsdEncoding::from_path(&a.out).is_some();
+    let usd = out.kind().usd_encoding().is_some();
     let meta = CacheMeta {
         root_name: "Drape".into(),
         provenance: provenance(&a.motion, [("body", model.name.clone())]),
@@ -227,7 +205,7 @@ fn write_body_cache(
         .iter()
         .map(|vs| vs.iter().map(|v| v.to_array()).collect())
         .collect();
-    let mut w = create_writer(&a.out, &meta, None)?;
+    let mut w = create_writer(out, &meta, None)?;
     let written = (|| -> anyhow::Result<()> {
         for (i, p) in points.iter().enumerate() {
             let normals: Vec<[f32; 3]> = body::garment::mesh::vertex_normals(&posed[i], &model.faces)

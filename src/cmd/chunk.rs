@@ -7,12 +7,9 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use anyhow::Context as _;
-use drape_stages::body::default_body::load_body;
 use drape_stages::drape::{self, ChunkWindow, GraphOptions};
 use drape_stages::farm::{ChunkRecord, FarmJob};
-use drape_stages::garment::BodyAssets;
-use drape_stages::pyramids::choose_models;
-use drape_stages::sequence::{FrameRange, RunOptions};
+use drape_stages::sequence::FrameRange;
 
 use super::Ctx;
 use crate::progress::run_graph;
@@ -43,7 +40,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     let started = Instant::now();
     let mut farm = FarmJob::read(&a.job, a.out.as_deref(), a.chunk_frames)?;
     if let Some(d) = &a.device {
-        farm.job.spec.device = d.clone();
+        farm.job.config.device = d.clone();
     }
     let item = farm.item(&a.item)?.clone();
     let range = FrameRange::parse(&a.frames)
@@ -75,30 +72,22 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         }
         _ => {}
     }
-    let s = &farm.job.spec;
-    let (models, warning) =
-        choose_models(s.baseline, s.model.as_deref(), &s.device, false).map_err(anyhow::Error::msg)?;
-    if let (Some(w), false) = (warning, ctx.quiet) {
+    // Other hosts' live writers share the folder: the stitch cleans instead.
+    farm.job.config.clean_temporaries = false;
+    let prepared = farm
+        .job
+        .config
+        .prepare()
+        .map_err(|e| anyhow::anyhow!("{}: {e}", a.job.display()))?;
+    if let (Some(w), false) = (&prepared.warning, ctx.quiet) {
         eprintln!("warning: {w}");
     }
-    let opts = RunOptions {
-        assets: Arc::new(BodyAssets::new(load_body(s.body.as_deref())?)),
-        betas: s.betas.clone(),
-        model: models,
-        levels: s.levels,
-        with_body: s.with_body,
-        clean_temporaries: false,
-    };
     let graph_opts = GraphOptions {
-        clip_frames: Some(farm.chunk_frames),
-        preview_frames: s.preview_frames,
-        push_out: s.push_out.then_some(s.push_out_mm * 1e-3),
-        recount_inside: s.report.is_some(),
         chunk: Some(ChunkWindow {
             frames: task.frames.clone(),
             clip: task.chunk,
         }),
-        ..GraphOptions::default()
+        ..prepared.graph
     };
     let written: Arc<Mutex<Option<ChunkRecord>>> = Arc::new(Mutex::new(None));
     let hook: drape::OnComplete = {
@@ -110,7 +99,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         })
     };
     let spec = farm.chunk_spec(&task);
-    let run = drape::build(vec![spec], opts, &graph_opts, Some(hook))?;
+    let run = drape::build(vec![spec], prepared.run, &graph_opts, Some(hook))?;
     let ready = started.elapsed();
     let report = run_graph(run.graph, ctx, "chunk")?;
     let log = run.log.lock().expect("run log");

@@ -1,15 +1,15 @@
 //! `drape run`: drape one motion with one garment (or K samples of it) into animation caches.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
 use anyhow::Context as _;
 use drape_stages::body::default_body::load_body;
-use drape_stages::drape::{self, GraphOptions};
-use drape_stages::garment::{BodyAssets, GarmentSpec};
-use drape_stages::pyramids::choose_models;
+use drape_stages::config::{self, DrapeSettings, RunConfig};
+use drape_stages::drape;
+use drape_stages::garment::GarmentSpec;
+use drape_stages::output::Output;
 use drape_stages::report::{self, GivenThresholds, Limit, Thresholds};
-use drape_stages::sequence::{FrameRange, RateChange, RunOptions, SequenceSpec};
+use drape_stages::sequence::{FrameRange, RateChange, SequenceSpec};
 use drape_stages::summary;
 
 use super::Ctx;
@@ -34,8 +34,8 @@ pub struct Args {
     pub fit_garment: bool,
     #[command(flatten)]
     pub mode: ModeArgs,
-    /// Output file(s); the extension picks the format: .usdc .usda .usd .glb .pc2 .obj (a folder of
-    /// per-frame OBJs) .png (a preview contact sheet). Repeat for several.
+    /// Output file(s); the extension (any case) picks the format: .usdc .usda .usd .glb .pc2 .obj (a
+    /// folder of per-frame OBJs) .png (a preview contact sheet). Repeat for several.
     #[arg(long, required = true)]
     pub out: Vec<PathBuf>,
     /// Seed of the latents (fixed over the sequence).
@@ -88,14 +88,17 @@ pub struct ReportArgs {
 }
 
 impl ReportArgs {
-    pub fn thresholds(&self) -> Thresholds {
+    pub fn given(&self) -> GivenThresholds {
         GivenThresholds {
             max_inside_pct: self.max_inside_pct,
             max_mean_strain_pct: self.max_mean_strain_pct,
             max_edge_strain_pct: self.max_edge_strain_pct,
             max_jitter: self.max_jitter,
         }
-        .resolve()
+    }
+
+    pub fn thresholds(&self) -> Thresholds {
+        self.given().resolve()
     }
 
     /// The report path checked before any work: a .json file in an existing folder, not one of the
@@ -172,50 +175,27 @@ pub struct OutputArgs {
     pub preview_frames: usize,
 }
 
-impl OutputArgs {
-    pub fn graph_options(&self) -> anyhow::Result<GraphOptions> {
-        anyhow::ensure!(self.clip_frames != Some(0), "--clip-frames must be at least 1");
-        anyhow::ensure!(
-            self.push_out_mm.is_finite() && self.push_out_mm >= 0.0,
-            "--push-out-mm must be a distance >= 0"
-        );
-        Ok(GraphOptions {
-            clip_frames: self.clip_frames,
-            preview_frames: self.preview_frames,
-            push_out: (!self.no_push_out).then_some(self.push_out_mm * 1e-3),
-            ..GraphOptions::default()
-        })
-    }
-}
-
 impl ModeArgs {
-    /// The run options: the body, and the models unless the baseline is asked for or no weights exist.
-    pub fn run_options(&self, body: Option<&Path>, with_body: bool, ctx: &Ctx) -> anyhow::Result<RunOptions> {
-        if let Some(l) = self.levels {
-            anyhow::ensure!(l >= 1, "--levels must be at least 1");
-        }
-        let (models, warning) = choose_models(
-            self.baseline,
-            self.model.as_deref(),
-            &self.device,
-            self.upscale == super::Upscale::Fill,
-        )
-        .map_err(anyhow::Error::msg)?;
-        if let (Some(w), false) = (warning, ctx.quiet) {
-            eprintln!("warning: {w}");
-        }
-        let model = load_body(body)?;
-        model
-            .check_betas(&self.betas)
-            .map_err(|e| anyhow::anyhow!("--betas: {e}"))?;
-        Ok(RunOptions {
-            assets: Arc::new(BodyAssets::new(model)),
-            betas: self.betas.clone(),
-            model: models,
+    /// The run's settings from the flags (checked by [`DrapeSettings::validate`], with the job
+    /// file's bounds).
+    pub fn settings(&self, body: Option<&Path>, with_body: bool, output: &OutputArgs) -> DrapeSettings {
+        DrapeSettings {
+            baseline: self.baseline,
+            model: self.model.clone(),
             levels: self.levels,
+            upscale: match self.upscale {
+                super::Upscale::Learned => config::Upscale::Learned,
+                super::Upscale::Fill => config::Upscale::Fill,
+            },
+            body: body.map(Path::to_path_buf),
+            betas: self.betas.clone(),
             with_body,
-            clean_temporaries: true,
-        })
+            clip_frames: output.clip_frames,
+            push_out: !output.no_push_out,
+            push_out_mm: output.push_out_mm,
+            preview_frames: output.preview_frames,
+            report: false,
+        }
     }
 }
 
@@ -234,12 +214,16 @@ fn sample_path(p: &Path, k: usize) -> PathBuf {
 
 pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     super::check_input_file("--motion", &a.motion)?;
+    let outputs = a
+        .out
+        .iter()
+        .map(|p| Output::new(p.clone()).context("--out"))
+        .collect::<anyhow::Result<Vec<Output>>>()?;
     let mut garment = GarmentSpec::parse(&a.garment)?;
     let frames = match &a.frames {
         Some(s) => FrameRange::parse(s).map_err(anyhow::Error::msg).context("--frames")?,
         None => FrameRange::default(),
     };
-    anyhow::ensure!(a.samples >= 1, "--samples must be at least 1");
     a.report.check(&a.out)?;
     let rate = a.fps.map(|fps| RateChange { fps, retime: a.retime });
     if let Some(r) = &rate {
@@ -266,12 +250,11 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         }
         GarmentSpec::Kind(..) => None,
     };
-    let opts = a.mode.run_options(a.body.as_deref(), a.with_body, ctx)?;
-    anyhow::ensure!(
-        a.samples == 1 || opts.model.is_some(),
-        "--samples {}: the baseline is deterministic, so every sample would be the same drape; give --model",
-        a.samples
-    );
+    let mut drape = a.mode.settings(a.body.as_deref(), a.with_body, &a.output);
+    drape.report = a.report.report.is_some();
+    let flags = |e: config::ConfigError| anyhow::anyhow!(e.for_flags());
+    drape.validate().map_err(flags)?;
+    config::check_samples(a.samples, drape.baseline).map_err(flags)?;
     let motion_name = a
         .motion
         .file_stem()
@@ -289,18 +272,34 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
             seed: a.seed + k as u64,
             rate,
             outputs: if a.samples == 1 {
-                a.out.clone()
+                outputs.clone()
             } else {
-                a.out.iter().map(|p| sample_path(p, k)).collect()
+                outputs.iter().map(|o| o.with_path(sample_path(o, k))).collect()
             },
         })
         .collect();
-    let mode = if opts.model.is_some() { "model" } else { "baseline" };
-    let graph_options = GraphOptions {
-        recount_inside: a.report.report.is_some(),
-        ..a.output.graph_options()?
+    let config = RunConfig {
+        sequences: specs,
+        drape,
+        device: a.mode.device.clone(),
+        thresholds: a.report.given(),
+        clean_temporaries: true,
     };
-    let run = drape::build(specs, opts, &graph_options, None)?;
+    let prepared = config.prepare().map_err(flags)?;
+    if let (Some(w), false) = (&prepared.warning, ctx.quiet) {
+        eprintln!("warning: {w}");
+    }
+    anyhow::ensure!(
+        a.samples == 1 || prepared.run.model.is_some(),
+        "--samples {}: the baseline is deterministic, so every sample would be the same drape; give --model",
+        a.samples
+    );
+    let mode = if prepared.run.model.is_some() {
+        "model"
+    } else {
+        "baseline"
+    };
+    let run = drape::build(config.sequences, prepared.run, &prepared.graph, None)?;
     let report = run_graph(run.graph, ctx, "draping")?;
     let log = run.log.lock().expect("run log");
     if let Some(e) = log.failed.first() {

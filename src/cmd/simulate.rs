@@ -21,7 +21,7 @@ pub struct Args {
     /// .garment.json from `drape garment`, or registered onto the body here).
     #[arg(long)]
     pub garment: String,
-    /// Output cache: .usdc, .usda, .pc2 or .glb.
+    /// Output cache (any case): .usdc, .usda, .usd, .glb, .pc2 or .obj (the folder NAME/ of NAME.NNNN.obj).
     #[arg(long)]
     pub out: PathBuf,
     /// Also write the posed body (in the same USD/GLB cache; beside a .pc2 as STEM.body.pc2).

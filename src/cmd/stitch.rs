@@ -37,7 +37,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     let items = match (&a.item, a.summary) {
         (Some(name), _) => vec![farm.item(name)?.clone()],
         (None, true) => Vec::new(),
-        (None, false) => farm.job.items.clone(),
+        (None, false) => farm.job.items().to_vec(),
     };
     let opts = if items.is_empty() {
         None

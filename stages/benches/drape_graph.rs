@@ -58,7 +58,10 @@ fn run(
         garment: GarmentSpec::parse(garment).unwrap(),
         frames: frames.map(|f| FrameRange::parse(f).unwrap()).unwrap_or_default(),
         seed: 1,
-        outputs,
+        outputs: outputs
+            .into_iter()
+            .map(|p| drape_stages::output::Output::new(p).unwrap())
+            .collect(),
         rate: None,
     };
     let g = GraphOptions {

@@ -33,9 +33,11 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::config::{ConfigError, DrapeSettings, RunConfig, Upscale, check_samples, relative_to};
 use crate::garment::GarmentSpec;
+use crate::output::{Output, OutputKind};
 use crate::report::GivenThresholds;
-use crate::sequence::{FrameRange, OUTPUT_EXTENSIONS, RateChange, SequenceSpec};
+use crate::sequence::{FrameRange, RateChange, SequenceSpec};
 use crate::sinks::completion::CompletedSequence;
 use crate::sinks::metrics::SequenceMetrics;
 
@@ -126,13 +128,15 @@ pub enum JobError {
     },
 }
 
-/// A job with its paths resolved against the job file's folder, expanded into items.
+/// A job with its paths resolved against the job file's folder, expanded into items: its
+/// [`RunConfig`] (one item per sequence).
 #[derive(Clone, Debug)]
 pub struct Job {
     pub file: PathBuf,
-    pub spec: JobFile,
     pub out: PathBuf,
-    pub items: Vec<SequenceSpec>,
+    /// The output kinds of every item, as `formats` names them.
+    pub formats: Vec<OutputKind>,
+    pub config: RunConfig,
 }
 
 impl Job {
@@ -144,8 +148,13 @@ impl Job {
         Job::parse(path, &text)
     }
 
+    /// The items: one sequence of the run each.
+    pub fn items(&self) -> &[SequenceSpec] {
+        &self.config.sequences
+    }
+
     pub fn parse(path: &Path, text: &str) -> Result<Job, JobError> {
-        let mut spec: JobFile = toml::from_str(text).map_err(|e| JobError::Read {
+        let spec: JobFile = toml::from_str(text).map_err(|e| JobError::Read {
             path: path.into(),
             message: e.to_string(),
         })?;
@@ -155,45 +164,65 @@ impl Job {
             message,
         };
         let base = path.parent().unwrap_or(Path::new("")).to_path_buf();
-        let rel = |p: &Path| if p.is_absolute() { p.to_path_buf() } else { base.join(p) };
-        if spec.formats.is_empty() {
+        let rel = |p: &Path| relative_to(&base, p);
+        // Every field is taken apart here, so a new one cannot be forgotten by the run config.
+        let JobFile {
+            out,
+            formats,
+            garments,
+            motions,
+            baseline,
+            model,
+            levels,
+            seed,
+            samples,
+            with_body,
+            clip_frames,
+            device,
+            push_out,
+            push_out_mm,
+            betas,
+            body,
+            preview_frames,
+            report,
+        } = spec;
+        if formats.is_empty() {
             return Err(field("formats", "give at least one format".into()));
         }
-        for f in &mut spec.formats {
-            *f = f.trim_start_matches('.').to_ascii_lowercase();
-            if !OUTPUT_EXTENSIONS.contains(&f.as_str()) {
+        let mut kinds = Vec::new();
+        for f in &formats {
+            let Some(kind) = OutputKind::parse(f) else {
                 return Err(field(
                     "formats",
-                    format!(
-                        "unknown format `{f}` (expected one of {})",
-                        OUTPUT_EXTENSIONS.join(", ")
-                    ),
+                    format!("unknown format `{f}` (expected {})", OutputKind::list(&OutputKind::ALL)),
                 ));
-            }
+            };
+            kinds.push(kind);
         }
-        if spec.garments.is_empty() {
+        if garments.is_empty() {
             return Err(field("garments", "give at least one garment".into()));
         }
-        if spec.motions.is_empty() {
+        if motions.is_empty() {
             return Err(field("motions", "give at least one [[motions]] entry".into()));
         }
-        if spec.samples == 0 {
-            return Err(field("samples", "must be at least 1".into()));
-        }
-        if spec.baseline && spec.model.is_some() {
-            return Err(field(
-                "model",
-                "give either `model` or `baseline = true`, not both".into(),
-            ));
-        }
-        if spec.baseline && spec.samples > 1 {
-            return Err(field(
-                "samples",
-                "the baseline is deterministic: every sample would be the same drape".into(),
-            ));
-        }
-        let garments = spec
-            .garments
+        let drape = DrapeSettings {
+            baseline,
+            model: model.as_deref().map(rel),
+            levels,
+            upscale: Upscale::Learned,
+            body: body.as_deref().map(rel),
+            betas,
+            with_body,
+            clip_frames,
+            push_out,
+            push_out_mm,
+            preview_frames,
+            report: report.is_some(),
+        };
+        let config_err = |e: ConfigError| field(e.field, e.message);
+        drape.validate().map_err(config_err)?;
+        check_samples(samples, baseline).map_err(config_err)?;
+        let garments = garments
             .iter()
             .map(|g| {
                 let parsed = GarmentSpec::parse(g).map_err(|e| field("garments", e.to_string()))?;
@@ -203,10 +232,10 @@ impl Job {
                 })
             })
             .collect::<Result<Vec<_>, JobError>>()?;
-        let out = rel(&spec.out);
+        let out = rel(&out);
         let mut items = Vec::new();
         let mut names = BTreeSet::new();
-        for m in &spec.motions {
+        for m in &motions {
             let rate = match (m.fps, m.retime) {
                 (Some(fps), retime) => {
                     let r = RateChange { fps, retime };
@@ -228,9 +257,9 @@ impl Job {
                     .map_or_else(|| "motion".into(), |s| s.to_string_lossy().into_owned())
             });
             for g in &garments {
-                for k in 0..spec.samples {
+                for k in 0..samples {
                     let mut name = format!("{mname}_{}", g.name());
-                    if spec.samples > 1 {
+                    if samples > 1 {
                         name.push_str(&format!("_s{k}"));
                     }
                     if let Err(e) = drape_formats::names::check_file_name("item name", &name) {
@@ -246,52 +275,40 @@ impl Job {
                         ));
                     }
                     items.push(SequenceSpec {
-                        outputs: spec.formats.iter().map(|f| out.join(format!("{name}.{f}"))).collect(),
+                        outputs: kinds
+                            .iter()
+                            .map(|k| Output::among(out.join(format!("{name}.{k}")), &[*k]).expect("named for its kind"))
+                            .collect(),
                         name,
                         motion: rel(&m.path),
                         garment: g.clone(),
                         frames: m.frames,
-                        seed: spec.seed + k as u64,
+                        seed: seed + k as u64,
                         rate,
                     });
                 }
             }
         }
-        if let Some(m) = &spec.model {
-            spec.model = Some(rel(m));
-        }
-        if let Some(b) = &spec.body {
-            spec.body = Some(rel(b));
-        }
+        let config = RunConfig {
+            sequences: items,
+            drape,
+            device,
+            thresholds: report.unwrap_or_default(),
+            clean_temporaries: true,
+        };
+        config.validate().map_err(config_err)?;
         Ok(Job {
             file: path.into(),
-            spec,
             out,
-            items,
+            formats: kinds,
+            config,
         })
     }
 
     /// The settings an item's outputs depend on, as a fingerprint stored in its manifest: a change to
-    /// any of them makes the item run again.
+    /// any of them makes the item run again ([`RunConfig::fingerprint`]).
     pub fn fingerprint(&self, item: &SequenceSpec) -> String {
-        let s = &self.spec;
-        let settings = serde_json::json!({
-            "drape": env!("CARGO_PKG_VERSION"),
-            "item": item,
-            "baseline": s.baseline,
-            "model": s.model,
-            "levels": s.levels,
-            "with_body": s.with_body,
-            "clip_frames": s.clip_frames,
-            "push_out": s.push_out,
-            "push_out_mm": s.push_out_mm,
-            "betas": s.betas,
-            "body": s.body,
-            "preview_frames": s.preview_frames,
-            // Whether a report is written (its file is an output); its thresholds only judge.
-            "report": s.report.is_some(),
-        });
-        format!("{:016x}", fnv1a(settings.to_string().as_bytes(), FNV_OFFSET))
+        self.config.fingerprint(item)
     }
 
     pub fn manifest_path(&self, item: &SequenceSpec) -> PathBuf {
@@ -311,11 +328,11 @@ impl Job {
     /// What the item's completion writes: with `[report]` its quality report first (so that the
     /// manifest lists and hashes it), then the manifest.
     pub fn complete_item(&self, item: &SequenceSpec, done: &CompletedSequence) -> Result<(), String> {
-        let Some(given) = &self.spec.report else {
+        if !self.config.drape.report {
             return self.write_manifest(item, done);
-        };
+        }
         let path = self.report_path(item);
-        let r = crate::report::report(std::slice::from_ref(done), &given.resolve());
+        let r = crate::report::report(std::slice::from_ref(done), &self.config.thresholds.resolve());
         drape_sim::dataset::write_json_atomic(&path, &r).map_err(|e| e.to_string())?;
         let mut with_report = done.clone();
         with_report.files.push(path);
@@ -325,9 +342,12 @@ impl Job {
     /// The job's report: the shots draped now and, for items complete from an earlier run, the shot
     /// of their report file; all judged against the job's thresholds. `None` without `[report]`.
     pub fn job_report(&self, done: &[CompletedSequence]) -> Option<Result<crate::report::QualityReport, String>> {
-        let t = self.spec.report.as_ref()?.resolve();
+        if !self.config.drape.report {
+            return None;
+        }
+        let t = self.config.thresholds.resolve();
         let mut shots = Vec::new();
-        for item in &self.items {
+        for item in self.items() {
             if let Some(c) = done.iter().find(|c| c.name == item.name) {
                 shots.push(crate::report::shot(c, &t));
             } else if self.manifest_path(item).is_file() {
@@ -435,11 +455,7 @@ impl Job {
             return Err("its settings changed".into());
         }
         for out in &item.outputs {
-            let want = if crate::sequence::output_kind(out) == Some("obj") {
-                crate::sinks::obj::obj_folder(out)
-            } else {
-                out.clone()
-            };
+            let want = out.written_root();
             if !m.files.iter().any(|f| f.path.starts_with(&want)) {
                 return Err(format!("{} is not in its manifest", want.display()));
             }
@@ -543,24 +559,38 @@ name = "turn"
     #[test]
     fn a_job_expands_into_items_with_resolved_paths() {
         let job = Job::parse(Path::new("/jobs/a.toml"), JOB).unwrap();
-        let names: Vec<&str> = job.items.iter().map(|i| i.name.as_str()).collect();
+        let names: Vec<&str> = job.items().iter().map(|i| i.name.as_str()).collect();
         assert_eq!(names, ["walk_t-shirt", "walk_coat", "turn_t-shirt", "turn_coat"]);
-        let i = &job.items[1];
+        let i = &job.items()[1];
         assert_eq!(i.motion, Path::new("/jobs/m/walk.txt"));
         assert_eq!(i.garment, GarmentSpec::Obj("/jobs/garments/coat.obj".into()));
         assert_eq!(i.frames.resolve(100).unwrap(), 0..10);
+        let outputs: Vec<(&Path, OutputKind)> = i.outputs.iter().map(|o| (o.path(), o.kind())).collect();
         assert_eq!(
-            i.outputs,
+            outputs,
             [
-                PathBuf::from("/jobs/out/walk_coat.usdc"),
-                PathBuf::from("/jobs/out/walk_coat.pc2")
+                (Path::new("/jobs/out/walk_coat.usdc"), OutputKind::Usdc),
+                (Path::new("/jobs/out/walk_coat.pc2"), OutputKind::Pc2)
             ]
         );
         // The fingerprint follows the settings.
         let mut other = job.clone();
-        other.spec.push_out_mm = 2.0;
+        other.config.drape.push_out_mm = 2.0;
         assert_ne!(job.fingerprint(i), other.fingerprint(i));
         assert_eq!(job.fingerprint(i), job.clone().fingerprint(i));
+        // The run config's fingerprint is the one the hand-kept field list of earlier versions gave,
+        // so manifests written by them still match (their items are not draped again).
+        let d = &job.config.drape;
+        let before = serde_json::json!({
+            "drape": env!("CARGO_PKG_VERSION"), "item": i, "baseline": d.baseline, "model": d.model,
+            "levels": d.levels, "with_body": d.with_body, "clip_frames": d.clip_frames,
+            "push_out": d.push_out, "push_out_mm": d.push_out_mm, "betas": d.betas, "body": d.body,
+            "preview_frames": d.preview_frames, "report": d.report,
+        });
+        assert_eq!(
+            job.fingerprint(i),
+            format!("{:016x}", fnv1a(before.to_string().as_bytes(), FNV_OFFSET))
+        );
     }
 
     #[test]
@@ -593,8 +623,8 @@ name = "turn"
     fn the_shipped_example_job_reads() {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../samples/jobs/example.toml");
         let job = Job::read(&path).unwrap();
-        assert_eq!(job.items.len(), 4, "2 motions x 2 garments");
-        for item in &job.items {
+        assert_eq!(job.items().len(), 4, "2 motions x 2 garments");
+        for item in job.items() {
             assert!(item.motion.is_file(), "{} does not exist", item.motion.display());
             assert_eq!(item.outputs.len(), 3);
         }

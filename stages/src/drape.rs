@@ -1,9 +1,10 @@
 //! Graph assembly: the drape graph of DESIGN.md §1 from a list of sequences.
 //!
 //! ```text
-//! read ─▶ pose ─▶ [encode ─▶ level0 ─▶ level1 ─▶ level2 ─▶ level3] ─▶ skin ─▶ post ─▶ cache | obj | preview | metrics
+//! read ─▶ pose ─▶ [encode ─▶ level0 ─▶ level1 ─▶ level2 ─▶ level3] ─▶ skin ─▶ post ─▶ [cache] | [preview] | metrics
 //! ```
-//! The bracketed stages run in model mode only. Each level is a stage of its own, so level 0 of frame
+//! The level stages run in model mode only; the cache and preview sinks are attached when an output
+//! asks for them. Each level is a stage of its own, so level 0 of frame
 //! t+1 overlaps level 3 of frame t; every edge is bounded, so memory does not grow with the sequence.
 
 use std::sync::Arc;
@@ -12,6 +13,7 @@ use drape_pipeline::{Graph, PipelineError, SinkSpec, Spec};
 
 use crate::encode::EncodeConditions;
 use crate::level::PyramidLevelStage;
+use crate::output::OutputKind;
 use crate::pose_body::PoseBody;
 use crate::post::PostProcess;
 use crate::pyramids::ModelSet;
@@ -20,7 +22,6 @@ use crate::sequence::{RunOptions, Sequence, SequenceSpec};
 use crate::sinks::cache::CacheSink;
 use crate::sinks::completion::{CompletedSequence, Completion};
 use crate::sinks::metrics::MetricsSink;
-use crate::sinks::obj::ObjFramesSink;
 use crate::sinks::preview::PreviewSink;
 use crate::skin::ReconstructSkin;
 
@@ -79,9 +80,6 @@ pub struct DrapeRun {
 /// Called when a sequence's outputs are all final (a batch writes the item's manifest).
 pub type OnComplete = Box<dyn Fn(&Sequence, &CompletedSequence) -> Result<(), String> + Send + Sync>;
 
-/// Number of sinks, each of which reports every sequence to [`Completion`].
-const SINKS: usize = 4;
-
 /// The per-worker copies of the models (burn modules clone cheaply; parameters are shared).
 fn worker_models(set: &Option<Arc<ModelSet>>) -> [Option<(drape_model::Pyramid, drape_model::PyramidConfig)>; 2] {
     use drape_body::garment::TopologyKind;
@@ -98,7 +96,10 @@ pub fn build(
     on_complete: Option<OnComplete>,
 ) -> Result<DrapeRun, PipelineError> {
     let log: SharedLog = Arc::new(std::sync::Mutex::new(RunLog::default()));
-    let completion = Completion::new(SINKS, on_complete);
+    // Only the sinks some output needs; each attached one reports every sequence to `completion`.
+    let wants = |f: fn(OutputKind) -> bool| specs.iter().flat_map(|s| &s.outputs).any(|o| f(o.kind()));
+    let (caches, previews) = (wants(OutputKind::is_cache), wants(|k| k == OutputKind::Png));
+    let completion = Completion::new(1 + caches as usize + previews as usize, on_complete);
     let model = opts.model.clone();
     let levels = match &model {
         None => 0,
@@ -135,7 +136,7 @@ pub fn build(
     }
     let m = model.clone();
     let (push_out, recount) = (g.push_out, g.recount_inside);
-    let graph = b
+    let mut sinks = b
         .transform(Spec::new("skin").workers(1).capacity(cap), move |_| ReconstructSkin {
             models: worker_models(&m),
         })
@@ -144,21 +145,21 @@ pub fn build(
             recount,
         })
         .sink(
-            SinkSpec::new("cache").capacity(cap),
-            CacheSink::new(g.clip_frames, completion.clone()).with_chunk(g.chunk.clone()),
-        )
-        .sink(
-            SinkSpec::new("obj").capacity(cap),
-            ObjFramesSink::new(completion.clone()),
-        )
-        .sink(
-            SinkSpec::new("preview").capacity(cap),
-            PreviewSink::new(g.preview_frames, completion.clone()),
-        )
-        .sink(
             SinkSpec::new("metrics").capacity(cap),
             MetricsSink::new(completion.clone(), g.chunk.as_ref().map(|c| c.frames.clone())),
-        )
-        .build()?;
+        );
+    if caches {
+        sinks = sinks.sink(
+            SinkSpec::new("cache").capacity(cap),
+            CacheSink::new(g.clip_frames, completion.clone()).with_chunk(g.chunk.clone()),
+        );
+    }
+    if previews {
+        sinks = sinks.sink(
+            SinkSpec::new("preview").capacity(cap),
+            PreviewSink::new(g.preview_frames, completion.clone()),
+        );
+    }
+    let graph = sinks.build()?;
     Ok(DrapeRun { graph, log, completion })
 }

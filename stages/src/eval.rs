@@ -267,7 +267,7 @@ pub fn evaluate(
                 end: Some(rec.first_frame + rec.frames),
             },
             seed: job.seed,
-            outputs: vec![out.clone()],
+            outputs: vec![crate::output::Output::new(out.clone()).expect("a .pc2")],
             rate: None,
         });
         plan.push((it, rec.clone(), out));

@@ -15,6 +15,7 @@ pub use drape_pipeline as pipeline;
 pub use drape_sim as sim;
 
 pub mod batch;
+pub mod config;
 pub mod demo;
 pub mod drape;
 pub mod encode;
@@ -24,6 +25,7 @@ pub mod frame;
 pub mod garment;
 pub mod level;
 pub mod memory;
+pub mod output;
 pub mod pose_body;
 pub mod post;
 pub mod pyramids;

@@ -13,6 +13,7 @@ use drape_formats::motion::{Motion, read_motion};
 use serde::{Deserialize, Serialize};
 
 use crate::garment::{BodyAssets, GarmentSpec, LoadedGarment, TopologyAtlas};
+use crate::output::Output;
 use crate::pyramids::{ModelSet, SequenceModel};
 
 /// A frame range `A..B` (end exclusive; either side may be left out).
@@ -82,8 +83,8 @@ pub struct SequenceSpec {
     pub frames: FrameRange,
     /// Seed of the latents (fixed over the whole sequence, so frames do not flicker).
     pub seed: u64,
-    /// Output files; the extension picks the writer (.usdc .usda .usd .glb .pc2 .obj .png).
-    pub outputs: Vec<PathBuf>,
+    /// Output files, each of the kind its extension names.
+    pub outputs: Vec<Output>,
     /// Another frame rate for the caches than the motion's (absent: the motion's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rate: Option<RateChange>,
@@ -246,7 +247,7 @@ impl Sequence {
         check_distinct(&spec.outputs, opts.with_body).map_err(fail)?;
         // What a killed run of these outputs left behind goes now (a USD's value clips included).
         for out in spec.outputs.iter().filter(|_| opts.clean_temporaries) {
-            for p in written_paths(out, opts.with_body) {
+            for p in out.written_paths(opts.with_body) {
                 drape_formats::cache::remove_stale_temporaries(&p);
                 drape_formats::cache::remove_stale_temporaries_in(&p.with_extension("clips"));
             }
@@ -287,34 +288,15 @@ impl Sequence {
     }
 }
 
-/// Output extensions the sinks write.
-pub const OUTPUT_EXTENSIONS: [&str; 7] = ["usdc", "usda", "usd", "glb", "pc2", "obj", "png"];
-
-/// The lower-case extension of an output path, if it is one the sinks write.
-pub fn output_kind(path: &Path) -> Option<&'static str> {
-    let ext = path.extension()?.to_str()?.to_ascii_lowercase();
-    OUTPUT_EXTENSIONS.iter().copied().find(|e| *e == ext)
-}
-
-/// Every file or folder an output writes: itself (an OBJ output, its folder of frames), and with the
-/// body a PC2's `NAME.body.pc2`.
-fn written_paths(out: &Path, with_body: bool) -> Vec<PathBuf> {
-    match output_kind(out) {
-        Some("obj") => vec![crate::sinks::obj::obj_folder(out)],
-        Some("pc2") if with_body => vec![out.to_path_buf(), crate::sinks::cache::body_cache_path(out)],
-        _ => vec![out.to_path_buf()],
-    }
-}
-
 /// No two outputs may write one file (`--out a.pc2 --out a.body.pc2 --with-body` would lose a cache).
-fn check_distinct(outputs: &[PathBuf], with_body: bool) -> Result<(), String> {
+fn check_distinct(outputs: &[Output], with_body: bool) -> Result<(), String> {
     let mut seen: Vec<(PathBuf, &Path)> = Vec::new();
     for out in outputs {
-        for p in written_paths(out, with_body) {
+        for p in out.written_paths(with_body) {
             // Compared as absolute paths, so `a.pc2` and `./a.pc2` are one file.
             let key = std::path::absolute(&p).unwrap_or_else(|_| p.clone());
             if let Some((_, other)) = seen.iter().find(|(k, _)| *k == key) {
-                return Err(if *other == out.as_path() {
+                return Err(if *other == out.path() {
                     format!("output {} is given twice", out.display())
                 } else {
                     format!(
@@ -325,21 +307,16 @@ fn check_distinct(outputs: &[PathBuf], with_body: bool) -> Result<(), String> {
                     )
                 });
             }
-            seen.push((key, out));
+            seen.push((key, out.path()));
         }
     }
     Ok(())
 }
 
-/// An output must have a known extension and a folder it can be written in (made if missing).
-fn check_output(path: &Path) -> Result<(), String> {
-    if output_kind(path).is_none() {
-        return Err(format!(
-            "output {}: unknown extension (expected one of .{})",
-            path.display(),
-            OUTPUT_EXTENSIONS.join(" .")
-        ));
-    }
+/// An output needs a folder it can be written in (made if missing); its kind was checked when it was
+/// named.
+fn check_output(out: &Output) -> Result<(), String> {
+    let path = out.path();
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
@@ -357,7 +334,7 @@ mod distinct_tests {
 
     #[test]
     fn outputs_that_write_one_file_are_refused() {
-        let p = |s: &str| PathBuf::from(s);
+        let p = |s: &str| Output::new(s).unwrap();
         assert!(check_distinct(&[p("a.pc2"), p("a.usdc"), p("a.glb")], true).is_ok());
         let e = check_distinct(&[p("a.pc2"), p("a.body.pc2")], true).unwrap_err();
         assert!(
@@ -396,10 +373,12 @@ mod tests {
     }
 
     #[test]
-    fn outputs_need_a_known_extension() {
-        assert_eq!(output_kind(Path::new("a/b.USDC")), Some("usdc"));
-        assert_eq!(output_kind(Path::new("a/b.abc")), None);
-        let e = check_output(Path::new("/tmp/x.abc")).unwrap_err();
-        assert!(e.contains("/tmp/x.abc") && e.contains(".usdc"), "{e}");
+    fn an_output_that_is_a_folder_is_refused() {
+        let d = tempfile::tempdir().unwrap();
+        std::fs::create_dir(d.path().join("x.usdc")).unwrap();
+        let e = check_output(&Output::new(d.path().join("x.usdc")).unwrap()).unwrap_err();
+        assert!(e.contains("x.usdc") && e.contains("is a folder"), "{e}");
+        assert!(check_output(&Output::new(d.path().join("new/y.usdc")).unwrap()).is_ok());
+        assert!(d.path().join("new").is_dir(), "its folder is made");
     }
 }

@@ -100,7 +100,7 @@ pub struct SimulateJob {
     pub frames: Range<usize>,
     pub fabric: Fabric,
     pub config: SequenceConfig,
-    /// The garment cache: .usdc, .usda, .usd, .pc2 or .glb.
+    /// The garment cache: .usdc, .usda, .usd, .glb, .pc2 or .obj (a folder of frames).
     pub out: PathBuf,
     /// Also write the posed body: in the same cache (USD, GLB) or beside a .pc2 as `STEM.body.pc2`.
     pub with_body: bool,
@@ -251,7 +251,7 @@ pub fn simulate_graph(job: SimulateJob) -> Result<(Graph, impl FnOnce() -> Simul
         preview,
     } = job;
     if let Some((path, _)) = &preview
-        && !path.extension().is_some_and(|e| e.eq_ignore_ascii_case("png"))
+        && crate::output::OutputKind::of(path) != Some(crate::output::OutputKind::Png)
     {
         return Err(SimulateError::Output {
             path: path.clone(),
@@ -259,17 +259,12 @@ pub fn simulate_graph(job: SimulateJob) -> Result<(Graph, impl FnOnce() -> Simul
         });
     }
     let g = &garment.garment;
-    let ext = out
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase();
-    if !["usd", "usda", "usdc", "pc2", "glb"].contains(&ext.as_str()) {
-        return Err(SimulateError::Output {
-            path: out,
-            message: "expected a .usdc, .usda, .usd, .pc2 or .glb cache".into(),
-        });
-    }
+    let kind = crate::output::Output::among(out.clone(), &crate::output::OutputKind::caches())
+        .map_err(|e| SimulateError::Output {
+            path: out.clone(),
+            message: e.reason(),
+        })?
+        .kind();
     let mut sim = GarmentSim::new(model.clone(), &garment.topology, g, &[], &fabric, motion.fps, config)?;
     sim.set_threads(threads)?;
     let retarget = Retargeter::new(&model, &[], &motion)?;
@@ -299,7 +294,7 @@ pub fn simulate_graph(job: SimulateJob) -> Result<(Graph, impl FnOnce() -> Simul
     let body_mesh = mesh_desc("body", model.num_vertices(), &model.faces, garment.body_uv.as_ref());
     let files = Arc::new(Mutex::new(Vec::new()));
     let mut sinks = vec![];
-    if with_body && ext != "pc2" {
+    if with_body && kind != crate::output::OutputKind::Pc2 {
         let w = create_writer(&out, &meta(vec![garment_mesh, body_mesh], &out), None)?;
         sinks.push((out.clone(), w, Parts::Both));
     } else {

@@ -95,7 +95,7 @@ fn staged(dir: &Path, out: &Path, frames: &str, levels: Option<usize>) -> Vec<Ve
         garment: GarmentSpec::parse("t-shirt").unwrap(),
         frames: FrameRange::parse(frames).unwrap(),
         seed: SEED,
-        outputs: vec![out.to_path_buf()],
+        outputs: vec![drape_stages::output::Output::new(out).unwrap()],
         rate: None,
     };
     let g = GraphOptions {

@@ -34,6 +34,7 @@ pub use crate::atomic::{remove_stale_temporaries, remove_stale_temporaries_in};
 pub mod error;
 pub mod gltf;
 pub mod mesh;
+pub mod obj;
 pub mod pc2;
 pub mod usd;
 
@@ -42,6 +43,7 @@ use std::path::Path;
 pub use error::{CacheError, CacheResult};
 pub use gltf::{GltfCacheDesc, GltfCacheWriter, Skeleton, SkinnedMeshDesc, Trs};
 pub use mesh::{AnimatedMeshWriter, CacheMeta, MeshDesc, MeshFrame, MeshTopology, UvSet};
+pub use obj::{ObjSequenceWriter, obj_folder};
 pub use pc2::{Pc2Cache, Pc2Writer, read_pc2, read_pc16};
 pub use usd::{ClipChunk, UsdCacheOptions, UsdCacheWriter, UsdEncoding, write_clip_set};
 
@@ -52,8 +54,8 @@ pub fn lower_extension(path: &Path) -> Option<String> {
 }
 
 /// Opens the writer the extension asks for: `.usda`/`.usdc`/`.usd` (clip chunks of `clip_frames` if
-/// given), `.pc2` (one mesh) or `.glb` (every mesh as morph targets; a skinned body needs
-/// [`GltfCacheWriter::create`] with a [`SkinnedMeshDesc`]).
+/// given), `.pc2` (one mesh), `.glb` (every mesh as morph targets; a skinned body needs
+/// [`GltfCacheWriter::create`] with a [`SkinnedMeshDesc`]) or `.obj` (a folder of per-frame OBJs).
 pub fn create_writer(
     path: &Path,
     meta: &CacheMeta,
@@ -68,6 +70,7 @@ pub fn create_writer(
     }
     match lower_extension(path).as_deref() {
         Some("pc2") => Ok(Box::new(Pc2Writer::create(path, meta)?)),
+        Some("obj") => Ok(Box::new(ObjSequenceWriter::create(path, meta)?)),
         Some("glb") => Ok(Box::new(GltfCacheWriter::create(
             path,
             &GltfCacheDesc {
@@ -78,7 +81,7 @@ pub fn create_writer(
         _ => Err(CacheError::invalid(
             path,
             "extension",
-            "expected .usda, .usdc, .usd, .pc2 or .glb",
+            "expected .usda, .usdc, .usd, .pc2, .glb or .obj",
         )),
     }
 }

@@ -38,13 +38,14 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::batch::{FileRecord, Job, JobError, fnv1a, record};
-use crate::sequence::{Sequence, SequenceSpec, output_kind};
+use crate::output::OutputKind;
+use crate::sequence::{Sequence, SequenceSpec};
 use crate::sinks::completion::CompletedSequence;
 use crate::sinks::metrics::FrameQuality;
 
 /// The output formats a farm job writes: those that can be assembled from chunks. A glTF animation is
 /// one buffer and a preview sheet samples the whole shot; an OBJ folder is renamed into place whole.
-pub const FARM_FORMATS: [&str; 4] = ["usdc", "usda", "usd", "pc2"];
+pub const FARM_FORMATS: [OutputKind; 4] = [OutputKind::Usdc, OutputKind::Usda, OutputKind::Usd, OutputKind::Pc2];
 
 /// Frames per chunk when neither `--chunk-frames` nor the job's `clip_frames` says.
 pub const DEFAULT_CHUNK_FRAMES: usize = 100;
@@ -137,22 +138,24 @@ impl FarmJob {
             field,
             message,
         };
-        let chunk_frames = chunk_frames.or(job.spec.clip_frames).unwrap_or(DEFAULT_CHUNK_FRAMES);
+        let chunk_frames = chunk_frames
+            .or(job.config.drape.clip_frames)
+            .unwrap_or(DEFAULT_CHUNK_FRAMES);
         if chunk_frames == 0 {
             return Err(field("chunk_frames", "must be at least 1".into()));
         }
-        for f in &job.spec.formats {
-            if !FARM_FORMATS.contains(&f.as_str()) {
+        for f in &job.formats {
+            if !FARM_FORMATS.contains(f) {
                 return Err(field(
                     "formats",
                     format!(
                         "`{f}` cannot be assembled from chunks (a farm job writes {}); drape it with `drape batch`",
-                        FARM_FORMATS.join(", ")
+                        OutputKind::list(&FARM_FORMATS)
                     ),
                 ));
             }
         }
-        if !job.spec.baseline && job.spec.model.is_none() {
+        if !job.config.drape.baseline && job.config.drape.model.is_none() {
             return Err(field(
                 "model",
                 format!(
@@ -164,13 +167,13 @@ impl FarmJob {
             ));
         }
         // The chunks are the value clips, so the clip size is part of what the item's files are.
-        job.spec.clip_frames = Some(chunk_frames);
+        job.config.drape.clip_frames = Some(chunk_frames);
         Ok(FarmJob { job, chunk_frames })
     }
 
     pub fn item(&self, name: &str) -> Result<&SequenceSpec, FarmError> {
-        self.job.items.iter().find(|i| i.name == name).ok_or_else(|| {
-            let names: Vec<&str> = self.job.items.iter().map(|i| i.name.as_str()).collect();
+        self.job.items().iter().find(|i| i.name == name).ok_or_else(|| {
+            let names: Vec<&str> = self.job.items().iter().map(|i| i.name.as_str()).collect();
             FarmError::Field {
                 job: self.job.file.clone(),
                 field: "item",
@@ -262,8 +265,8 @@ impl FarmJob {
             .item
             .outputs
             .iter()
-            .map(|o| match output_kind(o) {
-                Some("pc2") => self.farm_dir(&t.item.name).join(format!("chunk_{:05}.pc2", t.chunk)),
+            .map(|o| match o.kind() {
+                OutputKind::Pc2 => o.with_path(self.farm_dir(&t.item.name).join(format!("chunk_{:05}.pc2", t.chunk))),
                 _ => o.clone(),
             })
             .collect();
@@ -357,12 +360,11 @@ impl FarmJob {
 impl Job {
     /// The job with its outputs in `out` instead of the job file's `out` (a submit-time override).
     pub fn with_out(mut self, out: &Path) -> Job {
-        for item in &mut self.items {
-            item.outputs = self
-                .spec
-                .formats
+        for item in &mut self.config.sequences {
+            item.outputs = item
+                .outputs
                 .iter()
-                .map(|f| out.join(format!("{}.{f}", item.name)))
+                .map(|o| o.with_path(out.join(format!("{}.{}", item.name, o.kind()))))
                 .collect();
         }
         self.out = out.to_path_buf();
@@ -417,8 +419,11 @@ frames = "3..20"
         assert_eq!(f.chunks(&(3..20)), [3..11, 11..19, 19..20]);
         assert_eq!(f.chunks(&(0..8)).len(), 1);
         assert_eq!(f.chunks(&(0..8))[0], 0..8);
-        assert_eq!(f.job.spec.clip_frames, Some(8), "the chunks are the clips");
-        assert_eq!(f.job.items[0].outputs[1], Path::new("/farm/out/walk_t-shirt.pc2"));
+        assert_eq!(f.job.config.drape.clip_frames, Some(8), "the chunks are the clips");
+        assert_eq!(
+            f.job.items()[0].outputs[1].path(),
+            Path::new("/farm/out/walk_t-shirt.pc2")
+        );
         assert_eq!(
             f.record_path("walk_t-shirt", 2),
             Path::new("/farm/out/walk_t-shirt.farm/chunk_00002.json")
@@ -429,7 +434,7 @@ frames = "3..20"
     fn the_context_frames_surround_the_chunk_within_the_item() {
         let f = farm(JOB);
         let t = |chunk, frames: Range<usize>| ChunkTask {
-            item: f.job.items[0].clone(),
+            item: f.job.items()[0].clone(),
             chunk,
             frames,
             item_frames: 3..20,
@@ -439,15 +444,15 @@ frames = "3..20"
         assert_eq!(range(f.chunk_spec(&t(1, 11..19))), 10..20);
         assert_eq!(range(f.chunk_spec(&t(2, 19..20))), 18..20);
         let outs = f.chunk_spec(&t(1, 11..19)).outputs;
-        assert_eq!(outs[0], Path::new("/farm/out/walk_t-shirt.usdc"));
-        assert_eq!(outs[1], Path::new("/farm/out/walk_t-shirt.farm/chunk_00001.pc2"));
+        assert_eq!(outs[0].path(), Path::new("/farm/out/walk_t-shirt.usdc"));
+        assert_eq!(outs[1].path(), Path::new("/farm/out/walk_t-shirt.farm/chunk_00001.pc2"));
     }
 
     #[test]
     fn the_shipped_farm_jobs_read() {
         let jobs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../samples/jobs");
         let f = FarmJob::read(&jobs.join("farm.toml"), None, None).unwrap();
-        assert_eq!((f.chunk_frames, f.job.items.len()), (30, 4));
+        assert_eq!((f.chunk_frames, f.job.items().len()), (30, 4));
         let walk = f.item("humanoid3d_walk_t-shirt").unwrap();
         assert_eq!(f.item_frames(walk).unwrap(), 0..39);
         assert_eq!(f.chunks(&(0..39)), [0..30, 30..39]);

@@ -162,7 +162,7 @@ pub fn write_drape_bundle(farm: &FarmJob, dir: &Path, o: &BundleOptions) -> Resu
     let mut groups: Vec<Vec<(String, Vec<String>)>> = vec![Vec::new()];
     let mut in_group = 0;
     let mut tasks = 0;
-    for item in &job.items {
+    for item in job.items() {
         let range = farm.item_frames(item)?;
         let chunks: Vec<String> = farm
             .chunks(&range)
@@ -285,7 +285,7 @@ pub fn write_drape_bundle(farm: &FarmJob, dir: &Path, o: &BundleOptions) -> Resu
     params.push(map([
         ("name", s("Device")),
         ("type", s("STRING")),
-        ("default", s(job.spec.device.clone())),
+        ("default", s(job.config.device.clone())),
         ("allowedValues", list(["cpu", "gpu"])),
         (
             "description",
@@ -308,7 +308,7 @@ pub fn write_drape_bundle(farm: &FarmJob, dir: &Path, o: &BundleOptions) -> Resu
             Yaml::Block(format!(
                 "drape: {} items in chunks of {} frames ({tasks} drape tasks), then a stitch per item and a summary.\n\
                  Made by `drape farm openjd` from {}.\n",
-                job.items.len(),
+                job.items().len(),
                 farm.chunk_frames,
                 path_str(&job.file)
             )),
@@ -320,7 +320,7 @@ pub fn write_drape_bundle(farm: &FarmJob, dir: &Path, o: &BundleOptions) -> Resu
         ("JobFile", path_str(&job.file)),
         ("OutDir", path_str(&job.out)),
         ("DrapeCommand", o.drape_command.clone()),
-        ("Device", job.spec.device.clone()),
+        ("Device", job.config.device.clone()),
     ];
     let (inputs, dirs) = drape_inputs(farm);
     write_bundle(
@@ -341,7 +341,7 @@ fn drape_inputs(farm: &FarmJob) -> (Vec<PathBuf>, Vec<PathBuf>) {
     let job = &farm.job;
     let mut files = BTreeSet::new();
     files.insert(abs(&job.file));
-    for item in &job.items {
+    for item in job.items() {
         files.insert(abs(&item.motion));
         if let crate::garment::GarmentSpec::Obj(p) = &item.garment {
             files.insert(abs(p));
@@ -351,10 +351,10 @@ fn drape_inputs(farm: &FarmJob) -> (Vec<PathBuf>, Vec<PathBuf>) {
             }
         }
     }
-    if let Some(b) = &job.spec.body {
+    if let Some(b) = &job.config.drape.body {
         files.insert(abs(b));
     }
-    let dirs = job.spec.model.iter().map(|m| abs(m)).collect();
+    let dirs = job.config.drape.model.iter().map(|m| abs(m)).collect();
     (files.into_iter().collect(), dirs)
 }
 

@@ -10,14 +10,13 @@
 //! `drape batch` writes it. Stitching a complete item again does nothing.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
 use super::{ChunkRecord, FarmError, FarmJob, topology_signature};
 use crate::batch::Manifest;
-use crate::garment::BodyAssets;
-use crate::sequence::{RunOptions, Sequence, SequenceSpec, output_kind};
+use crate::output::OutputKind;
+use crate::sequence::{RunOptions, Sequence, SequenceSpec};
 use crate::sinks::cache::{CacheSink, body_cache_path};
 use crate::sinks::completion::CompletedSequence;
 use crate::sinks::metrics::SequenceMetrics;
@@ -35,20 +34,16 @@ pub enum Stitched {
 /// The run options a stitch prepares an item's sequence with: the job's body, no network (the
 /// stitch drapes nothing; the records say how the chunks were draped).
 pub fn run_options(farm: &FarmJob) -> Result<RunOptions, FarmError> {
-    let s = &farm.job.spec;
-    let body = drape_body::default_body::load_body(s.body.as_deref()).map_err(|e| FarmError::Field {
+    let mut config = farm.job.config.clone();
+    config.drape.baseline = true;
+    config.drape.model = None;
+    config.clean_temporaries = true;
+    let prepared = config.prepare().map_err(|e| FarmError::Field {
         job: farm.job.file.clone(),
-        field: "body",
-        message: e.to_string(),
+        field: e.field,
+        message: e.message,
     })?;
-    Ok(RunOptions {
-        assets: Arc::new(BodyAssets::new(body)),
-        betas: s.betas.clone(),
-        model: None,
-        levels: s.levels,
-        with_body: s.with_body,
-        clean_temporaries: true,
-    })
+    Ok(prepared.run)
 }
 
 /// Stitch one item (see the module docs).
@@ -69,7 +64,7 @@ pub fn stitch_item(farm: &FarmJob, item: &SequenceSpec, opts: &RunOptions) -> Re
     let out = &farm.job.out;
     let mut files: Vec<PathBuf> = Vec::new();
     for o in &item.outputs {
-        match (output_kind(o), UsdEncoding::from_path(o)) {
+        match (o.kind(), o.kind().usd_encoding()) {
             (_, Some(encoding)) => {
                 let mut chunks = Vec::new();
                 for r in &records {
@@ -92,7 +87,7 @@ pub fn stitch_item(farm: &FarmJob, item: &SequenceSpec, opts: &RunOptions) -> Re
                     .map_err(|e| fail(e.to_string()))?;
                 files.extend(written);
             }
-            (Some("pc2"), None) => {
+            (OutputKind::Pc2, None) => {
                 files.push(assemble_pc2(farm, &seq, &records, o, false)?);
                 if seq.with_body {
                     files.push(assemble_pc2(farm, &seq, &records, &body_cache_path(o), true)?);
@@ -303,7 +298,7 @@ impl FarmJob {
     pub fn summary(&self, now: &[CompletedSequence]) -> FarmSummary {
         let mut items = Vec::new();
         let mut incomplete = Vec::new();
-        for item in &self.job.items {
+        for item in self.job.items() {
             let chunks = self.item_frames(item).map_or(0, |r| self.chunks(&r).len());
             let (status, metrics) = if let Some(c) = now.iter().find(|c| c.name == item.name) {
                 ("stitched".to_string(), c.metrics.clone())

@@ -1,7 +1,8 @@
-//! `CacheSink`: the animation caches of each sequence, by output extension — USD (.usdc/.usda/.usd,
+//! `CacheSink`: the animation caches of each sequence, by output kind — USD (.usdc/.usda/.usd,
 //! optionally as value-clip chunks), glTF binary (.glb: the garment as morph targets, the body as a
-//! skinned mesh animated by its joints) and PC2 (one mesh per file: with the body, the body goes to
-//! `NAME.body.pc2` beside). Garment first, then the body.
+//! skinned mesh animated by its joints), PC2 (one mesh per file: with the body, the body goes to
+//! `NAME.body.pc2` beside) and OBJ (a folder of per-frame OBJs, the body as a second `o` group).
+//! Garment first, then the body.
 //!
 //! USD meshes carry `velocities` (m/s, what renderers use for motion blur): the central difference
 //! of the neighbouring frames' points times the frame rate, one-sided at the first and last frame
@@ -17,13 +18,14 @@ use drape_body::BodyModel;
 use drape_body::garment::mesh::{CornerUv, vertex_normals};
 use drape_formats::cache::{
     AnimatedMeshWriter, CacheMeta, GltfCacheDesc, GltfCacheWriter, MeshDesc, MeshFrame, MeshTopology, Skeleton,
-    SkinnedMeshDesc, Trs, UsdCacheOptions, UsdCacheWriter, UsdEncoding, UvSet, create_writer,
+    SkinnedMeshDesc, Trs, UsdCacheOptions, UsdCacheWriter, UvSet, create_writer,
 };
 use drape_pipeline::{FrameMeta, Sink, StageError};
 
 use crate::drape::ChunkWindow;
 use crate::frame::DrapedFrame;
-use crate::sequence::{Sequence, output_kind};
+use crate::output::OutputKind;
+use crate::sequence::Sequence;
 use crate::sinks::completion::Completion;
 
 /// One open cache file and which meshes each of its frames carries.
@@ -228,10 +230,10 @@ impl CacheSink {
         let mut caches: Vec<Cache> = Vec::new();
         let result = (|| {
             for out in &seq.spec.outputs {
-                match output_kind(out) {
-                    Some("usdc" | "usda" | "usd") => {
+                match out.kind() {
+                    OutputKind::Usdc | OutputKind::Usda | OutputKind::Usd => {
                         let meta = CacheSink::usd_meta(seq, start, draped_with);
-                        let writer: Box<dyn AnimatedMeshWriter> = match (&self.chunk, UsdEncoding::from_path(out)) {
+                        let writer: Box<dyn AnimatedMeshWriter> = match (&self.chunk, out.kind().usd_encoding()) {
                             (Some(c), Some(encoding)) => Box::new(UsdCacheWriter::create_piece(
                                 out,
                                 &meta,
@@ -250,7 +252,7 @@ impl CacheSink {
                             velocities: true,
                         });
                     }
-                    Some("glb") => {
+                    OutputKind::Glb => {
                         let skinned = if seq.with_body {
                             gltf_body(model, &seq.betas).map(|mut b| {
                                 b.topology.uvs = body_uvs.clone();
@@ -280,7 +282,7 @@ impl CacheSink {
                             velocities: false,
                         });
                     }
-                    Some("pc2") => {
+                    OutputKind::Pc2 => {
                         caches.push(Cache {
                             writer: Writer::Any(create_writer(out, &meta(vec![garment.clone()]), None)?),
                             garment: true,
@@ -297,7 +299,19 @@ impl CacheSink {
                             });
                         }
                     }
-                    _ => {}
+                    OutputKind::Obj => {
+                        let mut meshes = vec![garment.clone()];
+                        if seq.with_body {
+                            meshes.push(body.clone());
+                        }
+                        caches.push(Cache {
+                            writer: Writer::Any(create_writer(out, &meta(meshes), None)?),
+                            garment: true,
+                            body_points: seq.with_body,
+                            velocities: false,
+                        });
+                    }
+                    OutputKind::Png => {}
                 }
             }
             Ok::<(), drape_formats::cache::CacheError>(())

@@ -10,7 +10,8 @@ use drape_pipeline::{FrameMeta, Sink, StageError};
 use glam::Vec3;
 
 use crate::frame::DrapedFrame;
-use crate::sequence::{Sequence, output_kind};
+use crate::output::OutputKind;
+use crate::sequence::Sequence;
 use crate::sinks::completion::Completion;
 
 const GARMENT_COLOUR: [f32; 3] = [0.85, 0.45, 0.3];
@@ -86,8 +87,8 @@ impl PreviewSink {
         seq.spec
             .outputs
             .iter()
-            .filter(|p| output_kind(p) == Some("png"))
-            .cloned()
+            .filter(|o| o.kind() == OutputKind::Png)
+            .map(|o| o.path().to_path_buf())
             .collect()
     }
 
