@@ -22,6 +22,7 @@ use crate::sequence::{RunOptions, Sequence, SequenceSpec};
 use crate::sinks::cache::CacheSink;
 use crate::sinks::completion::{CompletedSequence, Completion};
 use crate::sinks::metrics::MetricsSink;
+use crate::sinks::per_sequence::PerSequence;
 use crate::sinks::preview::PreviewSink;
 use crate::skin::ReconstructSkin;
 
@@ -146,18 +147,24 @@ pub fn build(
         })
         .sink(
             SinkSpec::new("metrics").capacity(cap),
-            MetricsSink::new(completion.clone(), g.chunk.as_ref().map(|c| c.frames.clone())),
+            PerSequence::new(
+                MetricsSink::new(g.chunk.as_ref().map(|c| c.frames.clone())),
+                completion.clone(),
+            ),
         );
     if caches {
         sinks = sinks.sink(
             SinkSpec::new("cache").capacity(cap),
-            CacheSink::new(g.clip_frames, completion.clone()).with_chunk(g.chunk.clone()),
+            PerSequence::new(
+                CacheSink::new(g.clip_frames).with_chunk(g.chunk.clone()),
+                completion.clone(),
+            ),
         );
     }
     if previews {
         sinks = sinks.sink(
             SinkSpec::new("preview").capacity(cap),
-            PreviewSink::new(g.preview_frames, completion.clone()),
+            PerSequence::new(PreviewSink::new(g.preview_frames), completion.clone()),
         );
     }
     let graph = sinks.build()?;

@@ -12,7 +12,6 @@
 //! PC2 stores positions only.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
 use drape_body::BodyModel;
 use drape_body::garment::mesh::{CornerUv, vertex_normals};
@@ -20,13 +19,13 @@ use drape_formats::cache::{
     AnimatedMeshWriter, CacheMeta, GltfCacheDesc, GltfCacheWriter, MeshDesc, MeshFrame, MeshTopology, Skeleton,
     SkinnedMeshDesc, Trs, UsdCacheOptions, UsdCacheWriter, UvSet, create_writer,
 };
-use drape_pipeline::{FrameMeta, Sink, StageError};
+use drape_pipeline::FrameMeta;
 
 use crate::drape::ChunkWindow;
 use crate::frame::DrapedFrame;
 use crate::output::OutputKind;
 use crate::sequence::Sequence;
-use crate::sinks::completion::Completion;
+use crate::sinks::per_sequence::{Finished, SequenceSink};
 
 /// One open cache file and which meshes each of its frames carries.
 struct Cache {
@@ -85,17 +84,21 @@ enum Writer {
     SkinnedGlb(Box<GltfCacheWriter>),
 }
 
+/// Writes the caches of each sequence (run through [`PerSequence`](crate::sinks::PerSequence)).
 pub struct CacheSink {
     /// USD value clips of this many frames; `None` writes one layer.
     pub clip_frames: Option<usize>,
-    pub completion: Arc<Completion>,
-    open: Option<(u64, Vec<Cache>)>,
+    /// A farm chunk: only its frames are written (USD as value-clip pieces), the others are context.
+    chunk: Option<ChunkWindow>,
+}
+
+/// The caches open for one sequence.
+pub struct OpenCaches {
+    caches: Vec<Cache>,
     /// The frame not written yet (its velocities need the next), and the points of the one before
     /// it (garment, body).
     held: Option<DrapedFrame>,
     before: Option<MeshPoints>,
-    /// A farm chunk: only its frames are written (USD as value-clip pieces), the others are context.
-    chunk: Option<ChunkWindow>,
 }
 
 /// The body as a glTF skinned mesh: bind pose = the shaped rest body, one glTF joint per body joint
@@ -174,13 +177,9 @@ fn identifier(s: &str) -> String {
 }
 
 impl CacheSink {
-    pub fn new(clip_frames: Option<usize>, completion: Arc<Completion>) -> CacheSink {
+    pub fn new(clip_frames: Option<usize>) -> CacheSink {
         CacheSink {
             clip_frames,
-            completion,
-            open: None,
-            held: None,
-            before: None,
             chunk: None,
         }
     }
@@ -430,14 +429,20 @@ impl Cache {
 
 impl CacheSink {
     /// Writes `f` to every open cache; with `moving`, its velocities from the frame before it
-    /// (`self.before`) and `next` (one-sided where either is missing).
-    fn write_to_caches(&mut self, f: &DrapedFrame, next: Option<&DrapedFrame>, moving: bool) -> Result<(), StageError> {
+    /// (`open.before`) and `next` (one-sided where either is missing).
+    fn write_to_caches(
+        &self,
+        open: &mut OpenCaches,
+        f: &DrapedFrame,
+        next: Option<&DrapedFrame>,
+        moving: bool,
+    ) -> Result<(), String> {
         if self.chunk.as_ref().is_some_and(|c| !c.frames.contains(&f.motion_frame)) {
             return Ok(()); // a context frame: only a neighbour of the chunk's own
         }
         let seq = &f.seq;
-        let fail = |e: String| StageError::new(format!("{}: frame {}: {e}", seq.name(), f.motion_frame));
-        let before = self.before.as_ref();
+        let fail = |e: String| format!("frame {}: {e}", f.motion_frame);
+        let before = open.before.as_ref();
         let v = if moving {
             MeshPoints {
                 garment: point_velocities(
@@ -454,7 +459,7 @@ impl CacheSink {
                 body: Vec::new(),
             }
         };
-        let (_, caches) = self.open.as_mut().expect("open");
+        let caches = &mut open.caches;
         let body_normals: Vec<[f32; 3]> = if caches.iter().any(|c| c.body_points) {
             let body: Vec<glam::Vec3> = f.body.iter().map(|&p| p.into()).collect();
             vertex_normals(&body, &seq.assets.model.faces)
@@ -471,39 +476,38 @@ impl CacheSink {
     }
 }
 
-impl Sink for CacheSink {
-    type In = DrapedFrame;
+impl SequenceSink for CacheSink {
+    type Open = OpenCaches;
 
-    fn write(&mut self, meta: &FrameMeta, f: &DrapedFrame) -> Result<(), StageError> {
-        let seq = &f.seq;
-        let fail = |e: String| StageError::new(format!("{}: frame {}: {e}", seq.name(), f.motion_frame));
-        if self.open.as_ref().is_none_or(|(id, _)| *id != seq.id) {
-            self.abort();
-            self.open = Some((seq.id, self.open_caches(seq).map_err(fail)?));
-        }
+    fn open(&mut self, seq: &Sequence) -> Result<OpenCaches, String> {
+        Ok(OpenCaches {
+            caches: self.open_caches(seq)?,
+            held: None,
+            before: None,
+        })
+    }
+
+    fn write(&mut self, open: &mut OpenCaches, meta: &FrameMeta, f: &DrapedFrame) -> Result<(), String> {
         // Only caches that store velocities need a frame held back until the next arrives.
-        let (_, caches) = self.open.as_ref().expect("opened above");
-        let moving = caches.iter().any(|c| c.velocities);
-        if let Some(h) = self.held.take() {
-            self.write_to_caches(&h, Some(f), moving)?;
-            self.before = Some(MeshPoints {
+        let moving = open.caches.iter().any(|c| c.velocities);
+        if let Some(h) = open.held.take() {
+            self.write_to_caches(open, &h, Some(f), moving)?;
+            open.before = Some(MeshPoints {
                 garment: h.garment,
                 body: h.body,
             });
         }
         if moving && !meta.last {
-            self.held = Some(f.clone());
+            open.held = Some(f.clone());
             return Ok(());
         }
-        self.write_to_caches(f, None, moving)?;
-        if !meta.last {
-            return Ok(());
-        }
-        self.before = None;
-        let (_, caches) = self.open.take().expect("open");
+        self.write_to_caches(open, f, None, moving)
+    }
+
+    fn finish(&mut self, open: OpenCaches, _seq: &Sequence) -> Result<Finished, String> {
         let mut files = Vec::new();
         let mut error = None;
-        for c in caches {
+        for c in open.caches {
             if error.is_some() {
                 c.abort();
                 continue;
@@ -513,18 +517,13 @@ impl Sink for CacheSink {
                 Err(e) => error = Some(e),
             }
         }
-        if let Some(e) = error {
-            return Err(StageError::new(format!("{}: {e}", seq.name())));
+        match error {
+            Some(e) => Err(e),
+            None => Ok(Finished::files(files)),
         }
-        self.completion.report(seq, files, None)?;
-        Ok(())
     }
 
-    fn abort(&mut self) {
-        self.held = None;
-        self.before = None;
-        if let Some((_, caches)) = self.open.take() {
-            caches.into_iter().for_each(|c| c.abort());
-        }
+    fn abort(&mut self, open: OpenCaches) {
+        open.caches.into_iter().for_each(|c| c.abort());
     }
 }

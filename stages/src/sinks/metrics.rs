@@ -3,15 +3,14 @@
 //! (m/s²). With the latents fixed per sequence a network drape moves like the body; fresh noise per frame
 //! would add tens of m/s². The same figures per frame feed the quality report (`crate::report`).
 
-use std::sync::Arc;
-
 use drape_body::garment::mesh::unique_edges;
-use drape_pipeline::{FrameMeta, Sink, StageError};
+use drape_pipeline::FrameMeta;
 use drape_sim::cloth::Link;
 use drape_sim::edge_strain;
 
 use crate::frame::DrapedFrame;
-use crate::sinks::completion::Completion;
+use crate::sequence::Sequence;
+use crate::sinks::per_sequence::{Finished, SequenceSink};
 
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SequenceMetrics {
@@ -109,8 +108,7 @@ fn mean_second_difference(a: &[[f32; 3]], b: &[[f32; 3]], c: &[[f32; 3]]) -> f64
 /// A frame's garment and body points.
 type Points = (Vec<[f32; 3]>, Vec<[f32; 3]>);
 
-struct Running {
-    id: u64,
+pub struct Running {
     garment_vertices: usize,
     pushed: u64,
     per_frame: Vec<FrameQuality>,
@@ -120,30 +118,24 @@ struct Running {
     edges: Vec<Link>,
 }
 
+/// Measures each sequence (run through [`PerSequence`](crate::sinks::PerSequence)).
 pub struct MetricsSink {
-    pub completion: Arc<Completion>,
     /// A farm chunk: only these motion frames count; the frames around them are the accelerations'
     /// neighbours (`crate::drape::ChunkWindow`).
     pub window: Option<std::ops::Range<usize>>,
-    running: Option<Running>,
 }
 
 impl MetricsSink {
-    pub fn new(completion: Arc<Completion>, window: Option<std::ops::Range<usize>>) -> MetricsSink {
-        MetricsSink {
-            completion,
-            window,
-            running: None,
-        }
+    pub fn new(window: Option<std::ops::Range<usize>>) -> MetricsSink {
+        MetricsSink { window }
     }
 }
 
-impl Sink for MetricsSink {
-    type In = DrapedFrame;
+impl SequenceSink for MetricsSink {
+    type Open = Running;
 
-    fn write(&mut self, meta: &FrameMeta, f: &DrapedFrame) -> Result<(), StageError> {
-        if self.running.as_ref().is_none_or(|r| r.id != f.seq.id) {
-            let seq = &f.seq;
+    fn open(&mut self, seq: &Sequence) -> Result<Running, String> {
+        {
             let shaped = seq.garment.shaped(&seq.topology.topology, &seq.betas); // [N] m
             let edges = unique_edges(&seq.garment.faces)
                 .into_iter()
@@ -153,16 +145,17 @@ impl Sink for MetricsSink {
                     rest: shaped[a as usize].distance(shaped[b as usize]),
                 })
                 .collect();
-            self.running = Some(Running {
-                id: f.seq.id,
-                garment_vertices: f.garment.len(),
+            Ok(Running {
+                garment_vertices: seq.garment.num_vertices(),
                 pushed: 0,
                 per_frame: Vec::new(),
                 history: Vec::with_capacity(3),
                 edges,
-            });
+            })
         }
-        let r = self.running.as_mut().expect("set above");
+    }
+
+    fn write(&mut self, r: &mut Running, _meta: &FrameMeta, f: &DrapedFrame) -> Result<(), String> {
         let nv = f.garment.len().max(1) as f64;
         let counted = self.window.as_ref().is_none_or(|w| w.contains(&f.motion_frame));
         if counted {
@@ -197,16 +190,18 @@ impl Sink for MetricsSink {
             garment_acceleration: None,
             body_acceleration: None,
         });
-        if meta.last {
-            let r = self.running.take().expect("running");
-            let mut per_frame = r.per_frame;
-            if let Some(w) = &self.window {
-                per_frame.retain(|q| w.contains(&q.frame));
-            }
-            let m = SequenceMetrics::from_frames(per_frame, r.garment_vertices, r.pushed);
-            self.completion.report(&f.seq, Vec::new(), Some(m))?;
-        }
         Ok(())
+    }
+
+    fn finish(&mut self, r: Running, _seq: &Sequence) -> Result<Finished, String> {
+        let mut per_frame = r.per_frame;
+        if let Some(w) = &self.window {
+            per_frame.retain(|q| w.contains(&q.frame));
+        }
+        Ok(Finished {
+            files: Vec::new(),
+            metrics: Some(SequenceMetrics::from_frames(per_frame, r.garment_vertices, r.pushed)),
+        })
     }
 }
 

@@ -7,7 +7,9 @@
 pub mod cache;
 pub mod completion;
 pub mod metrics;
+pub mod per_sequence;
 pub mod preview;
 
 pub use completion::{CompletedSequence, Completion};
 pub use metrics::SequenceMetrics;
+pub use per_sequence::{Finished, PerSequence, SequenceSink};

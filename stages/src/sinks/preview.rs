@@ -3,16 +3,15 @@
 //! Keeps only the picked frames' meshes (bounded memory); written to a temporary name, then renamed.
 
 use std::path::PathBuf;
-use std::sync::Arc;
 
 use drape_body::preview::{BODY_COLOUR, PreviewMesh, contact_sheet_meshes};
-use drape_pipeline::{FrameMeta, Sink, StageError};
+use drape_pipeline::FrameMeta;
 use glam::Vec3;
 
 use crate::frame::DrapedFrame;
 use crate::output::OutputKind;
 use crate::sequence::Sequence;
-use crate::sinks::completion::Completion;
+use crate::sinks::per_sequence::{Finished, SequenceSink};
 
 const GARMENT_COLOUR: [f32; 3] = [0.85, 0.45, 0.3];
 
@@ -66,21 +65,15 @@ pub(crate) fn draw_sheet(
     contact_sheet_meshes(&layers, facing)
 }
 
+/// Draws each sequence's contact sheet (run through [`PerSequence`](crate::sinks::PerSequence)).
 pub struct PreviewSink {
     /// Frames per sheet.
     pub count: usize,
-    pub completion: Arc<Completion>,
-    /// (sequence id, picked frames so far: (root, garment, body)).
-    open: Option<(u64, Vec<Picked>)>,
 }
 
 impl PreviewSink {
-    pub fn new(count: usize, completion: Arc<Completion>) -> PreviewSink {
-        PreviewSink {
-            count: count.max(1),
-            completion,
-            open: None,
-        }
+    pub fn new(count: usize) -> PreviewSink {
+        PreviewSink { count: count.max(1) }
     }
 
     fn outputs(seq: &Sequence) -> Vec<PathBuf> {
@@ -104,33 +97,31 @@ impl PreviewSink {
     }
 }
 
-impl Sink for PreviewSink {
-    type In = DrapedFrame;
+impl SequenceSink for PreviewSink {
+    /// The picked frames so far: (root, garment, body).
+    type Open = Vec<Picked>;
 
-    fn write(&mut self, meta: &FrameMeta, f: &DrapedFrame) -> Result<(), StageError> {
+    fn open(&mut self, _seq: &Sequence) -> Result<Vec<Picked>, String> {
+        Ok(Vec::new())
+    }
+
+    fn write(&mut self, open: &mut Vec<Picked>, meta: &FrameMeta, f: &DrapedFrame) -> Result<(), String> {
         let seq = &f.seq;
-        let wanted = !Self::outputs(seq).is_empty();
-        if self.open.as_ref().is_none_or(|(id, _)| *id != seq.id) {
-            self.open = Some((seq.id, Vec::new()));
-        }
-        if wanted && picked(meta.frame as usize, seq.frames.len(), self.count) {
+        if !Self::outputs(seq).is_empty() && picked(meta.frame as usize, seq.frames.len(), self.count) {
             let v = |p: &[[f32; 3]]| p.iter().map(|&x| Vec3::from(x)).collect::<Vec<_>>();
             let body = v(&f.body);
             // The root: the body's centroid is near enough to centre a tile.
             let root = body.iter().copied().sum::<Vec3>() / body.len().max(1) as f32;
-            let open = self.open.as_mut().expect("set above");
-            open.1.push((root, v(&f.garment), body));
-        }
-        if meta.last {
-            let (_, frames) = self.open.take().expect("open");
-            let files = if wanted {
-                self.write_sheets(seq, &frames)
-                    .map_err(|e| StageError::new(format!("{}: preview {e}", seq.name())))?
-            } else {
-                Vec::new()
-            };
-            self.completion.report(seq, files, None)?;
+            open.push((root, v(&f.garment), body));
         }
         Ok(())
+    }
+
+    fn finish(&mut self, frames: Vec<Picked>, seq: &Sequence) -> Result<Finished, String> {
+        if Self::outputs(seq).is_empty() {
+            return Ok(Finished::default());
+        }
+        let files = self.write_sheets(seq, &frames).map_err(|e| format!("preview {e}"))?;
+        Ok(Finished::files(files))
     }
 }
