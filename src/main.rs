@@ -27,6 +27,8 @@ enum Command {
     Run(cmd::run::Args),
     /// Drape many sequences × garments × samples from a job file, resumably.
     Batch(cmd::batch::Args),
+    /// Graph files: check one and print the graph it builds.
+    Graph(cmd::graph::Args),
     /// Body model: build the default body from MakeHuman assets, pose it on a motion.
     Body(cmd::body::Args),
     /// Garment templates: make the built-in ones, register your own OBJ.
@@ -96,6 +98,7 @@ fn main() -> ExitCode {
         Command::Demo(a) => cmd::demo::run(a, &ctx),
         Command::Run(a) => cmd::run::run(a, &ctx),
         Command::Batch(a) => cmd::batch::run(a, &ctx),
+        Command::Graph(a) => cmd::graph::run(a, &ctx),
         Command::Body(a) => cmd::body::run(a, &ctx),
         Command::Garment(a) => cmd::garment::run(a, &ctx),
         Command::Uv(a) => cmd::uv::run(a, &ctx),

@@ -556,6 +556,12 @@ fn run_transform<X: Transform>(
 ) {
     while !shared.cancel.is_cancelled() {
         let Some(env) = edge::recv(rx, &shared.cancel, &c.blocked_in_ns) else {
+            // The input closed: every frame went through, unless the run was cancelled.
+            if !shared.cancel.is_cancelled()
+                && let Err(e) = guarded(name, None, || transform.finish())
+            {
+                shared.fail(e);
+            }
             return;
         };
         StageCounters::add(&c.frames_in, 1);

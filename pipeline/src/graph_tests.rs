@@ -589,3 +589,77 @@ proptest! {
         }
     }
 }
+
+/// A transform that counts its finishes and fails its own when told to.
+struct Finishing {
+    finished: Arc<AtomicU64>,
+    fail: bool,
+}
+
+impl Transform for Finishing {
+    type In = u64;
+    type Out = u64;
+    fn apply(&mut self, _: &FrameMeta, x: u64) -> Result<u64, StageError> {
+        Ok(x)
+    }
+    fn finish(&mut self) -> Result<(), StageError> {
+        self.finished.fetch_add(1, Ordering::SeqCst);
+        if self.fail {
+            return Err(StageError::new("plugin exited with status 3"));
+        }
+        Ok(())
+    }
+}
+
+#[test]
+fn every_transform_worker_finishes_once_at_the_end_and_its_error_fails_the_run() {
+    for fail in [false, true] {
+        let finished = Arc::new(AtomicU64::new(0));
+        let f2 = finished.clone();
+        let (record, sink) = recorder(Duration::ZERO);
+        let graph = Graph::source("read", counting_source(50, 2))
+            .transform(Spec::new("plugin").workers(3), move |_| Finishing {
+                finished: f2.clone(),
+                fail,
+            })
+            .sink(SinkSpec::new("out"), sink)
+            .build()
+            .unwrap();
+        let result = graph.run();
+        // One finish per worker; after a failed one the others see the run failed and skip theirs.
+        let n = finished.load(Ordering::SeqCst);
+        assert!(
+            if fail { (1..=3).contains(&n) } else { n == 3 },
+            "fail = {fail}: {n} finishes"
+        );
+        assert_eq!(record.seen.lock().unwrap().len(), 50, "every frame went through first");
+        match (fail, result) {
+            (false, Ok(_)) => {}
+            (true, Err(e)) => assert!(
+                e.to_string().contains("plugin") && e.to_string().contains("status 3"),
+                "{e}"
+            ),
+            (_, r) => panic!("fail = {fail}: {:?}", r.map(|_| ())),
+        }
+    }
+    // A cancelled run does not finish its transforms.
+    let finished = Arc::new(AtomicU64::new(0));
+    let f2 = finished.clone();
+    let (_, sink) = recorder(Duration::ZERO);
+    let graph = Graph::source("endless", endless_source())
+        .transform(Spec::new("plugin"), move |_| Finishing {
+            finished: f2.clone(),
+            fail: false,
+        })
+        .sink(SinkSpec::new("out"), sink)
+        .build()
+        .unwrap();
+    let cancel = CancelToken::new();
+    let c2 = cancel.clone();
+    std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(50));
+        c2.cancel();
+    });
+    assert!(graph.run_with(&cancel, |_| {}).is_err(), "a cancelled run is an error");
+    assert_eq!(finished.load(Ordering::SeqCst), 0, "no finish after a cancel");
+}

@@ -25,6 +25,13 @@ pub trait Transform: Send + 'static {
     type Out: Send + 'static;
 
     fn apply(&mut self, meta: &FrameMeta, input: Self::In) -> Result<Self::Out, StageError>;
+
+    /// The input ended normally (every frame was applied): release what the worker holds and say
+    /// whether it ended well (an external process's exit status). An error fails the run. Not called
+    /// when the run is cancelled or failed.
+    fn finish(&mut self) -> Result<(), StageError> {
+        Ok(())
+    }
 }
 
 /// Consumes the stream. Sees every frame by reference (payloads are shared between fanned-out sinks).

@@ -9,6 +9,7 @@ pub mod demo;
 pub mod eval;
 pub mod farm;
 pub mod garment;
+pub mod graph;
 pub mod model;
 pub mod preview;
 pub mod run;

@@ -7,6 +7,7 @@ use drape_stages::body::default_body::load_body;
 use drape_stages::config::{self, DrapeSettings, RunConfig};
 use drape_stages::drape;
 use drape_stages::garment::GarmentSpec;
+use drape_stages::graph_file::{GraphFile, GraphShape};
 use drape_stages::output::Output;
 use drape_stages::report::{self, GivenThresholds, Limit, Thresholds};
 use drape_stages::sequence::{FrameRange, RateChange, SequenceSpec};
@@ -34,6 +35,13 @@ pub struct Args {
     pub fit_garment: bool,
     #[command(flatten)]
     pub mode: ModeArgs,
+    /// A graph file: the stages, their workers and settings, external-process stages
+    /// (samples/graphs/drape.toml is the graph these flags build). It owns the stage settings, so
+    /// --levels, --upscale, --push-out-mm, --no-push-out, --clip-frames and --preview-frames go with
+    /// it; a graph without a network stage drapes the baseline.
+    #[arg(long, value_name = "GRAPH.toml",
+          conflicts_with_all = ["levels", "upscale", "push_out_mm", "no_push_out", "clip_frames", "preview_frames"])]
+    pub config: Option<PathBuf>,
     /// Output file(s); the extension (any case) picks the format: .usdc .usda .usd .glb .pc2 .obj (a
     /// folder of per-frame OBJs) .png (a preview contact sheet). Repeat for several.
     #[arg(long, required = true)]
@@ -195,6 +203,7 @@ impl ModeArgs {
             push_out_mm: output.push_out_mm,
             preview_frames: output.preview_frames,
             report: false,
+            after_skin: drape_stages::graph_file::default_after_skin(),
         }
     }
 }
@@ -278,13 +287,18 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
             },
         })
         .collect();
-    let config = RunConfig {
+    let mut config = RunConfig {
         sequences: specs,
         drape,
         device: a.mode.device.clone(),
         thresholds: a.report.given(),
         clean_temporaries: true,
+        graph: GraphShape::default(),
     };
+    if let Some(path) = &a.config {
+        let g = GraphFile::read(path).context("--config")?;
+        g.apply(&mut config).map_err(flags)?;
+    }
     let prepared = config.prepare().map_err(flags)?;
     if let (Some(w), false) = (&prepared.warning, ctx.quiet) {
         eprintln!("warning: {w}");

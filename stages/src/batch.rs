@@ -35,6 +35,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{ConfigError, DrapeSettings, RunConfig, Upscale, check_samples, relative_to};
 use crate::garment::GarmentSpec;
+use crate::graph_file::{GraphFile, GraphShape};
 use crate::output::{Output, OutputKind};
 use crate::report::GivenThresholds;
 use crate::sequence::{FrameRange, RateChange, SequenceSpec};
@@ -65,16 +66,20 @@ pub struct JobFile {
     pub clip_frames: Option<usize>,
     #[serde(default = "cpu")]
     pub device: String,
-    #[serde(default = "yes")]
-    pub push_out: bool,
-    #[serde(default = "four")]
-    pub push_out_mm: f32,
+    /// A graph file (relative to the job file): its stages and their settings; it then owns
+    /// `levels`, `push_out`, `push_out_mm`, `clip_frames` and `preview_frames`.
+    #[serde(default)]
+    pub graph: Option<PathBuf>,
+    #[serde(default)]
+    pub push_out: Option<bool>,
+    #[serde(default)]
+    pub push_out_mm: Option<f32>,
     #[serde(default)]
     pub betas: Vec<f32>,
     #[serde(default)]
     pub body: Option<PathBuf>,
-    #[serde(default = "eight")]
-    pub preview_frames: usize,
+    #[serde(default)]
+    pub preview_frames: Option<usize>,
     /// `[report]`: a quality report per item (`OUT/ITEM.report.json`, listed in its manifest) and for
     /// the job (`OUT/report.json`, every item judged again against these thresholds); a failed verdict
     /// exits with status 3. Keys as `drape run`'s flags: `max_inside_pct`, `max_mean_strain_pct`,
@@ -85,15 +90,6 @@ pub struct JobFile {
 
 fn one() -> usize {
     1
-}
-fn eight() -> usize {
-    8
-}
-fn four() -> f32 {
-    4.0
-}
-fn yes() -> bool {
-    true
 }
 fn cpu() -> String {
     "cpu".into()
@@ -179,6 +175,7 @@ impl Job {
             with_body,
             clip_frames,
             device,
+            graph,
             push_out,
             push_out_mm,
             betas,
@@ -205,6 +202,26 @@ impl Job {
         if motions.is_empty() {
             return Err(field("motions", "give at least one [[motions]] entry".into()));
         }
+        let graph = match graph {
+            None => None,
+            Some(g) => {
+                let owned = [
+                    ("levels", levels.is_some()),
+                    ("push_out", push_out.is_some()),
+                    ("push_out_mm", push_out_mm.is_some()),
+                    ("clip_frames", clip_frames.is_some()),
+                    ("preview_frames", preview_frames.is_some()),
+                ];
+                if let Some((key, _)) = owned.iter().find(|(_, given)| *given) {
+                    return Err(field(
+                        key,
+                        format!("the graph file {} sets it: give it there", g.display()),
+                    ));
+                }
+                Some(GraphFile::read(&rel(&g)).map_err(|e| field("graph", e.to_string()))?)
+            }
+        };
+        let defaults = DrapeSettings::default();
         let drape = DrapeSettings {
             baseline,
             model: model.as_deref().map(rel),
@@ -214,10 +231,11 @@ impl Job {
             betas,
             with_body,
             clip_frames,
-            push_out,
-            push_out_mm,
-            preview_frames,
+            push_out: push_out.unwrap_or(defaults.push_out),
+            push_out_mm: push_out_mm.unwrap_or(defaults.push_out_mm),
+            preview_frames: preview_frames.unwrap_or(defaults.preview_frames),
             report: report.is_some(),
+            after_skin: defaults.after_skin.clone(),
         };
         let config_err = |e: ConfigError| field(e.field, e.message);
         drape.validate().map_err(config_err)?;
@@ -289,13 +307,17 @@ impl Job {
                 }
             }
         }
-        let config = RunConfig {
+        let mut config = RunConfig {
             sequences: items,
             drape,
             device,
             thresholds: report.unwrap_or_default(),
             clean_temporaries: true,
+            graph: GraphShape::default(),
         };
+        if let Some(g) = &graph {
+            g.apply(&mut config).map_err(config_err)?;
+        }
         config.validate().map_err(config_err)?;
         Ok(Job {
             file: path.into(),
@@ -617,6 +639,34 @@ name = "turn"
             .to_string();
             assert!(e.contains("motions") && e.contains("cannot name a file"), "{name}: {e}");
         }
+    }
+
+    #[test]
+    fn a_job_takes_a_graph_file_that_owns_the_stage_settings() {
+        let d = tempfile::tempdir().unwrap();
+        std::fs::write(
+            d.path().join("g.toml"),
+            "version = 1\n[[stages]]\nkind = \"pose\"\n[[stages]]\nkind = \"skin\"\n\
+             [[stages]]\nkind = \"process\"\nname = \"wind\"\ncommand = [\"wind\"]\n\
+             [[stages]]\nkind = \"post\"\npush_out_mm = 2.0\n",
+        )
+        .unwrap();
+        let job = d.path().join("j.toml");
+        let with_graph = JOB.replace("baseline = true", "baseline = true\ngraph = \"g.toml\"");
+        let j = Job::parse(&job, &with_graph).unwrap();
+        let s = &j.config.drape;
+        assert_eq!(s.push_out_mm, 2.0);
+        assert!(matches!(&s.after_skin[..], [crate::graph_file::AfterSkin::Process(p), _] if p.name == "wind"));
+        let plain = Job::parse(&job, JOB).unwrap();
+        assert_ne!(j.fingerprint(&j.items()[0]), plain.fingerprint(&plain.items()[0]));
+        let e = Job::parse(&job, &with_graph.replace("graph =", "push_out_mm = 3.0\ngraph ="))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("push_out_mm") && e.contains("g.toml"), "{e}");
+        let e = Job::parse(&job, &with_graph.replace("g.toml", "missing.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("graph") && e.contains("missing.toml"), "{e}");
     }
 
     #[test]

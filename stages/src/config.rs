@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::drape::GraphOptions;
 use crate::garment::BodyAssets;
+use crate::graph_file::{AfterSkin, GraphShape, default_after_skin};
 use crate::pyramids::choose_models;
 use crate::report::GivenThresholds;
 use crate::sequence::{RunOptions, SequenceSpec};
@@ -70,6 +71,15 @@ pub struct DrapeSettings {
     pub preview_frames: usize,
     /// A quality report is written (its file is an output; its thresholds only judge).
     pub report: bool,
+    /// What runs after the skin stage (a graph file's post and process stages, in order). Not
+    /// serialised when it is the default (post only), so earlier fingerprints hold; a process stage's
+    /// command is in the fingerprint (its program's code is not).
+    #[serde(default = "default_after_skin", skip_serializing_if = "is_default_after_skin")]
+    pub after_skin: Vec<AfterSkin>,
+}
+
+fn is_default_after_skin(a: &[AfterSkin]) -> bool {
+    a == default_after_skin().as_slice()
 }
 
 impl Default for DrapeSettings {
@@ -87,6 +97,7 @@ impl Default for DrapeSettings {
             push_out_mm: 4.0,
             preview_frames: 8,
             report: false,
+            after_skin: default_after_skin(),
         }
     }
 }
@@ -103,6 +114,8 @@ pub struct RunConfig {
     /// Remove what killed runs left beside the outputs (off for a farm chunk, whose neighbours on
     /// other hosts are alive; see [`RunOptions::clean_temporaries`]).
     pub clean_temporaries: bool,
+    /// Workers and capacities.
+    pub graph: GraphShape,
 }
 
 /// A setting out of its bounds or inconsistent with another; `field` is its job-file key.
@@ -199,14 +212,16 @@ impl DrapeSettings {
         Ok(())
     }
 
-    /// The graph's options these settings give (capacities and workers at their defaults).
-    pub fn graph_options(&self) -> GraphOptions {
+    /// The graph's options these settings give in a graph of `shape`.
+    pub fn graph_options(&self, shape: &GraphShape) -> GraphOptions {
         GraphOptions {
+            shape: shape.clone(),
             clip_frames: self.clip_frames,
             preview_frames: self.preview_frames,
             push_out: self.push_out.then_some(self.push_out_mm * 1e-3),
             recount_inside: self.report,
-            ..GraphOptions::default()
+            after_skin: self.after_skin.clone(),
+            chunk: None,
         }
     }
 }
@@ -253,7 +268,7 @@ impl RunConfig {
                 with_body: d.with_body,
                 clean_temporaries: self.clean_temporaries,
             },
-            graph: d.graph_options(),
+            graph: d.graph_options(&self.graph),
             warning,
         })
     }
@@ -335,6 +350,7 @@ mod tests {
             device: "cpu".into(),
             thresholds: GivenThresholds::default(),
             clean_temporaries: true,
+            graph: GraphShape::default(),
         };
         let fp = base.fingerprint(&item);
         let changed = |f: fn(&mut RunConfig)| {
@@ -360,6 +376,24 @@ mod tests {
         }
         assert_eq!(changed(|c| c.device = "gpu".into()), fp);
         assert_eq!(changed(|c| c.clean_temporaries = false), fp);
+        assert_eq!(
+            changed(|c| c.graph.pose_workers = 5),
+            fp,
+            "workers change the speed only"
+        );
+        let plugin = |c: &mut RunConfig| {
+            c.drape.after_skin.insert(
+                0,
+                AfterSkin::Process(crate::plugin::ProcessSpec {
+                    name: "smooth".into(),
+                    command: vec!["python3".into(), "smooth.py".into()],
+                    workers: 1,
+                    timeout_s: 30.0,
+                    dir: "/g".into(),
+                }),
+            )
+        };
+        assert_ne!(changed(plugin), fp, "a process stage changes the bytes");
         let mut other = item.clone();
         other.seed = 1;
         assert_ne!(base.fingerprint(&other), fp);

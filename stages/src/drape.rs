@@ -12,8 +12,10 @@ use std::sync::Arc;
 use drape_pipeline::{Graph, PipelineError, SinkSpec, Spec};
 
 use crate::encode::EncodeConditions;
+use crate::graph_file::{AfterSkin, GraphShape, default_after_skin};
 use crate::level::PyramidLevelStage;
 use crate::output::OutputKind;
+use crate::plugin::ProcessStage;
 use crate::pose_body::PoseBody;
 use crate::post::PostProcess;
 use crate::pyramids::ModelSet;
@@ -29,10 +31,9 @@ use crate::skin::ReconstructSkin;
 /// The graph's shape: capacities, workers and the post-processing settings.
 #[derive(Clone, Debug)]
 pub struct GraphOptions {
-    /// Capacity of every edge (frames).
-    pub capacity: usize,
-    /// Workers of the parallel stages (pose, encode, post); the levels and skinning run one each.
-    pub workers: usize,
+    /// Edge capacities and the parallel stages' workers (pose, encode, post); the levels and skinning
+    /// run one each.
+    pub shape: GraphShape,
     /// USD value clips of this many frames; `None`: one layer per cache.
     pub clip_frames: Option<usize>,
     /// Frames on each preview sheet.
@@ -43,6 +44,8 @@ pub struct GraphOptions {
     pub recount_inside: bool,
     /// A farm chunk of a one-sequence run (`crate::farm`); `None`: every frame is written.
     pub chunk: Option<ChunkWindow>,
+    /// The stages after skin, in order: post and any external-process stages.
+    pub after_skin: Vec<AfterSkin>,
 }
 
 /// A farm task's share of a shot. The sequence streams these frames plus one on each side where the
@@ -60,13 +63,13 @@ pub struct ChunkWindow {
 impl Default for GraphOptions {
     fn default() -> Self {
         GraphOptions {
-            capacity: 4,
-            workers: 2,
+            shape: GraphShape::default(),
             clip_frames: None,
             preview_frames: 8,
             push_out: Some(0.004),
             recount_inside: false,
             chunk: None,
+            after_skin: default_after_skin(),
         }
     }
 }
@@ -110,19 +113,23 @@ pub fn build(
             n(TopologyKind::Body).max(n(TopologyKind::Skirt))
         }
     };
-    let cap = g.capacity.max(1);
-    let w = g.workers.max(1);
+    let cap = g.shape.capacity.max(1);
+    let w = |n: usize| n.max(1);
     let source = MotionSource::new(specs, opts, log.clone());
-    let mut b = Graph::source("read", source).transform(Spec::new("pose").workers(w).capacity(cap), |_| PoseBody);
+    let mut b = Graph::source("read", source)
+        .transform(Spec::new("pose").workers(w(g.shape.pose_workers)).capacity(cap), |_| {
+            PoseBody
+        });
     if let Some(set) = &model {
         let device = set.device.clone();
         let m = model.clone();
-        b = b.transform(Spec::new("encode").workers(w).capacity(cap), move |_| {
-            EncodeConditions {
+        b = b.transform(
+            Spec::new("encode").workers(w(g.shape.encode_workers)).capacity(cap),
+            move |_| EncodeConditions {
                 models: worker_models(&m),
                 device: device.clone(),
-            }
-        });
+            },
+        );
         for level in 0..levels {
             let device = set.device.clone();
             let m = model.clone();
@@ -137,21 +144,31 @@ pub fn build(
     }
     let m = model.clone();
     let (push_out, recount) = (g.push_out, g.recount_inside);
-    let mut sinks = b
-        .transform(Spec::new("skin").workers(1).capacity(cap), move |_| ReconstructSkin {
-            models: worker_models(&m),
-        })
-        .transform(Spec::new("post").workers(w).capacity(cap), move |_| PostProcess {
-            push_out,
-            recount,
-        })
-        .sink(
-            SinkSpec::new("metrics").capacity(cap),
-            PerSequence::new(
-                MetricsSink::new(g.chunk.as_ref().map(|c| c.frames.clone())),
-                completion.clone(),
+    let mut b = b.transform(Spec::new("skin").workers(1).capacity(cap), move |_| ReconstructSkin {
+        models: worker_models(&m),
+    });
+    for stage in &g.after_skin {
+        b = match stage {
+            AfterSkin::Post => b.transform(
+                Spec::new("post").workers(w(g.shape.post_workers)).capacity(cap),
+                move |_| PostProcess { push_out, recount },
             ),
-        );
+            AfterSkin::Process(spec) => {
+                let spec = Arc::new(spec.clone());
+                b.transform(
+                    Spec::new(spec.name.clone()).workers(w(spec.workers)).capacity(cap),
+                    move |ctx| ProcessStage::new(spec.clone(), ctx.worker),
+                )
+            }
+        };
+    }
+    let mut sinks = b.sink(
+        SinkSpec::new("metrics").capacity(cap),
+        PerSequence::new(
+            MetricsSink::new(g.chunk.as_ref().map(|c| c.frames.clone())),
+            completion.clone(),
+        ),
+    );
     if caches {
         sinks = sinks.sink(
             SinkSpec::new("cache").capacity(cap),
