@@ -145,3 +145,33 @@ fn the_shipped_model_beats_the_skinned_template_on_validation_motions() {
         );
     }
 }
+
+/// The shipped weights are found wherever drape runs from (they were looked for under the working
+/// folder only, so `drape run` elsewhere silently draped the baseline), and `DRAPE_MODEL_DIR`
+/// names another folder.
+#[test]
+fn the_shipped_model_is_found_from_any_working_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |env: Option<&std::path::Path>| {
+        let mut c = drape();
+        c.current_dir(dir.path())
+            .args(["run", "--garment", "trousers", "--frames", "0..3"])
+            .arg("--motion")
+            .arg(motion("walk"))
+            .arg("--out")
+            .arg(dir.path().join("w.pc2"));
+        if let Some(e) = env {
+            c.env("DRAPE_MODEL_DIR", e);
+        }
+        let out = ok(&mut c);
+        (
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    let (stdout, _) = run(None);
+    assert!(stdout.contains("draped with the model"), "{stdout}");
+    let (stdout, stderr) = run(Some(&dir.path().join("nothing-here")));
+    assert!(stdout.contains("draped with the baseline"), "{stdout}");
+    assert!(stderr.contains("DRAPE_MODEL_DIR"), "{stderr}");
+}

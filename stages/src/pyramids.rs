@@ -53,6 +53,28 @@ pub struct ModelSet {
 /// Where the trained weights ship: `samples/models/trained/` (with `body/` and `skirt/` inside).
 pub const DEFAULT_MODEL_DIR: &str = "samples/models/trained";
 
+/// The environment variable naming the shipped weights' folder for an installed drape.
+pub const MODEL_DIR_ENV: &str = "DRAPE_MODEL_DIR";
+
+/// The shipped weights, wherever drape runs from: `$DRAPE_MODEL_DIR`, else [`DEFAULT_MODEL_DIR`]
+/// under the working folder, under a folder above the executable (the repository's
+/// `target/release/drape`, or `PREFIX/bin/drape` beside `PREFIX/samples/`), or under the source tree
+/// it was built from. (It was only the working folder: `drape run` from anywhere else silently
+/// draped the baseline.) The places looked in come back too, for the warning when none has them.
+pub fn shipped_model_dir() -> (Option<PathBuf>, Vec<PathBuf>) {
+    if let Some(d) = std::env::var_os(MODEL_DIR_ENV) {
+        let d = PathBuf::from(d);
+        return (d.is_dir().then(|| d.clone()), vec![d]);
+    }
+    let mut looked = vec![PathBuf::from(DEFAULT_MODEL_DIR)];
+    if let Ok(exe) = std::env::current_exe().and_then(std::fs::canonicalize) {
+        looked.extend(exe.ancestors().skip(1).map(|a| a.join(DEFAULT_MODEL_DIR)));
+    }
+    looked.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(DEFAULT_MODEL_DIR));
+    let found = looked.iter().find(|d| d.is_dir()).cloned();
+    (found, looked)
+}
+
 impl ModelSet {
     /// `dir` holds either one checkpoint (`config.json` + parts: used for the garment's topology,
     /// whichever it is) or `body/` and `skirt/` checkpoints, the non-skirt and the skirt model.
@@ -191,8 +213,9 @@ pub fn choose_models(
     }
     let dir = match model {
         Some(d) => d.to_path_buf(),
-        None if Path::new(DEFAULT_MODEL_DIR).is_dir() => {
-            let mut set = open(Path::new(DEFAULT_MODEL_DIR), backend)?;
+        None if shipped_model_dir().0.is_some() => {
+            let shipped = shipped_model_dir().0.expect("checked");
+            let mut set = open(&shipped, backend)?;
             set.baseline_when_missing = true;
             let missing: Vec<&str> = [(TopologyKind::Body, "non-skirt"), (TopologyKind::Skirt, "skirt")]
                 .into_iter()
@@ -201,17 +224,33 @@ pub fn choose_models(
                 .collect();
             let warning = (!missing.is_empty()).then(|| {
                 format!(
-                    "the shipped weights in {DEFAULT_MODEL_DIR}/ have no {} model: those garments drape as the baseline",
+                    "the shipped weights in {}/ have no {} model: those garments drape as the baseline",
+                    shipped.display(),
                     missing.join(" or ")
                 )
             });
             return Ok((Some(std::sync::Arc::new(set)), warning));
         }
-        None => {
+        None if std::env::var_os(MODEL_DIR_ENV).is_some() => {
+            let (_, looked) = shipped_model_dir();
             return Ok((
                 None,
                 Some(format!(
-                    "no model given and no trained weights in {DEFAULT_MODEL_DIR}/; falling back to the baseline (the template skinned with the body, no network)"
+                    "no model given and no trained weights in {MODEL_DIR_ENV} = {}; falling back to the baseline \
+                     (the template skinned with the body, no network)",
+                    looked[0].display()
+                )),
+            ));
+        }
+        None => {
+            let (_, looked) = shipped_model_dir();
+            return Ok((
+                None,
+                Some(format!(
+                    "no model given and no trained weights in {DEFAULT_MODEL_DIR}/ (looked under the working folder, \
+                     the {} folders above the executable and the source tree; set {MODEL_DIR_ENV} to name them); \
+                     falling back to the baseline (the template skinned with the body, no network)",
+                    looked.len().saturating_sub(2)
                 )),
             ));
         }
