@@ -17,4 +17,10 @@ echo "== cargo clippy (drape-model, wgpu feature)"
 cargo clippy -p drape-model --all-targets --features wgpu -- -D warnings
 echo "== cargo test --release"
 cargo test --workspace --release
+# The Python module: `pip install .` builds it with maturin in this target folder and profile, with the
+# features the test build resolved (python/Cargo.toml pins them), so no crate is compiled again but
+# pyo3 and the module itself; then its tests against the binary built above.
+echo "== pip install . (the drape Python module) and pytest"
+python -m pip install --no-build-isolation --disable-pip-version-check --quiet .
+pytest -q tests/python
 echo "== test suite done in $(( $(date +%s) - start )) s"

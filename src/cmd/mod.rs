@@ -70,6 +70,11 @@ pub fn write_report(
     quiet: bool,
 ) -> anyhow::Result<()> {
     drape_stages::sim::dataset::write_json_atomic(path, r)?;
+    judged(r, path, quiet)
+}
+
+/// Say a written report's verdict (unless quiet) and turn a failed one into [`QualityFailed`].
+pub fn judged(r: &drape_stages::report::QualityReport, path: &std::path::Path, quiet: bool) -> anyhow::Result<()> {
     if !quiet {
         println!(
             "quality report {}: {}",

@@ -492,6 +492,98 @@ impl Job {
     }
 }
 
+/// What a batch run did: the items complete from an earlier run, those draped now, those that failed
+/// (each alone, with its error), and the job's quality report (written with `[report]`).
+pub struct BatchOutcome {
+    pub items: usize,
+    /// Hidden temporaries an interrupted run had left in the out folder, removed first.
+    pub cleaned: usize,
+    pub skipped: Vec<Manifest>,
+    pub done: Vec<CompletedSequence>,
+    pub failed: Vec<crate::sequence::SequenceError>,
+    /// With `[report]`: `OUT/report.json`, written (`None` without `[report]`, or when the run broke).
+    pub report: Option<Result<crate::report::QualityReport, String>>,
+    /// The graph's run (an error: cancelled or broken; the complete items stay complete).
+    pub run: Result<drape_pipeline::RunReport, drape_pipeline::PipelineError>,
+}
+
+impl BatchOutcome {
+    /// The error a caller exits with: the graph's, else the failed items'.
+    pub fn error(&self) -> Option<String> {
+        if let Err(e) = &self.run {
+            return Some(e.to_string());
+        }
+        if self.failed.is_empty() {
+            return None;
+        }
+        let names: Vec<&str> = self.failed.iter().map(|f| f.sequence.as_str()).collect();
+        Some(format!(
+            "{} of {} items failed: {} (the others completed)",
+            names.len(),
+            self.items,
+            names.join(", ")
+        ))
+    }
+}
+
+/// Run a batch: take the out folder's lock, skip the items complete from an earlier run (unless
+/// `force`), drape the rest through one graph that `run` runs (with the caller's progress and
+/// cancel token), write each item's manifest as it completes and, with `[report]`, the job's report
+/// before the lock is released. `prepared` is the job's config made ready (`RunConfig::prepare`).
+pub fn run_batch(
+    job: &Job,
+    force: bool,
+    prepared: crate::config::Prepared,
+    on_start: impl FnOnce(usize, usize),
+    run: impl FnOnce(drape_pipeline::Graph) -> Result<drape_pipeline::RunReport, drape_pipeline::PipelineError>,
+) -> Result<BatchOutcome, String> {
+    let lock = OutLock::take(&job.out)?;
+    let cleaned = lock.clean_temporaries();
+    let mut todo: Vec<SequenceSpec> = Vec::new();
+    let mut skipped = Vec::new();
+    for item in job.items() {
+        match (force, job.check_complete(item)) {
+            (false, Ok(m)) => skipped.push(m),
+            (_, _) => todo.push(item.clone()),
+        }
+    }
+    on_start(skipped.len(), todo.len());
+    let by_name: std::collections::HashMap<String, SequenceSpec> =
+        todo.iter().map(|i| (i.name.clone(), i.clone())).collect();
+    let manifest_job = job.clone();
+    let on_complete: crate::drape::OnComplete = Box::new(move |seq, done| {
+        let item = by_name
+            .get(seq.name())
+            .ok_or_else(|| format!("unknown item {}", seq.name()))?;
+        manifest_job.complete_item(item, done)
+    });
+    let built =
+        crate::drape::build(todo, prepared.run, &prepared.graph, Some(on_complete)).map_err(|e| e.to_string())?;
+    let result = run(built.graph);
+    let done = built.completion.completed();
+    let failed = std::mem::take(&mut built.log.lock().expect("run log").failed);
+    // The job's report covers every complete item (a failed one has no shot to judge); not for a
+    // run that was cancelled or broke.
+    let report = match job.job_report(&done).filter(|_| result.is_ok()) {
+        Some(Ok(r)) => Some(
+            drape_sim::dataset::write_json_atomic(&job.job_report_path(), &r)
+                .map(|_| r)
+                .map_err(|e| e.to_string()),
+        ),
+        other => other,
+    };
+    drop(lock);
+    Ok(BatchOutcome {
+        items: job.items().len(),
+        cleaned,
+        skipped,
+        done,
+        failed,
+        report,
+        run: result,
+    })
+}
+
 /// The output folder's lock: one batch at a time writes there. A lock left by a process that is gone
 /// (killed) is taken over.
 pub struct OutLock {

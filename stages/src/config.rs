@@ -222,6 +222,7 @@ impl DrapeSettings {
             recount_inside: self.report,
             after_skin: self.after_skin.clone(),
             chunk: None,
+            tap: None,
         }
     }
 }

@@ -12,6 +12,7 @@ use std::sync::Arc;
 use drape_pipeline::{Graph, PipelineError, SinkSpec, Spec};
 
 use crate::encode::EncodeConditions;
+use crate::frame::DrapedFrame;
 use crate::graph_file::{AfterSkin, GraphShape, default_after_skin};
 use crate::level::PyramidLevelStage;
 use crate::output::OutputKind;
@@ -46,6 +47,21 @@ pub struct GraphOptions {
     pub chunk: Option<ChunkWindow>,
     /// The stages after skin, in order: post and any external-process stages.
     pub after_skin: Vec<AfterSkin>,
+    /// Every draped frame, in order, to this channel as well (a library caller streaming the frames,
+    /// the Python package's iterator); a full channel holds the graph back, a dropped receiver stops it.
+    pub tap: Option<crossbeam_channel::Sender<DrapedFrame>>,
+}
+
+/// The sink of [`GraphOptions::tap`].
+struct TapSink(crossbeam_channel::Sender<DrapedFrame>);
+
+impl drape_pipeline::Sink for TapSink {
+    type In = DrapedFrame;
+    fn write(&mut self, _meta: &drape_pipeline::FrameMeta, f: &DrapedFrame) -> Result<(), drape_pipeline::StageError> {
+        self.0
+            .send(f.clone())
+            .map_err(|_| drape_pipeline::StageError::new("the caller stopped reading the frames"))
+    }
 }
 
 /// A farm task's share of a shot. The sequence streams these frames plus one on each side where the
@@ -70,6 +86,7 @@ impl Default for GraphOptions {
             recount_inside: false,
             chunk: None,
             after_skin: default_after_skin(),
+            tap: None,
         }
     }
 }
@@ -183,6 +200,9 @@ pub fn build(
             SinkSpec::new("preview").capacity(cap),
             PerSequence::new(PreviewSink::new(g.preview_frames), completion.clone()),
         );
+    }
+    if let Some(tx) = &g.tap {
+        sinks = sinks.sink(SinkSpec::new("tap").capacity(cap), TapSink(tx.clone()));
     }
     let graph = sinks.build()?;
     Ok(DrapeRun { graph, log, completion })

@@ -1,0 +1,106 @@
+"""The `drape` Python module (issue 16 §3), against the `drape` binary: the frames it streams as numpy
+arrays are the points `drape run` writes to PC2 (read here from the published layout), a job runs and
+resumes as `drape batch`, bad settings raise ValueError naming the setting, a broken input raises
+drape.DrapeError naming the file, and Ctrl-C or closing early leaves no partial output.
+
+Run by scripts/test.sh after `pip install .` into the test venv:  .venv/bin/pytest tests/python
+"""
+import _thread
+import os
+import pathlib
+import struct
+import subprocess
+import threading
+
+import numpy as np
+import pytest
+
+import drape
+
+REPO = pathlib.Path(__file__).resolve().parents[2]
+BIN = REPO / "target" / "release" / "drape"
+WALK = REPO / "samples" / "motions" / "humanoid3d_walk.txt"
+
+
+def read_pc2(path):
+    b = pathlib.Path(path).read_bytes()
+    assert b[:12] == b"POINTCACHE2\0"
+    n, s = struct.unpack("<i", b[16:20])[0], struct.unpack("<i", b[28:32])[0]
+    return np.frombuffer(b[32:], "<f4").reshape(s, n, 3)
+
+
+def cli(*args):
+    subprocess.run([str(BIN), "--quiet", *map(str, args)], check=True, cwd=REPO)
+
+
+@pytest.mark.parametrize("garment,mode", [("shorts", "baseline"), ("trousers", "model")])
+def test_streamed_frames_are_the_points_drape_run_writes(tmp_path, garment, mode):
+    extra = ["--baseline"] if mode == "baseline" else []
+    cli("run", "--garment", garment, "--motion", WALK, "--frames", "3..9", "--with-body",
+        "--out", tmp_path / "w.pc2", *extra)
+    want_g, want_b = read_pc2(tmp_path / "w.pc2"), read_pc2(tmp_path / "w.body.pc2")
+    stream = drape.drape(str(WALK), garment, frames="3..9", with_body=True, baseline=(mode == "baseline"))
+    got = list(stream)
+    assert [f.frame for f in got] == list(range(3, 9))
+    assert got[0].sequence == f"humanoid3d_walk_{garment}"
+    for i, f in enumerate(got):
+        assert f.garment.dtype == np.float32 and f.garment.shape == want_g[i].shape
+        np.testing.assert_array_equal(f.garment, want_g[i])
+        np.testing.assert_array_equal(f.body, want_b[i])
+        assert np.allclose(np.linalg.norm(f.normals, axis=1), 1.0, atol=1e-4)
+    assert stream.garment_faces.shape[1] == 3 and stream.garment_faces.max() < want_g.shape[1]
+    assert abs(got[1].time - got[0].time - 1 / 30) < 1e-9
+
+
+def test_bad_settings_raise_value_errors_naming_them(tmp_path):
+    for kwargs, word in [
+        (dict(push_out_mm=1e6), "push_out_mm"),
+        (dict(levels=0), "levels"),
+        (dict(betas=[float("nan")]), "betas"),
+        (dict(device="tpu"), "device"),
+        (dict(out=[str(tmp_path / "x.abc")]), "x.abc"),
+    ]:
+        with pytest.raises(ValueError, match=word):
+            drape.drape(str(WALK), "shorts", baseline=True, **kwargs)
+    with pytest.raises(ValueError, match="poncho"):
+        drape.drape(str(WALK), "poncho")
+    with pytest.raises(ValueError, match="no such file"):
+        drape.drape(str(tmp_path / "missing.bvh"), "shorts")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_broken_motion_raises_drape_error_naming_the_file(tmp_path):
+    bad = tmp_path / "broken.bvh"
+    bad.write_text("HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n")
+    with pytest.raises(drape.DrapeError, match="broken.bvh"):
+        list(drape.drape(str(bad), "shorts", baseline=True, out=[str(tmp_path / "o.pc2")]))
+    assert not (tmp_path / "o.pc2").exists()
+
+
+def test_closing_early_or_ctrl_c_leaves_no_partial_output(tmp_path):
+    out = tmp_path / "long.pc2"
+    # Closing after two frames of a long resampled walk.
+    with drape.drape(str(WALK), "shorts", baseline=True, fps=240, out=[str(out)]) as s:
+        for _, f in zip(range(2), s):
+            assert f.garment.shape[1] == 3
+    assert list(tmp_path.iterdir()) == [], list(tmp_path.iterdir())
+    # Ctrl-C while iterating: KeyboardInterrupt, the graph cancelled, nothing left.
+    threading.Timer(0.3, _thread.interrupt_main).start()
+    with pytest.raises(KeyboardInterrupt):
+        for f in drape.drape(str(WALK), "shorts", baseline=True, fps=1000, out=[str(out)]):
+            pass
+    assert list(tmp_path.iterdir()) == [], list(tmp_path.iterdir())
+
+
+def test_a_job_runs_and_resumes_as_drape_batch(tmp_path):
+    job = tmp_path / "job.toml"
+    job.write_text(f'out = "out"\nformats = ["pc2"]\ngarments = ["shorts", "trousers"]\nbaseline = true\n'
+                   f'[[motions]]\npath = "{WALK}"\nframes = "0..4"\nname = "walk"\n')
+    r = drape.run_job(str(job))
+    assert r["items"] == 2 and sorted(r["draped"]) == ["walk_shorts", "walk_trousers"] and r["failed"] == {}
+    assert read_pc2(tmp_path / "out" / "walk_shorts.pc2").shape[0] == 4
+    r = drape.run_job(str(job))
+    assert sorted(r["skipped"]) == ["walk_shorts", "walk_trousers"] and r["draped"] == []
+    with pytest.raises(ValueError, match="push_out_mm"):
+        job.write_text(job.read_text().replace("baseline = true", "baseline = true\npush_out_mm = -1.0"))
+        drape.run_job(str(job))
