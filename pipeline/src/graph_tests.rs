@@ -635,7 +635,10 @@ fn every_transform_worker_finishes_once_at_the_end_and_its_error_fails_the_run()
         // Every frame went through a worker before its finish; downstream, a failed finish cancels
         // the run, so the sink may not see the last frames then.
         let seen = record.seen.lock().unwrap().len();
-        assert!(if fail { seen <= 50 } else { seen == 50 }, "fail = {fail}: the sink saw {seen}");
+        assert!(
+            if fail { seen <= 50 } else { seen == 50 },
+            "fail = {fail}: the sink saw {seen}"
+        );
         match (fail, result) {
             (false, Ok(_)) => {}
             (true, Err(e)) => assert!(
