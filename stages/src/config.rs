@@ -274,6 +274,40 @@ impl RunConfig {
         })
     }
 
+    /// Insert a stage of your own after the stage named `after`: `skin`, `post` or a stage after
+    /// skin (a graph file's process stage, another custom one).
+    pub fn insert_after(&mut self, after: &str, stage: crate::custom::CustomStage) -> Result<(), ConfigError> {
+        let stages = &mut self.drape.after_skin;
+        let taken = ["read", "pose", "encode", "skin", "metrics", "cache", "preview", "tap"];
+        if taken.contains(&stage.name.as_str())
+            || stage.name.starts_with("level")
+            || stages.iter().any(|s| s.name() == stage.name)
+        {
+            return Err(ConfigError::new(
+                "stages",
+                format!("the stage name `{}` is taken", stage.name),
+            ));
+        }
+        let at = match after {
+            "skin" => 0,
+            name => match stages.iter().position(|s| s.name() == name) {
+                Some(i) => i + 1,
+                None => {
+                    let names: Vec<&str> = std::iter::once("skin").chain(stages.iter().map(|s| s.name())).collect();
+                    return Err(ConfigError::new(
+                        "stages",
+                        format!(
+                            "no stage `{after}` to insert after (a custom stage goes after one of: {})",
+                            names.join(", ")
+                        ),
+                    ));
+                }
+            },
+        };
+        stages.insert(at, AfterSkin::Custom(stage));
+        Ok(())
+    }
+
     /// The fingerprint of `item`'s outputs: FNV-1a 64 of the drape version, the item and the
     /// settings, serialised as JSON with sorted keys.
     pub fn fingerprint(&self, item: &SequenceSpec) -> String {

@@ -170,6 +170,13 @@ pub fn build(
                 Spec::new("post").workers(w(g.shape.post_workers)).capacity(cap),
                 move |_| PostProcess { push_out, recount },
             ),
+            AfterSkin::Custom(c) => {
+                let c = c.clone();
+                b.transform(
+                    Spec::new(c.name.clone()).workers(w(c.workers)).capacity(cap),
+                    move |ctx| c.transform(ctx.worker),
+                )
+            }
             AfterSkin::Process(spec) => {
                 let spec = Arc::new(spec.clone());
                 b.transform(

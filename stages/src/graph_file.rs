@@ -38,6 +38,7 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 use crate::config::{DrapeSettings, RunConfig, Upscale};
+use crate::custom::CustomStage;
 use crate::plugin::ProcessSpec;
 
 pub const GRAPH_VERSION: u32 = 1;
@@ -50,6 +51,20 @@ pub enum AfterSkin {
     Post,
     /// An external-process stage.
     Process(ProcessSpec),
+    /// A stage of a Rust program's own ([`crate::custom`]); never in a graph file.
+    #[serde(skip_deserializing)]
+    Custom(CustomStage),
+}
+
+impl AfterSkin {
+    /// The stage's name in the graph.
+    pub fn name(&self) -> &str {
+        match self {
+            AfterSkin::Post => "post",
+            AfterSkin::Process(p) => &p.name,
+            AfterSkin::Custom(c) => &c.name,
+        }
+    }
 }
 
 /// The default: post-processing only.
@@ -401,6 +416,10 @@ impl GraphFile {
                             "no push-out".into()
                         }
                     ),
+                ),
+                AfterSkin::Custom(c) => line(
+                    &c.name,
+                    format!("a stage of the program's own, {} worker(s)", c.workers),
                 ),
                 AfterSkin::Process(p) => line(
                     &p.name,

@@ -16,6 +16,7 @@ pub use drape_sim as sim;
 
 pub mod batch;
 pub mod config;
+pub mod custom;
 pub mod demo;
 pub mod drape;
 pub mod encode;
