@@ -203,10 +203,12 @@ pub fn write(path: &Path, m: &BodyModel, prov: &Provenance) -> Result<(), BodyFi
 
 /// Read a `.dbody` file.
 pub fn read(path: &Path) -> Result<(BodyModel, Header), BodyFileError> {
-    let bytes = std::fs::read(path).map_err(|source| BodyFileError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let bytes = drape_formats::limits::read_limited(path, "body file", drape_formats::limits::MESH_BYTES).map_err(
+        |source| BodyFileError::Io {
+            path: path.to_path_buf(),
+            source,
+        },
+    )?;
     from_bytes(path, &bytes)
 }
 

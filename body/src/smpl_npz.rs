@@ -31,10 +31,12 @@ pub enum SmplLoadError {
 const MAX_INFLUENCES: usize = 8;
 
 pub fn load(path: &Path) -> Result<BodyModel, SmplLoadError> {
-    let bytes = std::fs::read(path).map_err(|source| SmplLoadError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let bytes = drape_formats::limits::read_limited(path, "body file", drape_formats::limits::MESH_BYTES).map_err(
+        |source| SmplLoadError::Io {
+            path: path.to_path_buf(),
+            source,
+        },
+    )?;
     let bad = |field: &str, message: String| SmplLoadError::Invalid {
         path: path.to_path_buf(),
         field: field.into(),

@@ -6,6 +6,7 @@
 pub mod atomic;
 pub mod cache;
 pub mod image;
+pub mod limits;
 pub mod mesh;
 pub mod motion;
 pub mod names;

@@ -137,10 +137,11 @@ pub struct Job {
 
 impl Job {
     pub fn read(path: &Path) -> Result<Job, JobError> {
-        let text = std::fs::read_to_string(path).map_err(|e| JobError::Read {
-            path: path.into(),
-            message: e.to_string(),
-        })?;
+        let text = drape_formats::limits::read_text_limited(path, "job file", drape_formats::limits::SETTINGS_BYTES)
+            .map_err(|e| JobError::Read {
+                path: path.into(),
+                message: e.to_string(),
+            })?;
         Job::parse(path, &text)
     }
 

@@ -209,7 +209,8 @@ impl GraphFile {
             path: path.into(),
             message,
         };
-        let text = std::fs::read_to_string(path).map_err(|e| fail(format!("cannot read: {e}")))?;
+        let text = drape_formats::limits::read_text_limited(path, "graph file", drape_formats::limits::SETTINGS_BYTES)
+            .map_err(|e| fail(format!("cannot read: {e}")))?;
         let f: FileSyntax = toml::from_str(&text).map_err(|e| fail(e.to_string()))?;
         if f.version != GRAPH_VERSION {
             return Err(fail(format!(

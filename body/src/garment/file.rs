@@ -112,7 +112,8 @@ pub fn write(
 /// Read a garment's mask file only (to learn its topology before loading it).
 pub fn read_mask(obj: &Path) -> Result<MaskFile, GarmentFileError> {
     let mp = mask_path(obj);
-    let text = std::fs::read_to_string(&mp).map_err(|source| GarmentFileError::Read {
+    use drape_formats::limits::{SETTINGS_BYTES, read_text_limited};
+    let text = read_text_limited(&mp, "garment mask", SETTINGS_BYTES).map_err(|source| GarmentFileError::Read {
         path: mp.clone(),
         source,
     })?;

@@ -154,7 +154,8 @@ pub fn read_obj(path: &Path) -> Result<(Vec<Vec3>, Vec<[u32; 3]>), ObjError> {
 
 /// [`read_obj`] with the texture coordinates.
 pub fn read_obj_mesh(path: &Path) -> Result<ObjMesh, ObjError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ObjError::Io {
+    use drape_formats::limits::{MESH_BYTES, read_text_limited};
+    let text = read_text_limited(path, "mesh OBJ", MESH_BYTES).map_err(|source| ObjError::Io {
         path: path.to_path_buf(),
         source,
     })?;

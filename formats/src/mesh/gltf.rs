@@ -13,9 +13,11 @@ use crate::motion::gltf::{BufferError, check_indices, load_buffers};
 
 /// Read a `.gltf` (buffers beside it or in data URIs) or `.glb`.
 pub fn read(path: &Path) -> Result<StaticMesh, MeshFileError> {
-    let bytes = std::fs::read(path).map_err(|source| MeshFileError::Io {
-        path: path.into(),
-        source,
+    let bytes = crate::limits::read_limited(path, "mesh file", crate::limits::MESH_BYTES).map_err(|source| {
+        MeshFileError::Io {
+            path: path.into(),
+            source,
+        }
     })?;
     parse(path, &bytes)
 }

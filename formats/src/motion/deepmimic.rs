@@ -163,9 +163,7 @@ impl<'de> Deserialize<'de> for Frames {
 /// Read a DeepMimic clip from a file.
 /// Streams the file through the parser (a long clip's text is never held whole in memory).
 pub fn read(path: &Path) -> Result<Motion, MotionError> {
-    let file = std::fs::File::open(path).map_err(|e| MotionError::io(path, e))?;
-    let clip = serde_json::from_reader(std::io::BufReader::with_capacity(1 << 16, file));
-    from_clip(path, clip)
+    parse(path, &super::read_bytes(path)?)
 }
 
 /// Parse a DeepMimic clip from bytes; `path` is only for errors.

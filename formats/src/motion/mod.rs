@@ -448,7 +448,7 @@ pub fn read_motion(path: &Path) -> Result<Motion, MotionError> {
 
 /// Read a whole file, naming it in the error.
 pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>, MotionError> {
-    std::fs::read(path).map_err(|e| MotionError::io(path, e))
+    crate::limits::read_limited(path, "motion file", crate::limits::MOTION_BYTES).map_err(|e| MotionError::io(path, e))
 }
 
 /// A unit quaternion from an axis-angle vector (radians), as SMPL stores poses.
