@@ -132,6 +132,14 @@ impl Stream {
 
     fn __next__(&mut self, py: Python<'_>) -> PyResult<Option<Frame>> {
         loop {
+            // Ctrl-C is checked before every frame too: frames that keep coming never time out.
+            if let Err(e) = py.check_signals() {
+                let run = self.run.lock().map_err(drape_error)?.take();
+                if let Some(mut run) = run {
+                    py.detach(|| run.join(true));
+                }
+                return Err(e);
+            }
             let got = {
                 let guard = self.run.lock().map_err(drape_error)?;
                 let Some(run) = guard.as_ref() else { return Ok(None) };
@@ -154,15 +162,7 @@ impl Stream {
                         body: points(py, &f.body)?.unbind(),
                     }));
                 }
-                Err(RecvTimeoutError::Timeout) => {
-                    if let Err(e) = py.check_signals() {
-                        let run = self.run.lock().map_err(drape_error)?.take();
-                        if let Some(mut run) = run {
-                            py.detach(|| run.join(true));
-                        }
-                        return Err(e);
-                    }
-                }
+                Err(RecvTimeoutError::Timeout) => {} // the signal check above, then wait again
                 Err(RecvTimeoutError::Disconnected) => {
                     let run = self.run.lock().map_err(drape_error)?.take();
                     let Some(mut run) = run else { return Ok(None) };
