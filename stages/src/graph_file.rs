@@ -255,14 +255,14 @@ impl GraphFile {
         let mut names: Vec<String> = Vec::new();
         for (i, s) in f.stages.into_iter().enumerate() {
             let kind = s.kind();
-            let misplaced = |_: &str, want: &str| fail(format!("stages[{i}] (kind = \"{kind}\"): {want}"));
+            let misplaced = |want: &str| fail(format!("stages[{i}] (kind = \"{kind}\"): {want}"));
             match s {
                 StageEntry::Pose { workers: w } if at == 0 => {
                     g.shape.pose_workers = workers("pose", w)?;
                     at = 1;
                 }
-                StageEntry::Pose { .. } => return Err(misplaced("pose", "pose is the first stage, once")),
-                _ if at == 0 => return Err(misplaced("?", "the first stage is pose")),
+                StageEntry::Pose { .. } => return Err(misplaced("pose is the first stage, once")),
+                _ if at == 0 => return Err(misplaced("the first stage is pose")),
                 StageEntry::Network {
                     workers: w,
                     levels,
@@ -274,18 +274,18 @@ impl GraphFile {
                     g.upscale = upscale;
                 }
                 StageEntry::Network { .. } => {
-                    return Err(misplaced("network", "network comes once, between pose and skin"));
+                    return Err(misplaced("network comes once, between pose and skin"));
                 }
                 StageEntry::Skin {} if at == 1 => at = 2,
-                StageEntry::Skin {} => return Err(misplaced("skin", "skin comes once, after pose and network")),
-                _ if at == 1 => return Err(misplaced("?", "skin comes before post and process stages")),
+                StageEntry::Skin {} => return Err(misplaced("skin comes once, after pose and network")),
+                _ if at == 1 => return Err(misplaced("skin comes before post and process stages")),
                 StageEntry::Post {
                     workers: w,
                     push_out,
                     push_out_mm,
                 } => {
                     if g.after_skin.contains(&AfterSkin::Post) {
-                        return Err(misplaced("post", "post comes once"));
+                        return Err(misplaced("post comes once"));
                     }
                     g.shape.post_workers = workers("post", w)?;
                     g.push_out = push_out;
@@ -299,13 +299,12 @@ impl GraphFile {
                     timeout_s,
                 } => {
                     if BUILT_IN.contains(&name.as_str()) || name.starts_with("level") || names.contains(&name) {
-                        return Err(misplaced(
-                            "process",
-                            &format!("the name `{name}` is taken (a built-in stage or another process)"),
-                        ));
+                        return Err(misplaced(&format!(
+                            "the name `{name}` is taken (a built-in stage or another process)"
+                        )));
                     }
                     drape_formats::names::check_file_name("stage name", &name)
-                        .map_err(|e| misplaced("process", &e.to_string()))?;
+                        .map_err(|e| misplaced(&e.to_string()))?;
                     let spec = ProcessSpec {
                         name: name.clone(),
                         command,
@@ -313,8 +312,7 @@ impl GraphFile {
                         timeout_s,
                         dir: dir.clone(),
                     };
-                    spec.validate()
-                        .map_err(|e| misplaced("process", &format!("`{name}`: {e}")))?;
+                    spec.validate().map_err(|e| misplaced(&format!("`{name}`: {e}")))?;
                     names.push(name);
                     g.after_skin.push(AfterSkin::Process(spec));
                 }

@@ -211,10 +211,13 @@ pub fn choose_models(
     if baseline {
         return Ok((None, None));
     }
-    let dir = match model {
-        Some(d) => d.to_path_buf(),
-        None if shipped_model_dir().0.is_some() => {
-            let shipped = shipped_model_dir().0.expect("checked");
+    let (shipped, looked) = match model {
+        Some(_) => (None, Vec::new()),
+        None => shipped_model_dir(),
+    };
+    let dir = match (model, shipped) {
+        (Some(d), _) => d.to_path_buf(),
+        (None, Some(shipped)) => {
             let mut set = open(&shipped, backend)?;
             set.baseline_when_missing = true;
             let missing: Vec<&str> = [(TopologyKind::Body, "non-skirt"), (TopologyKind::Skirt, "skirt")]
@@ -231,8 +234,7 @@ pub fn choose_models(
             });
             return Ok((Some(std::sync::Arc::new(set)), warning));
         }
-        None if std::env::var_os(MODEL_DIR_ENV).is_some() => {
-            let (_, looked) = shipped_model_dir();
+        (None, None) if std::env::var_os(MODEL_DIR_ENV).is_some() => {
             return Ok((
                 None,
                 Some(format!(
@@ -242,8 +244,7 @@ pub fn choose_models(
                 )),
             ));
         }
-        None => {
-            let (_, looked) = shipped_model_dir();
+        (None, None) => {
             return Ok((
                 None,
                 Some(format!(
