@@ -23,4 +23,6 @@ cargo test --workspace --release
 echo "== pip install . (the drape Python module) and pytest"
 python -m pip install --no-build-isolation --disable-pip-version-check --quiet .
 pytest -q tests/python
+# The disk the build took (a cold run's target/ once filled CI's disk): reported, so a growth shows.
+echo "== target/ holds $(du -sh target | cut -f1); $(df -h . | awk 'NR==2 {print $4}') free"
 echo "== test suite done in $(( $(date +%s) - start )) s"
