@@ -91,6 +91,15 @@ pub struct TrainConfig {
     pub collision: f64,
     #[serde(default = "default_collision_eps")]
     pub collision_eps: f64,
+    /// The paper's incremental phases: the first `frozen_levels` levels, the condition encoders and
+    /// VAE_norm keep their weights (no gradients, no Adam state, no backward pass through them) and
+    /// only the finer levels learn, on the residual the frozen ones leave. 0: everything trains.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub frozen_levels: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 fn default_collision_eps() -> f64 {
@@ -118,6 +127,7 @@ impl Default for TrainConfig {
             adam_epsilon: 1e-8,
             collision: 0.0,
             collision_eps: default_collision_eps(),
+            frozen_levels: 0,
         }
     }
 }
@@ -301,6 +311,20 @@ impl Trainer {
         let c = self.state.config.clone();
         let step = self.state.step;
         let beta = self.state.schedule.beta(&c, step);
+        if c.frozen_levels > 0 {
+            if c.frozen_levels >= self.model.levels.len() {
+                return Err(ModelError::Input {
+                    name: "frozen_levels".into(),
+                    message: format!(
+                        "{} of the pyramid's {} levels frozen: nothing would train",
+                        c.frozen_levels,
+                        self.model.levels.len()
+                    ),
+                });
+            }
+            self.freeze(c.frozen_levels);
+        }
+        let train_vae_norm = c.vae_norm && c.frozen_levels == 0;
         let (mut conds, images) = batch.prepare(&self.pyramid);
         // The posterior noise of this step: reproducible from the seed and the step alone.
         let noise = c.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ step as u64;
@@ -366,7 +390,7 @@ impl Trainer {
             losses.collision = scalar(&col);
             add(col.mul_scalar(c.collision));
         }
-        if c.vae_norm {
+        if train_vae_norm {
             let posterior =
                 self.model
                     .vae_norm
@@ -394,6 +418,19 @@ impl Trainer {
         self.state.schedule.observe(&c, step, losses.reconstruction());
         self.state.step += 1;
         Ok(losses)
+    }
+
+    /// Marks the condition encoders, VAE_norm and the first `k` levels (their upscalers with them) as
+    /// constants: burn's autodiff then records none of their ops, and the optimiser, which steps only
+    /// the parameters that have a gradient, leaves them as they are. Done before every step, as a
+    /// loaded or resumed model's parameters all start tracked.
+    fn freeze(&mut self, k: usize) {
+        let m = &mut self.model;
+        m.conditions = m.conditions.clone().no_grad();
+        m.vae_norm = m.vae_norm.clone().no_grad();
+        for level in m.levels.iter_mut().take(k) {
+            *level = level.clone().no_grad();
+        }
     }
 
     /// Writes the checkpoint to `dir`: the pyramid (loadable by `drape run --model DIR`), the

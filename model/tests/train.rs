@@ -295,3 +295,67 @@ fn a_coarse_phase_trains_alone_and_extends_to_the_whole_pyramid() {
     other.levels[0].decoder.kernel += 2;
     assert!(drape_model::train::extend_model(trained, &other, &whole, 5, &device).is_none());
 }
+
+#[test]
+fn frozen_levels_keep_their_weights_while_the_finer_ones_learn() {
+    let device = Device::flex().autodiff();
+    let whole = tiny();
+    let mut coarse = whole.clone();
+    coarse.levels.truncate(1);
+    let tc = TrainConfig {
+        lr: 2e-3,
+        batch: 2,
+        ..TrainConfig::default()
+    };
+    let b = batch(&whole, 2, 31, &device);
+    let mut t = Trainer::new(coarse.clone(), tc.clone(), &device);
+    for _ in 0..20 {
+        t.step(&b).unwrap();
+    }
+    let extended = drape_model::train::extend_model(t.model.clone(), &coarse, &whole, 5, &device).unwrap();
+    let frozen = TrainConfig {
+        frozen_levels: 1,
+        ..tc.clone()
+    };
+    let mut f = Trainer::from_model(extended, whole.clone(), frozen);
+    let dev = Device::flex();
+    let probe = batch(&whole, 1, 78, &dev);
+    let conds = Conditions::new(&whole, probe.template.clone(), probe.body.clone(), probe.mask.clone());
+    // Level 0's output (condition encoders, VAE_norm's normals and level 0 itself) and the whole
+    // pyramid's, before and after the frozen phase.
+    let level0 = |t: &Trainer| {
+        let s = t
+            .model
+            .valid()
+            .sample(&conds, SampleOptions::seed(4).stop_after(0))
+            .unwrap();
+        to_vec(s.levels[0].clone())
+    };
+    let whole_uv = |t: &Trainer| to_vec(t.model.valid().sample(&conds, SampleOptions::seed(4)).unwrap().uv);
+    let (l0_before, uv_before) = (level0(&f), whole_uv(&f));
+    let first = f.step(&b).unwrap();
+    let mut last = first.clone();
+    for _ in 0..40 {
+        last = f.step(&b).unwrap();
+    }
+    assert_eq!(level0(&f), l0_before, "a frozen level (or its conditions) moved");
+    let moved = whole_uv(&f)
+        .iter()
+        .zip(&uv_before)
+        .filter(|(a, b)| (*a - *b).abs() > 1e-6)
+        .count();
+    assert!(
+        moved > uv_before.len() / 10,
+        "level 1 barely changed the output: {moved} values"
+    );
+    assert!(
+        last.reconstruction() < 0.9 * first.reconstruction(),
+        "level 1 on the frozen level 0: {:.3e} -> {:.3e}",
+        first.reconstruction(),
+        last.reconstruction()
+    );
+    // Nothing left to train is refused.
+    let all = TrainConfig { frozen_levels: 2, ..tc };
+    let mut n = Trainer::from_model(f.model.clone(), whole, all);
+    assert!(n.step(&b).is_err());
+}

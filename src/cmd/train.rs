@@ -91,6 +91,11 @@ pub struct Args {
     /// time; a level added on trained ones then starts exactly where they are).
     #[arg(long, value_enum, default_value_t = super::Upscale::Learned)]
     pub upscale: super::Upscale,
+    /// Keep the first N levels, the condition encoders and VAE_norm as they are and train only the
+    /// finer levels (the paper's incremental phases; with --init from an N-level model, e.g.
+    /// `--levels 2 --freeze-levels 1`). A step then runs no backward pass through the frozen parts.
+    #[arg(long, default_value_t = 0)]
+    pub freeze_levels: usize,
 }
 
 pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
@@ -149,8 +154,20 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         adam_epsilon: a.adam_epsilon,
         collision: a.collision,
         collision_eps: a.collision_mm * 1e-3,
+        frozen_levels: a.freeze_levels,
         ..TrainConfig::default()
     };
+    anyhow::ensure!(
+        a.freeze_levels < pyramid.levels.len(),
+        "--freeze-levels {}: the pyramid trained has {} level(s), so nothing would train",
+        a.freeze_levels,
+        pyramid.levels.len()
+    );
+    anyhow::ensure!(
+        a.freeze_levels == 0 || a.init.is_some() || a.resume,
+        "--freeze-levels {} keeps levels as they are: start from trained ones with --init",
+        a.freeze_levels
+    );
     // What the UV image holds is the data's (the run sets it too): known before an --init model is
     // built, so its fresh levels start as an offset model's do.
     pyramid.target = drape_stages::training_set::TrainingIndex::read(&a.data)?.target;
