@@ -1,0 +1,1 @@
+//! Nothing to call: this crate only turns features on (see its Cargo.toml).
