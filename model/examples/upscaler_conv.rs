@@ -9,7 +9,7 @@ use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2dConfig;
 use burn::prelude::*;
 use burn::tensor::Distribution;
-use drape_model::dense_conv;
+use drape_model::upscaler::{conv_forward, direct_conv_available};
 
 fn best_of(n: usize, mut f: impl FnMut() -> Vec<f32>) -> (f64, Vec<f32>) {
     let mut out = f();
@@ -26,7 +26,7 @@ fn main() {
     let a: Vec<usize> = std::env::args().skip(1).map(|s| s.parse().unwrap()).collect();
     let (h, w) = (a.first().copied().unwrap_or(256), a.get(1).copied().unwrap_or(128));
     assert!(
-        dense_conv::available(),
+        direct_conv_available(),
         "this CPU has no avx512f: burn's conv2d is all there is"
     );
     let dev = Device::flex();
@@ -40,7 +40,7 @@ fn main() {
         let x = Tensor::<4>::random([1, cin, h, w], Distribution::Normal(0.0, 1.0), &dev);
         let values = |t: Tensor<4>| t.into_data().try_into_vec::<f32>().unwrap();
         let (t_burn, want) = best_of(3, || values(conv.forward(x.clone())));
-        let (t_dense, got) = best_of(3, || values(dense_conv::forward(&conv, x.clone())));
+        let (t_dense, got) = best_of(3, || values(conv_forward(&conv, x.clone())));
         let diff = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
         assert!(diff < 1e-3, "{cin}->{cout}: max diff {diff} against burn");
         let gflop = 2.0 * (cin * cout * k * k * h * w) as f64 / 1e9;

@@ -2,6 +2,8 @@
 //! and the channel LayerNorm on NCHW images both encoders and decoders use.
 
 use crate::activation::gelu;
+use crate::kernels::dense_conv;
+use crate::kernels::fused_block::{self, BlockParams, BlockWeights, floats, floats_or_zeros};
 use burn::module::Param;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig, PaddingConfig2d};
@@ -34,10 +36,10 @@ impl LayerNorm2dConfig {
 
 impl LayerNorm2d {
     /// `[B, C, H, W]` → `[B, C, H, W]`; without permutes on the CPU inference path
-    /// ([`crate::fused_block::channel_norm`]).
+    /// (the crate's fused kernels).
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        if crate::fused_block::channel_norm_applies(&x) {
-            return crate::fused_block::channel_norm(&self.norm, x);
+        if fused_block::channel_norm_applies(&x) {
+            return fused_block::channel_norm(&self.norm, LN_EPS as f32, x);
         }
         self.forward_ops(x)
     }
@@ -103,12 +105,33 @@ pub struct ConvNextBlock {
 
 impl ConvNextBlock {
     /// `[B, C, H, W]` → `[B, C, H, W]`; in one fused pass on the CPU inference path
-    /// ([`crate::fused_block`]), else as burn's ops ([`Self::forward_ops`]).
+    /// (the crate's fused kernel), else as burn's ops ([`Self::forward_ops`]).
     pub fn forward(&self, input: Tensor<4>) -> Tensor<4> {
-        if crate::fused_block::applies(self, &input) {
-            return crate::fused_block::forward(self, input);
+        if fused_block::applies(&self.dwconv, &input) {
+            return fused_block::forward(&self.fused_weights(), input);
         }
         self.forward_ops(input)
+    }
+
+    /// The weights as the fused kernel takes them.
+    fn fused_weights(&self) -> BlockWeights {
+        let [c, _, k, _] = self.dwconv.weight.dims();
+        let [t, _, l, _] = dense_conv::padding(&self.dwconv.padding, [k, k]);
+        BlockWeights::pack(BlockParams {
+            c,
+            k,
+            pad: [t, l],
+            dw: floats(self.dwconv.weight.val()),
+            dw_bias: floats_or_zeros(self.dwconv.bias.as_ref(), c),
+            gamma: floats(self.norm.gamma.val()),
+            beta: floats_or_zeros(self.norm.beta.as_ref(), c),
+            eps: LN_EPS as f32,
+            w1: floats(self.pwconv1.weight.val()),
+            b1: floats_or_zeros(self.pwconv1.bias.as_ref(), 4 * c),
+            w2: floats(self.pwconv2.weight.val()),
+            b2: floats_or_zeros(self.pwconv2.bias.as_ref(), c),
+            scale: floats(self.layer_scale.val()),
+        })
     }
 
     /// The block op by op on burn (training, the GPU, and the fused kernel's reference).
@@ -295,5 +318,91 @@ mod tests {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod fused_tests {
+    //! The fused kernels against the layers' burn ops, an independent implementation.
+    use super::*;
+    use crate::kernels::fused_block::{applies, channel_norm, channel_norm_applies};
+    use crate::test_util::{device, rand_tensor, to_vec};
+
+    /// The fused kernel against the block's burn ops, an independent implementation.
+    fn check(c: usize, k: usize, dims: [usize; 4], tile: Option<usize>) {
+        let dev = device();
+        let mut block = ConvNextBlockConfig::new(c, k).with_layer_scale(0.7).init(&dev);
+        // Non-trivial LayerNorm parameters, so that gamma and beta are exercised.
+        block.norm.gamma = burn::module::Param::from_tensor(rand_tensor([c], 11, &dev) + 1.0);
+        block.norm.beta = Some(burn::module::Param::from_tensor(rand_tensor([c], 12, &dev)));
+        let x = rand_tensor(dims, 5, &dev) * 2.0 + 0.3;
+        let want = to_vec(block.forward_ops(x.clone()));
+        if !applies(&block.dwconv, &x) {
+            eprintln!("no avx512f on this CPU: the fused block is not tested here");
+            assert_eq!(
+                to_vec(block.forward(x)),
+                want,
+                "without the kernel, forward() is burn's ops"
+            );
+            return;
+        }
+        let got = match tile {
+            #[cfg(target_arch = "x86_64")]
+            Some(p) => fused_block::avx512::forward(&block.fused_weights(), &to_vec(x), dims, p),
+            _ => to_vec(block.forward(x)),
+        };
+        assert_eq!(got.len(), want.len());
+        let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+        assert!(
+            worst <= 1e-5 * scale.max(1.0),
+            "C{c} k{k} {dims:?} tile {tile:?}: max diff {worst}"
+        );
+    }
+
+    #[test]
+    fn matches_burns_ops() {
+        check(8, 7, [1, 8, 16, 8], None);
+        check(32, 7, [2, 32, 12, 20], None); // batch 2, a tile shorter than the default
+        check(16, 3, [1, 16, 5, 9], None); // k3
+    }
+
+    #[test]
+    fn covers_partial_panels_tiles_and_rows() {
+        // 12 channels: a partial last panel of the second layer (12 = 8 + 4); tiles of 32 and 64
+        // pixels that start mid-row and end in a partial 32-column block (7·13 = 91 pixels).
+        check(12, 7, [1, 12, 7, 13], Some(32));
+        check(12, 7, [2, 12, 7, 13], Some(64));
+        check(4, 7, [1, 4, 3, 2], Some(32)); // image smaller than the kernel: every tap clipped
+    }
+
+    #[test]
+    fn channel_norm_matches_burns_layer_norm_2d() {
+        let dev = device();
+        for dims in [[2, 12, 5, 9], [1, 3, 40, 17]] {
+            let c = dims[1];
+            let mut ln = LayerNorm2dConfig::new(c).init(&dev);
+            ln.norm.gamma = burn::module::Param::from_tensor(rand_tensor([c], 3, &dev) + 1.0);
+            ln.norm.beta = Some(burn::module::Param::from_tensor(rand_tensor([c], 4, &dev)));
+            let x = rand_tensor(dims, 8, &dev) * 3.0 + 1.0;
+            let want = to_vec(ln.forward_ops(x.clone()));
+            if !channel_norm_applies(&x) {
+                eprintln!("no avx512f on this CPU: the channel norm is not tested here");
+                return;
+            }
+            let got = to_vec(channel_norm(&ln.norm, LN_EPS as f32, x));
+            let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            assert!(worst < 1e-5, "{dims:?}: max diff {worst}");
+        }
+    }
+
+    #[test]
+    fn autodiff_keeps_burns_path() {
+        let dev = device().autodiff();
+        let block = ConvNextBlockConfig::new(4, 3).with_layer_scale(0.5).init(&dev);
+        let x = rand_tensor([1, 4, 6, 5], 3, &dev).require_grad();
+        assert!(!applies(&block.dwconv, &x));
+        let grads = block.forward(x.clone()).sum().backward();
+        assert!(x.grad(&grads).is_some(), "the input must keep its gradient");
     }
 }

@@ -6,6 +6,8 @@
 //! ([`conditions`]), VAE_norm ([`vae_norm`]), upscalers ([`upscaler`]), levels ([`level`]) and the
 //! pyramid ([`pyramid`]), all built from the serde [`config`]s in `samples/models/`.
 
+#![deny(unreachable_pub)]
+
 pub mod activation;
 pub mod backend;
 pub mod block;
@@ -13,11 +15,10 @@ pub mod checkpoint;
 pub mod conditions;
 pub mod config;
 pub mod decoder;
-pub mod dense_conv;
 pub mod encoder;
 pub mod error;
-pub mod fused_block;
 pub mod info;
+mod kernels;
 pub mod level;
 pub mod loss;
 pub mod noise;

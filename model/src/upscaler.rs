@@ -10,7 +10,7 @@ use burn::tensor::module::interpolate;
 use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
 
 use crate::config::UpscalerConfig;
-use crate::dense_conv;
+use crate::kernels::dense_conv;
 
 #[derive(Module, Debug)]
 pub struct Upscaler {
@@ -95,6 +95,18 @@ pub fn resize_to(x: Tensor<4>, size: [usize; 2]) -> Tensor<4> {
         .with_align_corners(false)
         .with_output_size(size);
     interpolate(x, options) // [B, C, H, W]
+}
+
+/// A dense convolution as the upscalers run it: the crate's direct kernel where it applies (the CPU
+/// inference path on a CPU with AVX-512; [`direct_conv_available`]), else burn's `conv2d`. Public for
+/// the benchmarks that compare the two.
+pub fn conv_forward(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+    dense_conv::forward(conv, x)
+}
+
+/// Whether this CPU runs the upscalers' direct convolution kernel.
+pub fn direct_conv_available() -> bool {
+    dense_conv::available()
 }
 
 #[cfg(test)]

@@ -240,7 +240,7 @@ impl RunConfig {
     /// Every bound and consistency check that reads no file.
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.drape.validate()?;
-        crate::pyramids::backend_named(&self.device).map_err(|e| ConfigError::new("device", e))?;
+        crate::pyramids::backend_named(&self.device).map_err(|e| ConfigError::new("device", e.to_string()))?;
         for s in &self.sequences {
             if let Some(r) = &s.rate {
                 r.check()

@@ -7,6 +7,8 @@
 //! prepare what a sequence needs; [`pyramids`] holds the trained pyramids; [`batch`] runs job files;
 //! [`farm`] splits them into render-farm tasks (OpenJD bundles, chunks, the stitch).
 
+#![deny(unreachable_pub)]
+
 // The binary depends on this crate alone (DESIGN.md §4); it reaches the lower crates through these.
 pub use drape_body as body;
 pub use drape_formats as formats;

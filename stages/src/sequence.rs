@@ -124,10 +124,10 @@ mod garment_spec_serde {
     use super::GarmentSpec;
     use serde::{Deserialize, Deserializer, Serializer};
 
-    pub fn serialize<S: Serializer>(g: &GarmentSpec, s: S) -> Result<S::Ok, S::Error> {
+    pub(super) fn serialize<S: Serializer>(g: &GarmentSpec, s: S) -> Result<S::Ok, S::Error> {
         s.serialize_str(&g.to_string())
     }
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<GarmentSpec, D::Error> {
+    pub(super) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<GarmentSpec, D::Error> {
         let s = String::deserialize(d)?;
         GarmentSpec::parse(&s).map_err(serde::de::Error::custom)
     }

@@ -19,44 +19,65 @@
 use burn::prelude::*;
 
 use crate::backend::flex_inference;
-use crate::block::ConvNextBlock;
-use crate::dense_conv;
+use crate::kernels::dense_conv;
 
 /// The block's weights as plain slices, packed for the microkernel.
-pub struct BlockWeights {
+pub(crate) struct BlockWeights {
     /// Channels `C`.
-    pub c: usize,
+    pub(crate) c: usize,
     /// Depthwise kernel size `k` (square).
-    pub k: usize,
+    pub(crate) k: usize,
     /// Depthwise padding: top, left (the output keeps the input's size).
-    pub pad: [usize; 2],
+    pub(crate) pad: [usize; 2],
     /// Depthwise weights `[C][k·k]` and bias `[C]`.
-    pub dw: Vec<f32>,
-    pub dw_bias: Vec<f32>,
+    pub(crate) dw: Vec<f32>,
+    pub(crate) dw_bias: Vec<f32>,
     /// LayerNorm scale and shift `[C]`, epsilon.
-    pub gamma: Vec<f32>,
-    pub beta: Vec<f32>,
-    pub eps: f32,
+    pub(crate) gamma: Vec<f32>,
+    pub(crate) beta: Vec<f32>,
+    pub(crate) eps: f32,
     /// First pointwise layer C → 4C: weights packed `[panel][C][MR]`, bias `[4C]`.
-    pub w1: Vec<f32>,
-    pub b1: Vec<f32>,
+    pub(crate) w1: Vec<f32>,
+    pub(crate) b1: Vec<f32>,
     /// Second pointwise layer 4C → C with the layer scale folded in: packed `[panel][4C][MR]`, and
     /// `scale · bias` `[C]`.
-    pub w2: Vec<f32>,
-    pub b2: Vec<f32>,
+    pub(crate) w2: Vec<f32>,
+    pub(crate) b2: Vec<f32>,
 }
 
-/// Whether `block.forward(x)` takes the fused path.
-pub fn applies(block: &ConvNextBlock, x: &Tensor<4>) -> bool {
-    let conv = &block.dwconv;
-    let [c, _, kh, kw] = conv.weight.dims();
+/// A block's weights as the layer holds them (row-major, unpacked), for [`BlockWeights::pack`].
+pub(crate) struct BlockParams {
+    pub(crate) c: usize,
+    pub(crate) k: usize,
+    /// Depthwise padding: top, left.
+    pub(crate) pad: [usize; 2],
+    /// Depthwise `[C, 1, k, k]` and its bias `[C]`.
+    pub(crate) dw: Vec<f32>,
+    pub(crate) dw_bias: Vec<f32>,
+    /// LayerNorm `[C]` and epsilon.
+    pub(crate) gamma: Vec<f32>,
+    pub(crate) beta: Vec<f32>,
+    pub(crate) eps: f32,
+    /// Pointwise C → 4C `[C, 4C]` (burn's Linear: `[d_in, d_out]`) and bias `[4C]`.
+    pub(crate) w1: Vec<f32>,
+    pub(crate) b1: Vec<f32>,
+    /// Pointwise 4C → C `[4C, C]` and bias `[C]`.
+    pub(crate) w2: Vec<f32>,
+    pub(crate) b2: Vec<f32>,
+    /// Layer scale `[C]`.
+    pub(crate) scale: Vec<f32>,
+}
+
+/// Whether a block with depthwise conv `dwconv` takes the fused path on `x`.
+pub(crate) fn applies(dwconv: &burn::nn::conv::Conv2d, x: &Tensor<4>) -> bool {
+    let [c, _, kh, kw] = dwconv.weight.dims();
     let [_, _, h, w] = x.dims();
-    let [t, b, l, r] = dense_conv::padding(&conv.padding, [kh, kw]);
+    let [t, b, l, r] = dense_conv::padding(&dwconv.padding, [kh, kw]);
     dense_conv::available()
         && flex_inference(x)
-        && conv.groups == c
-        && conv.stride == [1, 1]
-        && conv.dilation == [1, 1]
+        && dwconv.groups == c
+        && dwconv.stride == [1, 1]
+        && dwconv.dilation == [1, 1]
         && kh == kw
         && t + b + 1 == kh
         && l + r + 1 == kw
@@ -64,24 +85,23 @@ pub fn applies(block: &ConvNextBlock, x: &Tensor<4>) -> bool {
         && w > 0
 }
 
-/// `block.forward(x)` on the fused kernel. Call only where [`applies`].
-pub fn forward(block: &ConvNextBlock, x: Tensor<4>) -> Tensor<4> {
+/// The block on the fused kernel. Call only where [`applies`].
+pub(crate) fn forward(weights: &BlockWeights, x: Tensor<4>) -> Tensor<4> {
     let device = x.device();
     let dims = x.dims();
-    let weights = BlockWeights::of(block);
     let x = floats(x); // [B, C, H, W]
-    let y = forward_f32(&weights, &x, dims);
+    let y = forward_f32(weights, &x, dims);
     Tensor::from_data(TensorData::new(y, dims), &device)
 }
 
 /// Whether [`channel_norm`] runs for `x` (the CPU inference path with AVX-512).
-pub fn channel_norm_applies(x: &Tensor<4>) -> bool {
+pub(crate) fn channel_norm_applies(x: &Tensor<4>) -> bool {
     dense_conv::available() && flex_inference(x)
 }
 
-/// `LayerNorm` over the channels of a `[B, C, H, W]` image (LayerNorm2d) without permutes. Call only
-/// where [`channel_norm_applies`].
-pub fn channel_norm(norm: &burn::nn::LayerNorm, x: Tensor<4>) -> Tensor<4> {
+/// `LayerNorm` (epsilon `eps`) over the channels of a `[B, C, H, W]` image (LayerNorm2d) without
+/// permutes. Call only where [`channel_norm_applies`].
+pub(crate) fn channel_norm(norm: &burn::nn::LayerNorm, eps: f32, x: Tensor<4>) -> Tensor<4> {
     let device = x.device();
     let dims @ [batch, c, h, w] = x.dims();
     let gamma = floats(norm.gamma.val());
@@ -92,49 +112,47 @@ pub fn channel_norm(norm: &burn::nn::LayerNorm, x: Tensor<4>) -> Tensor<4> {
         let cn = avx512::ColumnNorm {
             gamma: &gamma,
             beta: &beta,
-            eps: crate::block::LN_EPS as f32,
+            eps,
         };
         avx512::channel_norm(&cn, &mut v, batch, h * w);
     }
     #[cfg(not(target_arch = "x86_64"))]
-    panic!("no channel norm kernel for this CPU ({batch}, {gamma:?}, {beta:?})");
+    panic!("no channel norm kernel for this CPU ({batch}, {gamma:?}, {beta:?}, {eps})");
     #[allow(unreachable_code)]
     Tensor::from_data(TensorData::new(v, dims), &device)
 }
 
-fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+/// A tensor's values (f32: the kernels' only type).
+pub(crate) fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data()
         .try_into_vec::<f32>()
         .expect("the fused block runs on f32")
 }
 
 /// An optional bias or shift `[n]`, zeros where the layer has none.
-fn floats_or_zeros(p: Option<&burn::module::Param<Tensor<1>>>, n: usize) -> Vec<f32> {
+pub(crate) fn floats_or_zeros(p: Option<&burn::module::Param<Tensor<1>>>, n: usize) -> Vec<f32> {
     p.map_or(vec![0.0; n], |b| floats(b.val()))
 }
 
 impl BlockWeights {
-    pub fn of(block: &ConvNextBlock) -> Self {
+    /// Packs `p` for the microkernel, the layer scale folded into the second layer.
+    pub(crate) fn pack(p: BlockParams) -> Self {
         use dense_conv::avx512::MR;
-        let [c, _, k, _] = block.dwconv.weight.dims();
-        let [t, _, l, _] = dense_conv::padding(&block.dwconv.padding, [k, k]);
-        let scale = floats(block.layer_scale.val()); // [C, 1, 1]
-        let w1 = floats(block.pwconv1.weight.val()); // [C, 4C] (burn's Linear: [d_in, d_out])
-        let w2 = floats(block.pwconv2.weight.val()); // [4C, C]
-        let b2 = floats_or_zeros(block.pwconv2.bias.as_ref(), c);
+        let c = p.c;
+        let scale = p.scale;
         Self {
             c,
-            k,
-            pad: [t, l],
-            dw: floats(block.dwconv.weight.val()), // [C, 1, k, k]
-            dw_bias: floats_or_zeros(block.dwconv.bias.as_ref(), c),
-            gamma: floats(block.norm.gamma.val()),
-            beta: floats_or_zeros(block.norm.beta.as_ref(), c),
-            eps: crate::block::LN_EPS as f32,
-            w1: pack(&w1, c, 4 * c, MR, |_| 1.0),
-            b1: floats_or_zeros(block.pwconv1.bias.as_ref(), 4 * c),
-            w2: pack(&w2, 4 * c, c, MR, |co| scale[co]),
-            b2: b2.iter().zip(&scale).map(|(b, s)| b * s).collect(),
+            k: p.k,
+            pad: p.pad,
+            dw: p.dw,
+            dw_bias: p.dw_bias,
+            gamma: p.gamma,
+            beta: p.beta,
+            eps: p.eps,
+            w1: pack(&p.w1, c, 4 * c, MR, |_| 1.0),
+            b1: p.b1,
+            w2: pack(&p.w2, 4 * c, c, MR, |co| scale[co]),
+            b2: p.b2.iter().zip(&scale).map(|(b, s)| b * s).collect(),
         }
     }
 }
@@ -157,13 +175,13 @@ fn pack(w: &[f32], d_in: usize, d_out: usize, mr: usize, scale: impl Fn(usize) -
 
 /// Pixels per task for `c` channels: the `[4C][P]` buffer at about 256 KiB (in L2 with the rest),
 /// a multiple of the microkernel's 32 columns.
-pub fn tile_pixels(c: usize) -> usize {
+pub(crate) fn tile_pixels(c: usize) -> usize {
     ((65_536 / (4 * c)) / 32).max(1) * 32
 }
 
 /// The block on plain slices: `x` `[B, C, H, W]`, returns the same shape. Panics unless
 /// [`dense_conv::available`].
-pub fn forward_f32(wt: &BlockWeights, x: &[f32], dims: [usize; 4]) -> Vec<f32> {
+pub(crate) fn forward_f32(wt: &BlockWeights, x: &[f32], dims: [usize; 4]) -> Vec<f32> {
     #[cfg(target_arch = "x86_64")]
     return avx512::forward(wt, x, dims, tile_pixels(wt.c));
     #[cfg(not(target_arch = "x86_64"))]
@@ -171,17 +189,17 @@ pub fn forward_f32(wt: &BlockWeights, x: &[f32], dims: [usize; 4]) -> Vec<f32> {
 }
 
 #[cfg(target_arch = "x86_64")]
-pub mod avx512 {
+pub(crate) mod avx512 {
     use std::arch::x86_64::*;
 
     use rayon::prelude::*;
 
     use super::BlockWeights;
     use crate::activation::gelu_slice;
-    use crate::dense_conv::avx512::{MR, NR, Out, available, kernel};
+    use crate::kernels::dense_conv::avx512::{MR, NR, Out, available, kernel};
 
     /// The fused block with tasks of `p` pixels (a multiple of 32).
-    pub fn forward(wt: &BlockWeights, x: &[f32], [batch, c, h, w]: [usize; 4], p: usize) -> Vec<f32> {
+    pub(crate) fn forward(wt: &BlockWeights, x: &[f32], [batch, c, h, w]: [usize; 4], p: usize) -> Vec<f32> {
         assert!(available(), "the fused block needs avx512f");
         assert!(p > 0 && p.is_multiple_of(NR), "tile of {p} pixels");
         assert_eq!(c, wt.c, "channels");
@@ -406,10 +424,10 @@ pub mod avx512 {
     }
 
     /// LayerNorm over the channels (rows) of a `[C][stride]` buffer, column by column.
-    pub struct ColumnNorm<'a> {
-        pub gamma: &'a [f32],
-        pub beta: &'a [f32],
-        pub eps: f32,
+    pub(crate) struct ColumnNorm<'a> {
+        pub(crate) gamma: &'a [f32],
+        pub(crate) beta: &'a [f32],
+        pub(crate) eps: f32,
     }
 
     impl ColumnNorm<'_> {
@@ -421,7 +439,7 @@ pub mod avx512 {
         /// `base` must be valid for reads and writes of C rows of `n` floats at that stride, which no
         /// one else touches meanwhile; the CPU must have avx512f.
         #[target_feature(enable = "avx512f")]
-        pub unsafe fn apply(&self, base: *mut f32, stride: usize, n: usize, mean: &mut [f32], m2: &mut [f32]) {
+        pub(crate) unsafe fn apply(&self, base: *mut f32, stride: usize, n: usize, mean: &mut [f32], m2: &mut [f32]) {
             let c = self.gamma.len();
             // SAFETY: as the caller promised.
             let row = |ch: usize| unsafe { std::slice::from_raw_parts_mut(base.add(ch * stride), n) };
@@ -453,7 +471,7 @@ pub mod avx512 {
 
     /// LayerNorm over the channels of `[B, C, H·W]` images in place, columns in chunks of 256 pixels
     /// on rayon's threads.
-    pub fn channel_norm(norm: &ColumnNorm, x: &mut [f32], batch: usize, hw: usize) {
+    pub(crate) fn channel_norm(norm: &ColumnNorm, x: &mut [f32], batch: usize, hw: usize) {
         assert!(available(), "needs avx512f");
         let c = norm.gamma.len();
         assert_eq!(x.len(), batch * c * hw, "image size");
@@ -468,90 +486,5 @@ pub mod avx512 {
                 unsafe { norm.apply(base.at(b * c * hw + j0), hw, CHUNK.min(hw - j0), mean, m2) };
             },
         );
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::block::ConvNextBlockConfig;
-    use crate::test_util::{device, rand_tensor, to_vec};
-
-    /// The fused kernel against the block's burn ops, an independent implementation.
-    fn check(c: usize, k: usize, dims: [usize; 4], tile: Option<usize>) {
-        let dev = device();
-        let mut block = ConvNextBlockConfig::new(c, k).with_layer_scale(0.7).init(&dev);
-        // Non-trivial LayerNorm parameters, so that gamma and beta are exercised.
-        block.norm.gamma = burn::module::Param::from_tensor(rand_tensor([c], 11, &dev) + 1.0);
-        block.norm.beta = Some(burn::module::Param::from_tensor(rand_tensor([c], 12, &dev)));
-        let x = rand_tensor(dims, 5, &dev) * 2.0 + 0.3;
-        let want = to_vec(block.forward_ops(x.clone()));
-        if !applies(&block, &x) {
-            eprintln!("no avx512f on this CPU: the fused block is not tested here");
-            assert_eq!(
-                to_vec(block.forward(x)),
-                want,
-                "without the kernel, forward() is burn's ops"
-            );
-            return;
-        }
-        let got = match tile {
-            #[cfg(target_arch = "x86_64")]
-            Some(p) => avx512::forward(&BlockWeights::of(&block), &to_vec(x), dims, p),
-            _ => to_vec(block.forward(x)),
-        };
-        assert_eq!(got.len(), want.len());
-        let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs()));
-        let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
-        assert!(
-            worst <= 1e-5 * scale.max(1.0),
-            "C{c} k{k} {dims:?} tile {tile:?}: max diff {worst}"
-        );
-    }
-
-    #[test]
-    fn matches_burns_ops() {
-        check(8, 7, [1, 8, 16, 8], None);
-        check(32, 7, [2, 32, 12, 20], None); // batch 2, a tile shorter than the default
-        check(16, 3, [1, 16, 5, 9], None); // k3
-    }
-
-    #[test]
-    fn covers_partial_panels_tiles_and_rows() {
-        // 12 channels: a partial last panel of the second layer (12 = 8 + 4); tiles of 32 and 64
-        // pixels that start mid-row and end in a partial 32-column block (7·13 = 91 pixels).
-        check(12, 7, [1, 12, 7, 13], Some(32));
-        check(12, 7, [2, 12, 7, 13], Some(64));
-        check(4, 7, [1, 4, 3, 2], Some(32)); // image smaller than the kernel: every tap clipped
-    }
-
-    #[test]
-    fn channel_norm_matches_burns_layer_norm_2d() {
-        let dev = device();
-        for dims in [[2, 12, 5, 9], [1, 3, 40, 17]] {
-            let c = dims[1];
-            let mut ln = crate::block::LayerNorm2dConfig::new(c).init(&dev);
-            ln.norm.gamma = burn::module::Param::from_tensor(rand_tensor([c], 3, &dev) + 1.0);
-            ln.norm.beta = Some(burn::module::Param::from_tensor(rand_tensor([c], 4, &dev)));
-            let x = rand_tensor(dims, 8, &dev) * 3.0 + 1.0;
-            let want = to_vec(ln.forward_ops(x.clone()));
-            if !channel_norm_applies(&x) {
-                eprintln!("no avx512f on this CPU: the channel norm is not tested here");
-                return;
-            }
-            let got = to_vec(channel_norm(&ln.norm, x));
-            let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
-            assert!(worst < 1e-5, "{dims:?}: max diff {worst}");
-        }
-    }
-
-    #[test]
-    fn autodiff_keeps_burns_path() {
-        let dev = device().autodiff();
-        let block = ConvNextBlockConfig::new(4, 3).with_layer_scale(0.5).init(&dev);
-        let x = rand_tensor([1, 4, 6, 5], 3, &dev).require_grad();
-        assert!(!applies(&block, &x));
-        let grads = block.forward(x.clone()).sum().backward();
-        assert!(x.grad(&grads).is_some(), "the input must keep its gradient");
     }
 }

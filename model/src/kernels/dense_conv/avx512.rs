@@ -19,15 +19,15 @@ use rayon::prelude::*;
 use super::ConvShape;
 
 /// Output channels per microkernel (broadcast weights).
-pub const MR: usize = 8;
+pub(crate) const MR: usize = 8;
 /// Output pixels per microkernel (two zmm of 16 floats).
-pub const NR: usize = 32;
+pub(crate) const NR: usize = 32;
 /// Input channels per block of taps.
 const CI_BLOCK: usize = 32;
 /// Output rows per thread task.
 const ROWS: usize = 4;
 
-pub fn available() -> bool {
+pub(crate) fn available() -> bool {
     is_x86_feature_detected!("avx512f")
 }
 
@@ -50,7 +50,7 @@ impl Out {
 }
 
 /// The convolution (same contract as `super::conv2d_f32`). Panics unless [`available`].
-pub fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, s: &ConvShape) -> Vec<f32> {
+pub(crate) fn conv2d(x: &[f32], weight: &[f32], bias: Option<&[f32]>, s: &ConvShape) -> Vec<f32> {
     assert!(available(), "the AVX-512 path needs avx512f");
     let [top, bottom, left, right] = s.pad;
     let (hp, wp) = (s.h + top + bottom, s.w + left + right);

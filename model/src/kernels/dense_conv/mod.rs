@@ -18,32 +18,32 @@ use burn::prelude::*;
 use crate::backend::flex_inference;
 
 #[cfg(target_arch = "x86_64")]
-pub mod avx512;
+pub(crate) mod avx512;
 
 /// The geometry of one convolution (NCHW input, OIHW weights).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct ConvShape {
-    pub batch: usize,
-    pub cin: usize,
-    pub h: usize,
-    pub w: usize,
-    pub cout: usize,
-    pub kh: usize,
-    pub kw: usize,
+pub(crate) struct ConvShape {
+    pub(crate) batch: usize,
+    pub(crate) cin: usize,
+    pub(crate) h: usize,
+    pub(crate) w: usize,
+    pub(crate) cout: usize,
+    pub(crate) kh: usize,
+    pub(crate) kw: usize,
     /// Zero padding: top, bottom, left, right.
-    pub pad: [usize; 4],
+    pub(crate) pad: [usize; 4],
 }
 
 impl ConvShape {
     /// Output height and width.
-    pub fn out_hw(&self) -> [usize; 2] {
+    pub(crate) fn out_hw(&self) -> [usize; 2] {
         let [t, b, l, r] = self.pad;
         [self.h + t + b + 1 - self.kh, self.w + l + r + 1 - self.kw]
     }
 }
 
 /// Whether this CPU runs the direct kernel.
-pub fn available() -> bool {
+pub(crate) fn available() -> bool {
     #[cfg(target_arch = "x86_64")]
     return avx512::available();
     #[cfg(not(target_arch = "x86_64"))]
@@ -51,7 +51,7 @@ pub fn available() -> bool {
 }
 
 /// `conv.forward(x)`, on the direct kernel where it applies (see the module docs).
-pub fn forward(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+pub(crate) fn forward(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     let plain = conv.groups == 1 && conv.stride == [1, 1] && conv.dilation == [1, 1];
     if !(plain && flex_inference(&x) && available()) {
         return conv.forward(x);
@@ -79,7 +79,7 @@ pub fn forward(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
 
 /// Top, bottom, left, right padding of a stride-1 conv, as burn's `PaddingConfig2d` gives it (`Same`
 /// puts the odd pixel of an even kernel at the end).
-pub fn padding(config: &PaddingConfig2d, [kh, kw]: [usize; 2]) -> [usize; 4] {
+pub(crate) fn padding(config: &PaddingConfig2d, [kh, kw]: [usize; 2]) -> [usize; 4] {
     match *config {
         PaddingConfig2d::Same => [(kh - 1) / 2, kh / 2, (kw - 1) / 2, kw / 2],
         PaddingConfig2d::Valid => [0; 4],
@@ -93,7 +93,7 @@ fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
 
 /// The convolution on plain slices: `x` `[B, Cin, H, W]`, `weight` `[Cout, Cin, kh, kw]`, `bias`
 /// `[Cout]`; returns `[B, Cout, Ho, Wo]`. Panics unless [`available`].
-pub fn conv2d_f32(x: &[f32], weight: &[f32], bias: Option<&[f32]>, s: &ConvShape) -> Vec<f32> {
+pub(crate) fn conv2d_f32(x: &[f32], weight: &[f32], bias: Option<&[f32]>, s: &ConvShape) -> Vec<f32> {
     #[cfg(target_arch = "x86_64")]
     return avx512::conv2d(x, weight, bias, s);
     #[cfg(not(target_arch = "x86_64"))]

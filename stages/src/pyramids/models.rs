@@ -1,16 +1,13 @@
-//! The trained pyramids a run drapes with (one per topology: the non-skirt and the skirt model, as the
-//! paper has), and what each sequence keeps of them: its template and mask images and its latents.
+//! Which trained pyramids a run drapes with: the shipped weights or a given folder, their cards, and
+//! where they are looked for.
 
 use std::path::{Path, PathBuf};
 
-use drape_body::garment::{Garment, SkinBinding, TopologyKind};
-use drape_body::uv::atlas::{HEIGHT, WIDTH};
-use drape_body::uv::encode::whole_topology;
-use drape_body::uv::{RasterPlan, UvImage, resample};
-use drape_model::burn::prelude::{Device, Tensor, TensorData};
+use drape_body::garment::{Garment, TopologyKind};
+use drape_model::burn::prelude::Device;
 use drape_model::{BackendKind, Pyramid, PyramidConfig, checkpoint};
 
-use crate::garment::{BodyAssets, TopologyAtlas};
+use super::backend_named;
 
 /// What a shipped checkpoint says of itself (`card.json` beside its `config.json`, written when it
 /// is shipped): printed by `drape run` so a user sees which model draped and how well it measured.
@@ -181,15 +178,6 @@ impl ModelSet {
     }
 }
 
-/// `cpu` or `gpu` → the backend.
-pub fn backend_named(device: &str) -> Result<BackendKind, String> {
-    match device {
-        "cpu" => Ok(BackendKind::Flex),
-        "gpu" => Ok(BackendKind::Wgpu),
-        other => Err(format!("device `{other}`: expected cpu or gpu")),
-    }
-}
-
 /// The models a run drapes with: none for the baseline, the given folder, or the shipped weights in
 /// [`DEFAULT_MODEL_DIR`] — and where none ship, the baseline with a warning (the second value).
 /// `fill_upscaling`: the models' learned upscalers replaced by the push-pull fill.
@@ -207,7 +195,7 @@ pub fn choose_models(
             m
         })
     };
-    let backend = backend_named(device)?;
+    let backend = backend_named(device).map_err(|e| e.to_string())?;
     if baseline {
         return Ok((None, None));
     }
@@ -257,151 +245,4 @@ pub fn choose_models(
         }
     };
     Ok((Some(std::sync::Arc::new(open(&dir, backend)?)), None))
-}
-
-/// What a sequence keeps for model mode: computed once, shared by every frame.
-pub struct SequenceModel {
-    /// Atlas resolution of the model `[H, W]`.
-    pub atlas: [usize; 2],
-    /// Template garment xyz `[3, H, W]` (channel-first), masked.
-    pub template: Vec<f32>,
-    /// Garment mask `[H, W]`.
-    pub mask: Vec<f32>,
-    /// The whole-topology pseudo-garment the body image covers, its binding and plan at 512×256.
-    pub body_garment: Garment,
-    pub body_binding: SkinBinding,
-    pub body_plan: RasterPlan,
-    /// Reads the garment vertices back from a `[H, W]` UV image.
-    pub garment_plan: RasterPlan,
-    /// Per-level latents `[C, 8, 4]` and VAE_norm's `[Cv, 8, 4]`, fixed over the sequence.
-    pub latents: Vec<(Vec<f32>, [usize; 4])>,
-    pub vae_norm_latent: (Vec<f32>, [usize; 4]),
-    /// The last level to run (0-based).
-    pub last_level: usize,
-}
-
-impl SequenceModel {
-    pub fn prepare(
-        set: &ModelSet,
-        assets: &BodyAssets,
-        topo: &TopologyAtlas,
-        g: &Garment,
-        seed: u64,
-        levels: Option<usize>,
-    ) -> Result<SequenceModel, String> {
-        let kind = topo.topology.kind;
-        let (pyramid, config) = set.get(kind).ok_or_else(|| {
-            format!(
-                "model {}: no {} model for this garment (it drapes on the {} topology)",
-                set.dir.display(),
-                if kind == TopologyKind::Skirt {
-                    "skirt"
-                } else {
-                    "non-skirt"
-                },
-                kind.name()
-            )
-        })?;
-        let [h, w] = config.atlas;
-        if !HEIGHT.is_multiple_of(h) || !WIDTH.is_multiple_of(w) || HEIGHT / h != WIDTH / w {
-            return Err(format!(
-                "model {}: atlas {h}x{w} is not the {HEIGHT}x{WIDTH} atlas scaled down by a power of two",
-                set.dir.display()
-            ));
-        }
-        let atlas = topo.atlas(&assets.model)?;
-        let rest: Vec<f32> = g.rest.iter().flat_map(|p| p.to_array()).collect();
-        let template = at_resolution(RasterPlan::new(atlas, g, HEIGHT, WIDTH).rasterize(&rest, 3), h, w);
-        let body_garment = whole_topology(&topo.topology);
-        let body_binding = topo.topology.binding.subset(&body_garment.vertices);
-        let body_plan = RasterPlan::new(atlas, &body_garment, HEIGHT, WIDTH);
-        let garment_plan = RasterPlan::new(atlas, g, h, w);
-        let lat = pyramid.seeded_latents(1, seed, config.latent_hw(), &set.device);
-        let flat = |t: &Tensor<4>| -> Result<(Vec<f32>, [usize; 4]), String> {
-            let v = t
-                .clone()
-                .into_data()
-                .try_to_vec::<f32>()
-                .map_err(|e| format!("latent: {e:?}"))?;
-            Ok((v, t.dims()))
-        };
-        let latents = lat.levels.iter().map(flat).collect::<Result<Vec<_>, _>>()?;
-        let vae_norm_latent = flat(&lat.vae_norm)?;
-        let n = config.levels.len();
-        let last_level = levels.map_or(n - 1, |l| l.clamp(1, n) - 1);
-        Ok(SequenceModel {
-            atlas: [h, w],
-            mask: template.mask.clone(),
-            template: channel_first(&template),
-            body_garment,
-            body_binding,
-            body_plan,
-            garment_plan,
-            latents,
-            vae_norm_latent,
-            last_level,
-        })
-    }
-
-    /// The body condition image `[3, H, W]` from the canonical posed body over the whole topology.
-    pub fn body_image(&self, body_canonical: &[glam::Vec3]) -> Vec<f32> {
-        let v: Vec<f32> = body_canonical.iter().flat_map(|p| p.to_array()).collect();
-        let [h, w] = self.atlas;
-        channel_first(&at_resolution(self.body_plan.rasterize(&v, 3), h, w))
-    }
-}
-
-/// A 512×256 image at the model's resolution (the pyramid's downscale: nearest fill, bicubic, mask).
-pub fn at_resolution(img: UvImage, h: usize, w: usize) -> UvImage {
-    if (img.height, img.width) == (h, w) {
-        img
-    } else {
-        resample::downscale(&img, h, w)
-    }
-}
-
-/// `[H, W, C]` → `[C, H, W]`.
-pub fn channel_first(img: &UvImage) -> Vec<f32> {
-    let (hw, c) = (img.height * img.width, img.channels);
-    let mut out = vec![0.0; hw * c];
-    for p in 0..hw {
-        for k in 0..c {
-            out[k * hw + p] = img.data[p * c + k];
-        }
-    }
-    out
-}
-
-/// `[C, H, W]` values + `[H, W]` mask → a `UvImage` `[H, W, C]`.
-pub fn channel_last(chw: &[f32], mask: &[f32], h: usize, w: usize, c: usize) -> UvImage {
-    let hw = h * w;
-    let mut img = UvImage::new(h, w, c);
-    for p in 0..hw {
-        for k in 0..c {
-            img.data[p * c + k] = chw[k * hw + p];
-        }
-    }
-    img.mask.copy_from_slice(mask);
-    img
-}
-
-/// A `[1, C, H, W]` tensor from channel-first values.
-pub fn tensor(values: &[f32], shape: [usize; 4], device: &Device) -> Tensor<4> {
-    Tensor::from_data(TensorData::new(values.to_vec(), shape), device)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn channel_order_round_trips() {
-        let mut img = UvImage::new(2, 3, 3);
-        img.data.iter_mut().enumerate().for_each(|(i, v)| *v = i as f32);
-        img.mask = vec![1.0, 0.0, 1.0, 1.0, 0.0, 1.0];
-        let chw = channel_first(&img);
-        // Channel 1 of pixel (0, 1) is element 1 * 6 + 1 of the channel-first layout.
-        assert_eq!(chw[6 + 1], img.px(0, 1)[1]);
-        assert_eq!(channel_last(&chw, &img.mask, 2, 3, 3), img);
-    }
 }
