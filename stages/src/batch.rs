@@ -42,6 +42,68 @@ use crate::sequence::{FrameRange, RateChange, SequenceSpec};
 use crate::sinks::completion::CompletedSequence;
 use crate::sinks::metrics::SequenceMetrics;
 
+/// Why a batch could not run, or an item's completion could not be recorded (the item's outputs are
+/// then not vouched for by a manifest, and a rerun drapes it again).
+#[derive(Debug, thiserror::Error)]
+pub enum BatchError {
+    /// The out folder, the lock or an output being hashed for the manifest.
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// Another batch that is still running holds the out folder's lock.
+    #[error("{}: another batch (pid {pid}) is writing to this folder", out.display())]
+    Locked { out: PathBuf, pid: String },
+    /// The lock file came and went twice while we tried to take it.
+    #[error("{}: could not take the lock", path.display())]
+    LockRace { path: PathBuf },
+    /// A manifest could not be written.
+    #[error(transparent)]
+    Write(#[from] drape_formats::atomic::WriteError),
+    /// A quality report could not be written or read back.
+    #[error(transparent)]
+    Report(#[from] drape_sim::dataset::DatasetError),
+    /// An item's report file holds no shot.
+    #[error("{}: no shot in the report", path.display())]
+    EmptyReport { path: PathBuf },
+    /// The graph reported a sequence the batch did not ask for.
+    #[error("unknown item {0}")]
+    UnknownItem(String),
+    /// The graph could not be built.
+    #[error(transparent)]
+    Graph(#[from] drape_pipeline::PipelineError),
+}
+
+/// Why an item is not complete from an earlier run (printed in the log; the item is draped again).
+#[derive(Debug, thiserror::Error)]
+pub enum Incomplete {
+    #[error("no manifest")]
+    NoManifest,
+    #[error("{}: unreadable: {message}", path.display())]
+    Unreadable { path: PathBuf, message: String },
+    #[error("its settings changed")]
+    SettingsChanged,
+    #[error("{} is not in its manifest", path.display())]
+    NotListed { path: PathBuf },
+    #[error("{} changed since it was written", path.display())]
+    Changed { path: PathBuf },
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+fn io_at(path: &Path) -> impl FnOnce(std::io::Error) -> BatchError + '_ {
+    move |source| BatchError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
 /// A job file as written.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -350,13 +412,13 @@ impl Job {
 
     /// What the item's completion writes: with `[report]` its quality report first (so that the
     /// manifest lists and hashes it), then the manifest.
-    pub fn complete_item(&self, item: &SequenceSpec, done: &CompletedSequence) -> Result<(), String> {
+    pub fn complete_item(&self, item: &SequenceSpec, done: &CompletedSequence) -> Result<(), BatchError> {
         if !self.config.drape.report {
             return self.write_manifest(item, done);
         }
         let path = self.report_path(item);
         let r = crate::report::report(std::slice::from_ref(done), &self.config.thresholds.resolve());
-        drape_sim::dataset::write_json_atomic(&path, &r).map_err(|e| e.to_string())?;
+        drape_sim::dataset::write_json_atomic(&path, &r)?;
         let mut with_report = done.clone();
         with_report.files.push(path);
         self.write_manifest(item, &with_report)
@@ -364,7 +426,7 @@ impl Job {
 
     /// The job's report: the shots draped now and, for items complete from an earlier run, the shot
     /// of their report file; all judged against the job's thresholds. `None` without `[report]`.
-    pub fn job_report(&self, done: &[CompletedSequence]) -> Option<Result<crate::report::QualityReport, String>> {
+    pub fn job_report(&self, done: &[CompletedSequence]) -> Option<Result<crate::report::QualityReport, BatchError>> {
         if !self.config.drape.report {
             return None;
         }
@@ -378,8 +440,8 @@ impl Job {
                 let r: Result<crate::report::QualityReport, _> = drape_sim::dataset::read_json(&path);
                 match r.map(|r| r.shots.into_iter().next()) {
                     Ok(Some(s)) => shots.push(s),
-                    Ok(None) => return Some(Err(format!("{}: no shot in the report", path.display()))),
-                    Err(e) => return Some(Err(e.to_string())),
+                    Ok(None) => return Some(Err(BatchError::EmptyReport { path })),
+                    Err(e) => return Some(Err(e.into())),
                 }
             }
         }
@@ -450,11 +512,11 @@ pub(crate) fn record(path: &Path) -> std::io::Result<FileRecord> {
 
 impl Job {
     /// Write the manifest of a completed item (atomically: temporary, fsync, rename).
-    pub fn write_manifest(&self, item: &SequenceSpec, done: &CompletedSequence) -> Result<(), String> {
+    pub fn write_manifest(&self, item: &SequenceSpec, done: &CompletedSequence) -> Result<(), BatchError> {
         let mut files = Vec::new();
         for f in &done.files {
-            for p in files_under(f).map_err(|e| format!("{}: {e}", f.display()))? {
-                files.push(record(&p).map_err(|e| format!("{}: {e}", p.display()))?);
+            for p in files_under(f).map_err(io_at(f))? {
+                files.push(record(&p).map_err(io_at(&p))?);
             }
         }
         let m = Manifest {
@@ -465,28 +527,34 @@ impl Job {
         };
         let path = self.manifest_path(item);
         let text = serde_json::to_string_pretty(&m).expect("manifest serialises");
-        drape_formats::atomic::write_bytes(&path, text.as_bytes()).map_err(|e| e.to_string())
+        Ok(drape_formats::atomic::write_bytes(&path, text.as_bytes())?)
     }
 
     /// Is `item` complete from an earlier run: a manifest that matches this job's settings, and every
     /// file it lists present with the same size and hash? Returns why not, for the log.
-    pub fn check_complete(&self, item: &SequenceSpec) -> Result<Manifest, String> {
+    pub fn check_complete(&self, item: &SequenceSpec) -> Result<Manifest, Incomplete> {
         let path = self.manifest_path(item);
-        let text = std::fs::read_to_string(&path).map_err(|_| "no manifest".to_string())?;
-        let m: Manifest = serde_json::from_str(&text).map_err(|e| format!("{}: unreadable: {e}", path.display()))?;
+        let text = std::fs::read_to_string(&path).map_err(|_| Incomplete::NoManifest)?;
+        let m: Manifest = serde_json::from_str(&text).map_err(|e| Incomplete::Unreadable {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
         if m.fingerprint != self.fingerprint(item) {
-            return Err("its settings changed".into());
+            return Err(Incomplete::SettingsChanged);
         }
         for out in &item.outputs {
             let want = out.written_root();
             if !m.files.iter().any(|f| f.path.starts_with(&want)) {
-                return Err(format!("{} is not in its manifest", want.display()));
+                return Err(Incomplete::NotListed { path: want });
             }
         }
         for f in &m.files {
-            let now = record(&f.path).map_err(|e| format!("{}: {e}", f.path.display()))?;
+            let now = record(&f.path).map_err(|source| Incomplete::Io {
+                path: f.path.clone(),
+                source,
+            })?;
             if now != *f {
-                return Err(format!("{} changed since it was written", f.path.display()));
+                return Err(Incomplete::Changed { path: f.path.clone() });
             }
         }
         Ok(m)
@@ -503,7 +571,7 @@ pub struct BatchOutcome {
     pub done: Vec<CompletedSequence>,
     pub failed: Vec<crate::sequence::SequenceError>,
     /// With `[report]`: `OUT/report.json`, written (`None` without `[report]`, or when the run broke).
-    pub report: Option<Result<crate::report::QualityReport, String>>,
+    pub report: Option<Result<crate::report::QualityReport, BatchError>>,
     /// The graph's run (an error: cancelled or broken; the complete items stay complete).
     pub run: Result<drape_pipeline::RunReport, drape_pipeline::PipelineError>,
 }
@@ -537,7 +605,7 @@ pub fn run_batch(
     prepared: crate::config::Prepared,
     on_start: impl FnOnce(usize, usize),
     run: impl FnOnce(drape_pipeline::Graph) -> Result<drape_pipeline::RunReport, drape_pipeline::PipelineError>,
-) -> Result<BatchOutcome, String> {
+) -> Result<BatchOutcome, BatchError> {
     let lock = OutLock::take(&job.out)?;
     let cleaned = lock.clean_temporaries();
     let mut todo: Vec<SequenceSpec> = Vec::new();
@@ -555,11 +623,11 @@ pub fn run_batch(
     let on_complete: crate::drape::OnComplete = Box::new(move |seq, done| {
         let item = by_name
             .get(seq.name())
-            .ok_or_else(|| format!("unknown item {}", seq.name()))?;
-        manifest_job.complete_item(item, done)
+            .ok_or_else(|| BatchError::UnknownItem(seq.name().to_string()).to_string())?;
+        // The completion callback's error is the sink's message (the pipeline's errors are text).
+        manifest_job.complete_item(item, done).map_err(|e| e.to_string())
     });
-    let built =
-        crate::drape::build(todo, prepared.run, &prepared.graph, Some(on_complete)).map_err(|e| e.to_string())?;
+    let built = crate::drape::build(todo, prepared.run, &prepared.graph, Some(on_complete))?;
     let result = run(built.graph);
     let done = built.completion.completed();
     let failed = std::mem::take(&mut built.log.lock().expect("run log").failed);
@@ -569,7 +637,7 @@ pub fn run_batch(
         Some(Ok(r)) => Some(
             drape_sim::dataset::write_json_atomic(&job.job_report_path(), &r)
                 .map(|_| r)
-                .map_err(|e| e.to_string()),
+                .map_err(BatchError::from),
         ),
         other => other,
     };
@@ -592,8 +660,8 @@ pub struct OutLock {
 }
 
 impl OutLock {
-    pub fn take(out: &Path) -> Result<OutLock, String> {
-        std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    pub fn take(out: &Path) -> Result<OutLock, BatchError> {
+        std::fs::create_dir_all(out).map_err(io_at(out))?;
         let path = out.join(".drape-batch.lock");
         for _ in 0..2 {
             match std::fs::OpenOptions::new().write(true).create_new(true).open(&path) {
@@ -608,18 +676,17 @@ impl OutLock {
                         .parse::<u32>()
                         .is_ok_and(|p| Path::new(&format!("/proc/{p}")).exists());
                     if alive {
-                        return Err(format!(
-                            "{}: another batch (pid {}) is writing to this folder",
-                            out.display(),
-                            pid.trim()
-                        ));
+                        return Err(BatchError::Locked {
+                            out: out.to_path_buf(),
+                            pid: pid.trim().to_string(),
+                        });
                     }
                     let _ = std::fs::remove_file(&path);
                 }
-                Err(e) => return Err(format!("{}: {e}", path.display())),
+                Err(e) => return Err(io_at(&path)(e)),
             }
         }
-        Err(format!("{}: could not take the lock", path.display()))
+        Err(BatchError::LockRace { path })
     }
 
     /// Remove the hidden temporaries an interrupted run left in the folder (we hold the lock, so no

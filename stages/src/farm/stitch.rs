@@ -108,7 +108,7 @@ pub fn stitch_item(farm: &FarmJob, item: &SequenceSpec, opts: &RunOptions) -> Re
             pushed,
         )),
     };
-    farm.job.complete_item(item, &done).map_err(fail)?;
+    farm.job.complete_item(item, &done).map_err(|e| fail(e.to_string()))?;
     Ok(Stitched::Now(done))
 }
 
