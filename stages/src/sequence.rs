@@ -17,6 +17,39 @@ use crate::output::Output;
 use crate::pyramids::{ModelSet, SequenceModel};
 
 /// A frame range `A..B` (end exclusive; either side may be left out).
+/// What is wrong with a sequence's frames, frame rate or outputs (checked before any work).
+#[derive(Debug, thiserror::Error)]
+pub enum SpecError {
+    #[error("frames `{text}`: expected A..B (end exclusive)")]
+    RangeSyntax { text: String },
+    #[error("frames `{text}`: bad {what} `{value}`")]
+    RangeBound {
+        text: String,
+        what: &'static str,
+        value: String,
+    },
+    #[error("frames {start}..{end} is empty or outside the motion's {frames} frames")]
+    RangeOutside { start: usize, end: usize, frames: usize },
+    #[error("frame rate {fps} is not in (0, 1000] frames per second")]
+    Rate { fps: f64 },
+    #[error("output {} is given twice", path.display())]
+    OutputTwice { path: PathBuf },
+    #[error("outputs {} and {} both write {}", first.display(), second.display(), file.display())]
+    OutputsCollide {
+        first: PathBuf,
+        second: PathBuf,
+        file: PathBuf,
+    },
+    #[error("output {}: cannot create its folder: {source}", path.display())]
+    OutputFolder {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("output {}: is a folder", path.display())]
+    OutputIsFolder { path: PathBuf },
+}
+
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(try_from = "String", into = "String")]
 pub struct FrameRange {
@@ -25,18 +58,19 @@ pub struct FrameRange {
 }
 
 impl FrameRange {
-    pub fn parse(s: &str) -> Result<FrameRange, String> {
+    pub fn parse(s: &str) -> Result<FrameRange, SpecError> {
         let (a, b) = s
             .split_once("..")
-            .ok_or_else(|| format!("frames `{s}`: expected A..B (end exclusive)"))?;
-        let num = |x: &str, what: &str| -> Result<Option<usize>, String> {
+            .ok_or_else(|| SpecError::RangeSyntax { text: s.to_string() })?;
+        let num = |x: &str, what: &'static str| -> Result<Option<usize>, SpecError> {
             if x.trim().is_empty() {
                 Ok(None)
             } else {
-                x.trim()
-                    .parse()
-                    .map(Some)
-                    .map_err(|_| format!("frames `{s}`: bad {what} `{x}`"))
+                x.trim().parse().map(Some).map_err(|_| SpecError::RangeBound {
+                    text: s.to_string(),
+                    what,
+                    value: x.to_string(),
+                })
             }
         };
         Ok(FrameRange {
@@ -46,20 +80,22 @@ impl FrameRange {
     }
 
     /// The range within a motion of `frames` frames, or why it is empty or outside.
-    pub fn resolve(&self, frames: usize) -> Result<Range<usize>, String> {
+    pub fn resolve(&self, frames: usize) -> Result<Range<usize>, SpecError> {
         let (a, b) = (self.start.unwrap_or(0), self.end.unwrap_or(frames));
         if a >= b || b > frames {
-            return Err(format!(
-                "frames {a}..{b} is empty or outside the motion's {frames} frames"
-            ));
+            return Err(SpecError::RangeOutside {
+                start: a,
+                end: b,
+                frames,
+            });
         }
         Ok(a..b)
     }
 }
 
 impl TryFrom<String> for FrameRange {
-    type Error = String;
-    fn try_from(s: String) -> Result<Self, String> {
+    type Error = SpecError;
+    fn try_from(s: String) -> Result<Self, SpecError> {
         FrameRange::parse(&s)
     }
 }
@@ -101,11 +137,11 @@ pub struct RateChange {
 }
 
 impl RateChange {
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), SpecError> {
         if self.fps.is_finite() && self.fps > 0.0 && self.fps <= 1000.0 {
             Ok(())
         } else {
-            Err(format!("frame rate {} is not in (0, 1000] frames per second", self.fps))
+            Err(SpecError::Rate { fps: self.fps })
         }
     }
 
@@ -242,9 +278,9 @@ impl Sequence {
             uv: garment_uv,
         } = opts.assets.garment(&spec.garment).map_err(|e| fail(e.to_string()))?;
         for out in &spec.outputs {
-            check_output(out).map_err(fail)?;
+            check_output(out).map_err(|e| fail(e.to_string()))?;
         }
-        check_distinct(&spec.outputs, opts.with_body).map_err(fail)?;
+        check_distinct(&spec.outputs, opts.with_body).map_err(|e| fail(e.to_string()))?;
         // What a killed run of these outputs left behind goes now (a USD's value clips included).
         for out in spec.outputs.iter().filter(|_| opts.clean_temporaries) {
             for p in out.written_paths(opts.with_body) {
@@ -289,7 +325,7 @@ impl Sequence {
 }
 
 /// No two outputs may write one file (`--out a.pc2 --out a.body.pc2 --with-body` would lose a cache).
-fn check_distinct(outputs: &[Output], with_body: bool) -> Result<(), String> {
+fn check_distinct(outputs: &[Output], with_body: bool) -> Result<(), SpecError> {
     let mut seen: Vec<(PathBuf, &Path)> = Vec::new();
     for out in outputs {
         for p in out.written_paths(with_body) {
@@ -297,14 +333,15 @@ fn check_distinct(outputs: &[Output], with_body: bool) -> Result<(), String> {
             let key = std::path::absolute(&p).unwrap_or_else(|_| p.clone());
             if let Some((_, other)) = seen.iter().find(|(k, _)| *k == key) {
                 return Err(if *other == out.path() {
-                    format!("output {} is given twice", out.display())
+                    SpecError::OutputTwice {
+                        path: out.path().to_path_buf(),
+                    }
                 } else {
-                    format!(
-                        "outputs {} and {} both write {}",
-                        other.display(),
-                        out.display(),
-                        p.display()
-                    )
+                    SpecError::OutputsCollide {
+                        first: other.to_path_buf(),
+                        second: out.path().to_path_buf(),
+                        file: p.clone(),
+                    }
                 });
             }
             seen.push((key, out.path()));
@@ -315,15 +352,20 @@ fn check_distinct(outputs: &[Output], with_body: bool) -> Result<(), String> {
 
 /// An output needs a folder it can be written in (made if missing); its kind was checked when it was
 /// named.
-fn check_output(out: &Output) -> Result<(), String> {
+fn check_output(out: &Output) -> Result<(), SpecError> {
     let path = out.path();
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
     };
-    std::fs::create_dir_all(dir).map_err(|e| format!("output {}: cannot create its folder: {e}", path.display()))?;
+    std::fs::create_dir_all(dir).map_err(|source| SpecError::OutputFolder {
+        path: path.to_path_buf(),
+        source,
+    })?;
     if path.is_dir() {
-        return Err(format!("output {}: is a folder", path.display()));
+        return Err(SpecError::OutputIsFolder {
+            path: path.to_path_buf(),
+        });
     }
     Ok(())
 }
@@ -336,7 +378,9 @@ mod distinct_tests {
     fn outputs_that_write_one_file_are_refused() {
         let p = |s: &str| Output::new(s).unwrap();
         assert!(check_distinct(&[p("a.pc2"), p("a.usdc"), p("a.glb")], true).is_ok());
-        let e = check_distinct(&[p("a.pc2"), p("a.body.pc2")], true).unwrap_err();
+        let e = check_distinct(&[p("a.pc2"), p("a.body.pc2")], true)
+            .unwrap_err()
+            .to_string();
         assert!(
             e.contains("a.pc2") && e.contains("a.body.pc2") && e.contains("both write"),
             "{e}"
@@ -347,6 +391,7 @@ mod distinct_tests {
         assert!(
             check_distinct(&[p("a.usdc"), p("a.usdc")], false)
                 .unwrap_err()
+                .to_string()
                 .contains("given twice")
         );
         // An OBJ output is a folder `a/`.
@@ -376,7 +421,9 @@ mod tests {
     fn an_output_that_is_a_folder_is_refused() {
         let d = tempfile::tempdir().unwrap();
         std::fs::create_dir(d.path().join("x.usdc")).unwrap();
-        let e = check_output(&Output::new(d.path().join("x.usdc")).unwrap()).unwrap_err();
+        let e = check_output(&Output::new(d.path().join("x.usdc")).unwrap())
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("x.usdc") && e.contains("is a folder"), "{e}");
         assert!(check_output(&Output::new(d.path().join("new/y.usdc")).unwrap()).is_ok());
         assert!(d.path().join("new").is_dir(), "its folder is made");
