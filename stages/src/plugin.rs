@@ -74,15 +74,15 @@ fn thirty() -> f64 {
 }
 
 impl ProcessSpec {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), PluginError> {
         if self.command.is_empty() || self.command[0].is_empty() {
-            return Err("`command` names no program".into());
+            return Err(PluginError::NoProgram);
         }
         if self.workers == 0 || self.workers > 64 {
-            return Err(format!("workers {} is not in 1..=64", self.workers));
+            return Err(PluginError::Workers(self.workers));
         }
         if !(self.timeout_s.is_finite() && self.timeout_s > 0.0 && self.timeout_s <= 3600.0) {
-            return Err(format!("timeout_s {} is not in (0, 3600] seconds", self.timeout_s));
+            return Err(PluginError::Timeout(self.timeout_s));
         }
         Ok(())
     }
@@ -94,6 +94,78 @@ impl ProcessSpec {
     fn program(&self) -> String {
         self.command.join(" ")
     }
+}
+
+/// What went wrong with a plugin: how it was given, started, talked or ended. The stage adds its
+/// name, worker, frame and the plugin's stderr (`ProcessStage::fail`).
+#[derive(Debug, thiserror::Error)]
+pub enum PluginError {
+    #[error("`command` names no program")]
+    NoProgram,
+    #[error("workers {0} is not in 1..=64")]
+    Workers(usize),
+    #[error("timeout_s {0} is not in (0, 3600] seconds")]
+    Timeout(f64),
+    #[error("cannot start `{program}` in {}: {source}", dir.display())]
+    Start {
+        program: String,
+        dir: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("reading its stdout: {0}")]
+    Read(#[source] std::io::Error),
+    #[error("a header of {len} bytes (the first bytes were {first:?}: text printed to stdout? print to stderr)")]
+    HeaderTooLong { len: u32, first: String },
+    #[error("a header cut short: {0}")]
+    HeaderCut(#[source] std::io::Error),
+    #[error("a header that is not JSON: {0}")]
+    HeaderJson(#[source] serde_json::Error),
+    #[error("array shape: {0}")]
+    ArrayShape(#[source] serde_json::Error),
+    #[error("array dtype {0}: expected \"f32\" or \"u32\"")]
+    ArrayDtype(String),
+    #[error("an array too large for a frame")]
+    ArrayTooLarge,
+    #[error("arrays cut short ({bytes} bytes announced): {source}")]
+    ArraysCut {
+        bytes: usize,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("closed its stdout")]
+    ClosedStdout,
+    #[error("its stdin is closed")]
+    StdinClosed,
+    #[error("writing to its stdin: {source} ({status})")]
+    Write {
+        status: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A read error or the end of its stdout, with whether it has exited.
+    #[error("{error} ({status})")]
+    Reply { error: Box<PluginError>, status: String },
+    #[error("no answer within {0} s")]
+    NoAnswer(f64),
+    #[error("its stdout ended ({0})")]
+    StdoutEnded(String),
+    #[error("answered the hello with {0} (expected {{\"type\": \"hello\", \"version\": {VERSION}}})")]
+    Hello(Value),
+    #[error(
+        "answered frame {frame} with a header of type {kind} for frame {answered} (expected a frame answer for {frame})"
+    )]
+    WrongFrame { frame: usize, kind: Value, answered: Value },
+    #[error("answered with arrays {got} (expected [{want}])")]
+    WrongArrays { got: Value, want: Value },
+    #[error("answered garment point {index} = {point:?}, not finite")]
+    NotFinite { index: usize, point: [f32; 3] },
+    #[error("exited with {0} after the last frame")]
+    ExitStatus(std::process::ExitStatus),
+    #[error("did not exit within {0} s of its stdin closing")]
+    NoExit(f64),
+    #[error("waiting for it: {0}")]
+    Wait(#[source] std::io::Error),
 }
 
 /// One message: its header and its arrays' bytes.
@@ -127,40 +199,39 @@ fn write_message(
 }
 
 /// Reads one message; `Ok(None)` at a clean end of the stream.
-fn read_message(r: &mut impl Read) -> Result<Option<Message>, String> {
+fn read_message(r: &mut impl Read) -> Result<Option<Message>, PluginError> {
     let mut len = [0u8; 4];
     match r.read_exact(&mut len) {
         Ok(()) => {}
         Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => return Ok(None),
-        Err(e) => return Err(format!("reading its stdout: {e}")),
+        Err(e) => return Err(PluginError::Read(e)),
     }
     let n = u32::from_le_bytes(len);
     if n > MAX_HEADER {
-        return Err(format!(
-            "a header of {n} bytes (the first bytes were {:?}: text printed to stdout? print to stderr)",
-            String::from_utf8_lossy(&len)
-        ));
+        return Err(PluginError::HeaderTooLong {
+            len: n,
+            first: String::from_utf8_lossy(&len).into_owned(),
+        });
     }
     let mut text = vec![0u8; n as usize];
-    r.read_exact(&mut text)
-        .map_err(|e| format!("a header cut short: {e}"))?;
-    let header: Value = serde_json::from_slice(&text).map_err(|e| format!("a header that is not JSON: {e}"))?;
+    r.read_exact(&mut text).map_err(PluginError::HeaderCut)?;
+    let header: Value = serde_json::from_slice(&text).map_err(PluginError::HeaderJson)?;
     let mut bytes = 0usize;
     for a in header["arrays"].as_array().map(Vec::as_slice).unwrap_or_default() {
-        let shape: Vec<usize> = serde_json::from_value(a["shape"].clone()).map_err(|e| format!("array shape: {e}"))?;
+        let shape: Vec<usize> = serde_json::from_value(a["shape"].clone()).map_err(PluginError::ArrayShape)?;
         let size = match a["dtype"].as_str() {
             Some("f32" | "u32") => 4,
-            other => return Err(format!("array dtype {other:?}: expected \"f32\" or \"u32\"")),
+            other => return Err(PluginError::ArrayDtype(format!("{other:?}"))),
         };
         let count = shape
             .iter()
             .try_fold(1usize, |p, &d| p.checked_mul(d))
             .filter(|&c| c <= 1 << 28);
-        bytes += count.ok_or("an array too large for a frame")? * size;
+        bytes += count.ok_or(PluginError::ArrayTooLarge)? * size;
     }
     let mut payload = vec![0u8; bytes];
     r.read_exact(&mut payload)
-        .map_err(|e| format!("arrays cut short ({bytes} bytes announced): {e}"))?;
+        .map_err(|source| PluginError::ArraysCut { bytes, source })?;
     Ok(Some(Message { header, payload }))
 }
 
@@ -176,12 +247,12 @@ fn points_of(bytes: &[u8]) -> Vec<[f32; 3]> {
 struct Plugin {
     child: Child,
     stdin: Option<BufWriter<ChildStdin>>,
-    replies: Receiver<Result<Message, String>>,
+    replies: Receiver<Result<Message, PluginError>>,
     stderr: Arc<Mutex<VecDeque<u8>>>,
 }
 
 impl Plugin {
-    fn start(spec: &ProcessSpec, worker: usize) -> Result<Plugin, String> {
+    fn start(spec: &ProcessSpec, worker: usize) -> Result<Plugin, PluginError> {
         let mut child = Command::new(&spec.command[0])
             .args(&spec.command[1..])
             .current_dir(&spec.dir)
@@ -189,7 +260,11 @@ impl Plugin {
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
-            .map_err(|e| format!("cannot start `{}` in {}: {e}", spec.program(), spec.dir.display()))?;
+            .map_err(|source| PluginError::Start {
+                program: spec.program(),
+                dir: spec.dir.clone(),
+                source,
+            })?;
         let mut stdout = BufReader::new(child.stdout.take().expect("piped"));
         let (tx, replies) = bounded(1);
         std::thread::spawn(move || {
@@ -198,7 +273,7 @@ impl Plugin {
                 let end = !matches!(m, Ok(Some(_)));
                 let sent = match m {
                     Ok(Some(m)) => tx.send(Ok(m)),
-                    Ok(None) => tx.send(Err("closed its stdout".into())),
+                    Ok(None) => tx.send(Err(PluginError::ClosedStdout)),
                     Err(e) => tx.send(Err(e)),
                 };
                 if end || sent.is_err() {
@@ -236,25 +311,28 @@ impl Plugin {
         )?;
         let hello = p.reply(spec.timeout())?;
         if hello.header["type"] != "hello" || hello.header["version"] != VERSION {
-            return Err(format!(
-                "answered the hello with {} (expected {{\"type\": \"hello\", \"version\": {VERSION}}})",
-                hello.header
-            ));
+            return Err(PluginError::Hello(hello.header));
         }
         Ok(p)
     }
 
-    fn send(&mut self, header: Value, arrays: &[(&str, &str, Vec<usize>, &[u8])]) -> Result<(), String> {
-        let w = self.stdin.as_mut().ok_or("its stdin is closed")?;
-        write_message(w, header, arrays).map_err(|e| format!("writing to its stdin: {e} ({})", self.status()))
+    fn send(&mut self, header: Value, arrays: &[(&str, &str, Vec<usize>, &[u8])]) -> Result<(), PluginError> {
+        let w = self.stdin.as_mut().ok_or(PluginError::StdinClosed)?;
+        write_message(w, header, arrays).map_err(|source| PluginError::Write {
+            status: self.status(),
+            source,
+        })
     }
 
-    fn reply(&mut self, timeout: Duration) -> Result<Message, String> {
+    fn reply(&mut self, timeout: Duration) -> Result<Message, PluginError> {
         match self.replies.recv_timeout(timeout) {
             Ok(Ok(m)) => Ok(m),
-            Ok(Err(e)) => Err(format!("{e} ({})", self.status())),
-            Err(RecvTimeoutError::Timeout) => Err(format!("no answer within {} s", timeout.as_secs_f64())),
-            Err(RecvTimeoutError::Disconnected) => Err(format!("its stdout ended ({})", self.status())),
+            Ok(Err(e)) => Err(PluginError::Reply {
+                error: Box::new(e),
+                status: self.status(),
+            }),
+            Err(RecvTimeoutError::Timeout) => Err(PluginError::NoAnswer(timeout.as_secs_f64())),
+            Err(RecvTimeoutError::Disconnected) => Err(PluginError::StdoutEnded(self.status())),
         }
     }
 
@@ -282,23 +360,20 @@ impl Plugin {
     }
 
     /// Close stdin and wait for the exit: `Ok` on status 0.
-    fn close(&mut self, timeout: Duration) -> Result<(), String> {
+    fn close(&mut self, timeout: Duration) -> Result<(), PluginError> {
         self.stdin = None;
         let t0 = Instant::now();
         loop {
             match self.child.try_wait() {
                 Ok(Some(s)) if s.success() => return Ok(()),
-                Ok(Some(s)) => return Err(format!("exited with {s} after the last frame")),
+                Ok(Some(s)) => return Err(PluginError::ExitStatus(s)),
                 Ok(None) if t0.elapsed() < timeout => std::thread::sleep(Duration::from_millis(5)),
                 Ok(None) => {
                     let _ = self.child.kill();
                     let _ = self.child.wait();
-                    return Err(format!(
-                        "did not exit within {} s of its stdin closing",
-                        timeout.as_secs_f64()
-                    ));
+                    return Err(PluginError::NoExit(timeout.as_secs_f64()));
                 }
-                Err(e) => return Err(format!("waiting for it: {e}")),
+                Err(e) => return Err(PluginError::Wait(e)),
             }
         }
     }
@@ -334,7 +409,7 @@ impl ProcessStage {
         }
     }
 
-    fn fail(&self, what: &str, e: String) -> StageError {
+    fn fail(&self, what: &str, e: PluginError) -> StageError {
         let tail = self
             .plugin
             .as_ref()
@@ -348,7 +423,7 @@ impl ProcessStage {
         ))
     }
 
-    fn run_frame(&mut self, f: &DrapedFrame) -> Result<Vec<[f32; 3]>, String> {
+    fn run_frame(&mut self, f: &DrapedFrame) -> Result<Vec<[f32; 3]>, PluginError> {
         let spec = self.spec.clone();
         if self.plugin.is_none() {
             self.plugin = Some(Plugin::start(&spec, self.worker)?);
@@ -390,22 +465,26 @@ impl ProcessStage {
         let m = p.reply(spec.timeout())?;
         let h = &m.header;
         if h["type"] != "frame" || h["frame"] != f.motion_frame {
-            return Err(format!(
-                "answered frame {} with a header of type {} for frame {} (expected a frame answer for {})",
-                f.motion_frame, h["type"], h["frame"], f.motion_frame
-            ));
+            return Err(PluginError::WrongFrame {
+                frame: f.motion_frame,
+                kind: h["type"].clone(),
+                answered: h["frame"].clone(),
+            });
         }
         let arrays = h["arrays"].as_array().map(Vec::as_slice).unwrap_or_default();
         let want = array_header("garment", "f32", &[n, 3]);
         if arrays.len() != 1 || arrays[0] != want {
-            return Err(format!(
-                "answered with arrays {} (expected [{want}])",
-                Value::from(arrays.to_vec())
-            ));
+            return Err(PluginError::WrongArrays {
+                got: Value::from(arrays.to_vec()),
+                want,
+            });
         }
         let points = points_of(&m.payload);
         if let Some(i) = points.iter().position(|p| !p.iter().all(|x| x.is_finite())) {
-            return Err(format!("answered garment point {i} = {:?}, not finite", points[i]));
+            return Err(PluginError::NotFinite {
+                index: i,
+                point: points[i],
+            });
         }
         Ok(points)
     }
@@ -456,12 +535,16 @@ mod tests {
         assert_eq!(points_of(&m.payload), pts);
         assert!(read_message(&mut &[][..]).unwrap().is_none(), "a clean end");
         let e = read_message(&mut &buf[..buf.len() - 4]).err().unwrap();
-        assert!(e.contains("cut short"), "{e}");
+        assert!(matches!(e, PluginError::ArraysCut { bytes: 24, .. }), "{e}");
         let e = read_message(&mut &b"hello world\n"[..]).err().unwrap();
-        assert!(e.contains("stdout"), "{e}");
+        assert!(
+            matches!(e, PluginError::HeaderTooLong { .. }) && e.to_string().contains("stdout"),
+            "{e}"
+        );
         let mut bad = Vec::new();
         write_message(&mut bad, json!({"type": "frame"}), &[("g", "f64", vec![1], &[0u8; 8])]).unwrap();
-        assert!(read_message(&mut &bad[..]).err().unwrap().contains("dtype"));
+        let e = read_message(&mut &bad[..]).err().unwrap();
+        assert!(matches!(&e, PluginError::ArrayDtype(d) if d == "Some(\"f64\")"), "{e}");
     }
 
     #[test]
