@@ -25,7 +25,7 @@ use crate::drape::ChunkWindow;
 use crate::frame::DrapedFrame;
 use crate::output::OutputKind;
 use crate::sequence::Sequence;
-use crate::sinks::per_sequence::{Finished, SequenceSink};
+use crate::sinks::per_sequence::{Finished, SequenceSink, SinkError};
 
 /// One open cache file and which meshes each of its frames carries.
 struct Cache {
@@ -219,7 +219,7 @@ impl CacheSink {
         cache_meta(seq, start_frame, draped_with, vec![mesh])
     }
 
-    fn open_caches(&self, seq: &Sequence) -> Result<Vec<Cache>, String> {
+    fn open_caches(&self, seq: &Sequence) -> Result<Vec<Cache>, SinkError> {
         let (garment, body) = mesh_descs(seq);
         let model = &seq.assets.model;
         let body_uvs = body.topology.uvs.clone();
@@ -319,7 +319,7 @@ impl CacheSink {
             Ok(()) => Ok(caches),
             Err(e) => {
                 caches.into_iter().for_each(|c| c.abort());
-                Err(e.to_string())
+                Err(e.into())
             }
         }
     }
@@ -385,7 +385,12 @@ pub fn uv_set(u: &CornerUv) -> UvSet {
 
 impl Cache {
     /// `body_normals`: [V] unit normals of the posed body, where a cache holds its points.
-    fn write(&mut self, f: &DrapedFrame, v: &MeshPoints, body_normals: &[[f32; 3]]) -> Result<(), String> {
+    fn write(
+        &mut self,
+        f: &DrapedFrame,
+        v: &MeshPoints,
+        body_normals: &[[f32; 3]],
+    ) -> Result<(), drape_formats::cache::CacheError> {
         let mut frames = Vec::with_capacity(2);
         if self.garment {
             frames.push(MeshFrame {
@@ -401,22 +406,20 @@ impl Cache {
                 ..MeshFrame::points(&f.body)
             });
         }
-        let r = match &mut self.writer {
+        match &mut self.writer {
             Writer::Any(w) => w.write_frame(&frames),
             Writer::SkinnedGlb(w) => {
                 let trs = joint_trs(&f.seq.assets.model, &f.seq.betas, &f.pose);
                 w.write_posed_frame(&frames, Some(&trs))
             }
-        };
-        r.map_err(|e| e.to_string())
+        }
     }
 
-    fn finish(self) -> Result<Vec<PathBuf>, String> {
-        let r = match self.writer {
+    fn finish(self) -> Result<Vec<PathBuf>, drape_formats::cache::CacheError> {
+        match self.writer {
             Writer::Any(w) => w.finish(),
             Writer::SkinnedGlb(w) => AnimatedMeshWriter::finish(w),
-        };
-        r.map_err(|e| e.to_string())
+        }
     }
 
     fn abort(self) {
@@ -436,12 +439,15 @@ impl CacheSink {
         f: &DrapedFrame,
         next: Option<&DrapedFrame>,
         moving: bool,
-    ) -> Result<(), String> {
+    ) -> Result<(), SinkError> {
         if self.chunk.as_ref().is_some_and(|c| !c.frames.contains(&f.motion_frame)) {
             return Ok(()); // a context frame: only a neighbour of the chunk's own
         }
         let seq = &f.seq;
-        let fail = |e: String| format!("frame {}: {e}", f.motion_frame);
+        let fail = |source| SinkError::Frame {
+            frame: f.motion_frame,
+            source,
+        };
         let before = open.before.as_ref();
         let v = if moving {
             MeshPoints {
@@ -479,7 +485,7 @@ impl CacheSink {
 impl SequenceSink for CacheSink {
     type Open = OpenCaches;
 
-    fn open(&mut self, seq: &Sequence) -> Result<OpenCaches, String> {
+    fn open(&mut self, seq: &Sequence) -> Result<OpenCaches, SinkError> {
         Ok(OpenCaches {
             caches: self.open_caches(seq)?,
             held: None,
@@ -487,7 +493,7 @@ impl SequenceSink for CacheSink {
         })
     }
 
-    fn write(&mut self, open: &mut OpenCaches, meta: &FrameMeta, f: &DrapedFrame) -> Result<(), String> {
+    fn write(&mut self, open: &mut OpenCaches, meta: &FrameMeta, f: &DrapedFrame) -> Result<(), SinkError> {
         // Only caches that store velocities need a frame held back until the next arrives.
         let moving = open.caches.iter().any(|c| c.velocities);
         if let Some(h) = open.held.take() {
@@ -504,7 +510,7 @@ impl SequenceSink for CacheSink {
         self.write_to_caches(open, f, None, moving)
     }
 
-    fn finish(&mut self, open: OpenCaches, _seq: &Sequence) -> Result<Finished, String> {
+    fn finish(&mut self, open: OpenCaches, _seq: &Sequence) -> Result<Finished, SinkError> {
         let mut files = Vec::new();
         let mut error = None;
         for c in open.caches {
@@ -518,7 +524,7 @@ impl SequenceSink for CacheSink {
             }
         }
         match error {
-            Some(e) => Err(e),
+            Some(e) => Err(e.into()),
             None => Ok(Finished::files(files)),
         }
     }

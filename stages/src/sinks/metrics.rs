@@ -10,7 +10,7 @@ use drape_sim::edge_strain;
 
 use crate::frame::DrapedFrame;
 use crate::sequence::Sequence;
-use crate::sinks::per_sequence::{Finished, SequenceSink};
+use crate::sinks::per_sequence::{Finished, SequenceSink, SinkError};
 
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SequenceMetrics {
@@ -134,7 +134,7 @@ impl MetricsSink {
 impl SequenceSink for MetricsSink {
     type Open = Running;
 
-    fn open(&mut self, seq: &Sequence) -> Result<Running, String> {
+    fn open(&mut self, seq: &Sequence) -> Result<Running, SinkError> {
         {
             let shaped = seq.garment.shaped(&seq.topology.topology, &seq.betas); // [N] m
             let edges = unique_edges(&seq.garment.faces)
@@ -155,7 +155,7 @@ impl SequenceSink for MetricsSink {
         }
     }
 
-    fn write(&mut self, r: &mut Running, _meta: &FrameMeta, f: &DrapedFrame) -> Result<(), String> {
+    fn write(&mut self, r: &mut Running, _meta: &FrameMeta, f: &DrapedFrame) -> Result<(), SinkError> {
         let nv = f.garment.len().max(1) as f64;
         let counted = self.window.as_ref().is_none_or(|w| w.contains(&f.motion_frame));
         if counted {
@@ -193,7 +193,7 @@ impl SequenceSink for MetricsSink {
         Ok(())
     }
 
-    fn finish(&mut self, r: Running, _seq: &Sequence) -> Result<Finished, String> {
+    fn finish(&mut self, r: Running, _seq: &Sequence) -> Result<Finished, SinkError> {
         let mut per_frame = r.per_frame;
         if let Some(w) = &self.window {
             per_frame.retain(|q| w.contains(&q.frame));

@@ -14,16 +14,33 @@ use crate::sequence::Sequence;
 use crate::sinks::completion::Completion;
 use crate::sinks::metrics::SequenceMetrics;
 
-/// What a sink writes for one sequence. Errors are messages without the sequence's name (the adapter
-/// adds it); name the frame where it matters.
+/// Why a sink could not write a sequence's outputs (the adapter adds the sequence's name).
+#[derive(Debug, thiserror::Error)]
+pub enum SinkError {
+    /// A cache writer failed at one frame.
+    #[error("frame {frame}: {source}")]
+    Frame {
+        frame: usize,
+        #[source]
+        source: drape_formats::cache::CacheError,
+    },
+    /// A cache could not be opened or finished.
+    #[error(transparent)]
+    Cache(#[from] drape_formats::cache::CacheError),
+    /// A preview sheet could not be written (the message carries the OS reason).
+    #[error("preview {0}")]
+    Preview(String),
+}
+
+/// What a sink writes for one sequence; name the frame in an error where it matters.
 pub trait SequenceSink: Send + 'static {
     /// What is open for one sequence (files, buffers).
     type Open: Send;
     /// The sequence's first frame is about to be written.
-    fn open(&mut self, seq: &Sequence) -> Result<Self::Open, String>;
-    fn write(&mut self, open: &mut Self::Open, meta: &FrameMeta, f: &DrapedFrame) -> Result<(), String>;
+    fn open(&mut self, seq: &Sequence) -> Result<Self::Open, SinkError>;
+    fn write(&mut self, open: &mut Self::Open, meta: &FrameMeta, f: &DrapedFrame) -> Result<(), SinkError>;
     /// The last frame was written: complete the outputs; the files written and any figures.
-    fn finish(&mut self, open: Self::Open, seq: &Sequence) -> Result<Finished, String>;
+    fn finish(&mut self, open: Self::Open, seq: &Sequence) -> Result<Finished, SinkError>;
     /// Remove what `open` wrote (called on an error, a cancelled run, or a sequence cut short).
     fn abort(&mut self, open: Self::Open) {
         drop(open);
@@ -66,7 +83,7 @@ impl<S: SequenceSink> Sink for PerSequence<S> {
 
     fn write(&mut self, meta: &FrameMeta, f: &DrapedFrame) -> Result<(), StageError> {
         let seq = &f.seq;
-        let fail = |e: String| StageError::new(format!("{}: {e}", seq.name()));
+        let fail = |e: SinkError| StageError::new(format!("{}: {e}", seq.name()));
         if self.open.as_ref().is_none_or(|(id, _)| *id != seq.id) {
             Sink::abort(self);
             self.open = Some((seq.id, self.sink.open(seq).map_err(fail)?));

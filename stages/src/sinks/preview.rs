@@ -11,7 +11,7 @@ use glam::Vec3;
 use crate::frame::DrapedFrame;
 use crate::output::OutputKind;
 use crate::sequence::Sequence;
-use crate::sinks::per_sequence::{Finished, SequenceSink};
+use crate::sinks::per_sequence::{Finished, SequenceSink, SinkError};
 
 const GARMENT_COLOUR: [f32; 3] = [0.85, 0.45, 0.3];
 
@@ -101,11 +101,11 @@ impl SequenceSink for PreviewSink {
     /// The picked frames so far: (root, garment, body).
     type Open = Vec<Picked>;
 
-    fn open(&mut self, _seq: &Sequence) -> Result<Vec<Picked>, String> {
+    fn open(&mut self, _seq: &Sequence) -> Result<Vec<Picked>, SinkError> {
         Ok(Vec::new())
     }
 
-    fn write(&mut self, open: &mut Vec<Picked>, meta: &FrameMeta, f: &DrapedFrame) -> Result<(), String> {
+    fn write(&mut self, open: &mut Vec<Picked>, meta: &FrameMeta, f: &DrapedFrame) -> Result<(), SinkError> {
         let seq = &f.seq;
         if !Self::outputs(seq).is_empty() && picked(meta.frame as usize, seq.frames.len(), self.count) {
             let v = |p: &[[f32; 3]]| p.iter().map(|&x| Vec3::from(x)).collect::<Vec<_>>();
@@ -117,11 +117,11 @@ impl SequenceSink for PreviewSink {
         Ok(())
     }
 
-    fn finish(&mut self, frames: Vec<Picked>, seq: &Sequence) -> Result<Finished, String> {
+    fn finish(&mut self, frames: Vec<Picked>, seq: &Sequence) -> Result<Finished, SinkError> {
         if Self::outputs(seq).is_empty() {
             return Ok(Finished::default());
         }
-        let files = self.write_sheets(seq, &frames).map_err(|e| format!("preview {e}"))?;
+        let files = self.write_sheets(seq, &frames).map_err(SinkError::Preview)?;
         Ok(Finished::files(files))
     }
 }
