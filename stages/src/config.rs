@@ -259,7 +259,7 @@ impl RunConfig {
         body.check_betas(&d.betas)
             .map_err(|e| ConfigError::new("betas", e.to_string()))?;
         let (model, warning) = choose_models(d.baseline, d.model.as_deref(), &self.device, d.upscale == Upscale::Fill)
-            .map_err(|e| ConfigError::new("model", e))?;
+            .map_err(|e| ConfigError::new("model", e.to_string()))?;
         Ok(Prepared {
             run: RunOptions {
                 assets: Arc::new(BodyAssets::new(body)),

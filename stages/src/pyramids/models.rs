@@ -72,12 +72,24 @@ pub fn shipped_model_dir() -> (Option<PathBuf>, Vec<PathBuf>) {
     (found, looked)
 }
 
+/// Why the models of a run could not be opened.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelSetError {
+    #[error(transparent)]
+    Device(#[from] super::UnknownDevice),
+    /// The backend's device could not be made, or a checkpoint not read.
+    #[error(transparent)]
+    Model(#[from] drape_model::ModelError),
+    #[error("model {}: no checkpoint (expected config.json there, or body/ and skirt/ checkpoints)", dir.display())]
+    NoCheckpoint { dir: PathBuf },
+}
+
 impl ModelSet {
     /// `dir` holds either one checkpoint (`config.json` + parts: used for the garment's topology,
     /// whichever it is) or `body/` and `skirt/` checkpoints, the non-skirt and the skirt model.
-    pub fn open(dir: &Path, backend: BackendKind) -> Result<ModelSet, String> {
-        let device = backend.device().map_err(|e| e.to_string())?;
-        let open = |d: &Path| checkpoint::open_pyramid(d, &device).map_err(|e| e.to_string());
+    pub fn open(dir: &Path, backend: BackendKind) -> Result<ModelSet, ModelSetError> {
+        let device = backend.device()?;
+        let open = |d: &Path| checkpoint::open_pyramid(d, &device);
         let single = dir.join("config.json").is_file();
         let cards = if single {
             [ModelCard::read(dir), ModelCard::read(dir)]
@@ -96,10 +108,7 @@ impl ModelSet {
             (sub("body")?, sub("skirt")?)
         };
         if body.is_none() && skirt.is_none() {
-            return Err(format!(
-                "model {}: no checkpoint (expected config.json there, or body/ and skirt/ checkpoints)",
-                dir.display()
-            ));
+            return Err(ModelSetError::NoCheckpoint { dir: dir.into() });
         }
         Ok(ModelSet {
             dir: dir.into(),
@@ -186,7 +195,7 @@ pub fn choose_models(
     model: Option<&Path>,
     device: &str,
     fill_upscaling: bool,
-) -> Result<(Option<std::sync::Arc<ModelSet>>, Option<String>), String> {
+) -> Result<(Option<std::sync::Arc<ModelSet>>, Option<String>), ModelSetError> {
     let open = |dir: &Path, backend| {
         ModelSet::open(dir, backend).map(|mut m| {
             if fill_upscaling {
@@ -195,7 +204,7 @@ pub fn choose_models(
             m
         })
     };
-    let backend = backend_named(device).map_err(|e| e.to_string())?;
+    let backend = backend_named(device)?;
     if baseline {
         return Ok((None, None));
     }
