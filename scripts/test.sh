@@ -15,6 +15,10 @@ cargo clippy --workspace --all-targets -- -D warnings
 #   CUBECL_AUTOTUNE_LEVEL=minimal cargo test -p drape-model --release --features wgpu --test wgpu
 echo "== cargo clippy (drape-model, wgpu feature)"
 cargo clippy -p drape-model --all-targets --features wgpu -- -D warnings
+# Every package that links burn resolves the workspace's features for its tree (hack/Cargo.toml), so no
+# command compiles burn a second time in one profile.
+echo "== feature drift"
+bash scripts/feature-drift.sh
 echo "== cargo test --release"
 cargo test --workspace --release
 # The Python module: `pip install .` builds it with maturin in this target folder and profile, with the
