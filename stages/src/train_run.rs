@@ -99,8 +99,49 @@ pub struct TrainSummary {
     pub cancelled: bool,
 }
 
-fn io(path: &Path, e: std::io::Error) -> String {
-    format!("{}: {e}", path.display())
+/// Why a training run could not start, go on or save.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainRunError {
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Data(#[from] crate::training_set::TrainingSetError),
+    #[error(transparent)]
+    Model(#[from] drape_model::ModelError),
+    #[error(transparent)]
+    Write(#[from] drape_formats::atomic::WriteError),
+    #[error("{}: line {line}: {source}", path.display())]
+    Log {
+        path: PathBuf,
+        line: usize,
+        #[source]
+        source: serde_json::Error,
+    },
+    #[error("loss curve: {0}")]
+    Curve(#[from] drape_formats::preview::SheetError),
+    #[error(
+        "model config {config}: atlas {model:?}, but the training set {} was built at {data:?} (rebuild it with --config {config})",
+        set.display()
+    )]
+    Atlas {
+        config: String,
+        model: [usize; 2],
+        set: PathBuf,
+        data: [usize; 2],
+    },
+    #[error("{}: a run is there already; --resume to go on with it, or choose another --out", checkpoint.display())]
+    RunExists { checkpoint: PathBuf },
+}
+
+fn io(path: &Path, source: std::io::Error) -> TrainRunError {
+    TrainRunError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 /// A batch of flat arrays as tensors on `device`.
@@ -181,7 +222,7 @@ pub fn validation_pass(
     }
 }
 
-fn read_log(path: &Path, before: usize) -> Result<Vec<LogLine>, String> {
+fn read_log(path: &Path, before: usize) -> Result<Vec<LogLine>, TrainRunError> {
     let text = match std::fs::read_to_string(path) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
@@ -192,7 +233,11 @@ fn read_log(path: &Path, before: usize) -> Result<Vec<LogLine>, String> {
         if line.trim().is_empty() {
             continue;
         }
-        let l: LogLine = serde_json::from_str(line).map_err(|e| format!("{}: line {}: {e}", path.display(), n + 1))?;
+        let l: LogLine = serde_json::from_str(line).map_err(|source| TrainRunError::Log {
+            path: path.to_path_buf(),
+            line: n + 1,
+            source,
+        })?;
         if l.step() < before {
             out.push(l);
         }
@@ -200,17 +245,17 @@ fn read_log(path: &Path, before: usize) -> Result<Vec<LogLine>, String> {
     Ok(out)
 }
 
-fn write_log(path: &Path, lines: &[LogLine]) -> Result<(), String> {
+fn write_log(path: &Path, lines: &[LogLine]) -> Result<(), TrainRunError> {
     let mut text = String::new();
     for l in lines {
         text.push_str(&serde_json::to_string(l).expect("log serialises"));
         text.push('\n');
     }
-    drape_formats::atomic::write_bytes(path, text.as_bytes()).map_err(|e| e.to_string())
+    Ok(drape_formats::atomic::write_bytes(path, text.as_bytes())?)
 }
 
 /// Draws the last level's training loss (mean per 20 steps) and the validation loss on a log scale.
-pub fn loss_curve(lines: &[LogLine], path: &Path) -> Result<(), String> {
+pub fn loss_curve(lines: &[LogLine], path: &Path) -> Result<(), TrainRunError> {
     use drape_formats::preview::{ContactSheet, Image};
     use glam::Vec2;
     let (w, h) = (800usize, 400usize);
@@ -283,43 +328,42 @@ pub fn loss_curve(lines: &[LogLine], path: &Path) -> Result<(), String> {
         }
     }
     let mut sheet = ContactSheet::new(w, h, 1);
-    sheet.push(img).map_err(|e| e.to_string())?;
+    sheet.push(img)?;
     // Atomic: a reader (a browser refreshing the curve mid-run) never sees half a PNG.
-    sheet.write_png(path).map_err(|e| e.to_string())
+    Ok(sheet.write_png(path)?)
 }
 
 /// Runs (or resumes) a training run; `on_step` sees every step's progress.
-pub fn train(job: TrainJob, cancel: &CancelToken, mut on_step: impl FnMut(&Progress)) -> Result<TrainSummary, String> {
+pub fn train(
+    job: TrainJob,
+    cancel: &CancelToken,
+    mut on_step: impl FnMut(&Progress),
+) -> Result<TrainSummary, TrainRunError> {
     let started = Instant::now();
     let (skip, garments) = (&job.config.skip_motions, &job.config.garments);
-    let train_set = TrainingSet::open_subset(&job.data, Split::Train, skip, garments).map_err(|e| e.to_string())?;
+    let train_set = TrainingSet::open_subset(&job.data, Split::Train, skip, garments)?;
     // Validation on the same garments (a model of bottoms is judged on bottoms).
     let val_set = TrainingSet::open_subset(&job.data, Split::Val, &[], garments).ok();
     let mut pyramid = job.pyramid.clone();
     // The data decides what the UV image holds; the config's architecture is the user's.
     pyramid.target = train_set.index.target;
     if pyramid.atlas != train_set.index.atlas {
-        return Err(format!(
-            "model config {}: atlas {:?}, but the training set {} was built at {:?} (rebuild it with --config {})",
-            pyramid.name,
-            pyramid.atlas,
-            job.data.display(),
-            train_set.index.atlas,
-            pyramid.name
-        ));
+        return Err(TrainRunError::Atlas {
+            config: pyramid.name.clone(),
+            model: pyramid.atlas,
+            set: job.data.clone(),
+            data: train_set.index.atlas,
+        });
     }
     std::fs::create_dir_all(&job.out).map_err(|e| io(&job.out, e))?;
     let ckpt = job.out.join("checkpoint");
     let best = job.out.join("best");
     let log_path = job.out.join("log.jsonl");
     let mut trainer = if job.resume {
-        Trainer::resume(&ckpt, &pyramid, &job.config, &job.device).map_err(|e| e.to_string())?
+        Trainer::resume(&ckpt, &pyramid, &job.config, &job.device)?
     } else {
         if ckpt.exists() {
-            return Err(format!(
-                "{}: a run is there already; --resume to go on with it, or choose another --out",
-                ckpt.display()
-            ));
+            return Err(TrainRunError::RunExists { checkpoint: ckpt });
         }
         match job.init {
             Some(m) => Trainer::from_model(m, pyramid.clone(), job.config.clone()),
@@ -355,7 +399,7 @@ pub fn train(job: TrainJob, cancel: &CancelToken, mut on_step: impl FnMut(&Progr
         .open(&log_path)
         .map_err(|e| io(&log_path, e))?;
     let mut checkpoint =
-        |trainer: &Trainer, log: &mut Vec<LogLine>, append: &mut std::fs::File| -> Result<Option<f64>, String> {
+        |trainer: &Trainer, log: &mut Vec<LogLine>, append: &mut std::fs::File| -> Result<Option<f64>, TrainRunError> {
             let step = trainer.state.step;
             let mut val_rms = None;
             if let Some(v) = &val_set {
@@ -377,13 +421,13 @@ pub fn train(job: TrainJob, cancel: &CancelToken, mut on_step: impl FnMut(&Progr
                 if best_val.is_none_or(|b| l2 < b) {
                     best_val = Some(l2);
                     // A kill mid-save leaves the previous best whole.
-                    let tmp = drape_formats::atomic::AtomicDir::create(&best).map_err(|e| e.to_string())?;
-                    save_pyramid(&model, &trainer.pyramid, tmp.path()).map_err(|e| e.to_string())?;
-                    tmp.commit().map_err(|e| e.to_string())?;
+                    let tmp = drape_formats::atomic::AtomicDir::create(&best)?;
+                    save_pyramid(&model, &trainer.pyramid, tmp.path())?;
+                    tmp.commit()?;
                 }
                 val_rms = Some(rms_mm);
             }
-            trainer.save(&ckpt).map_err(|e| e.to_string())?;
+            trainer.save(&ckpt)?;
             loss_curve(log, &job.out.join("loss.png"))?;
             Ok(val_rms)
         };
@@ -400,7 +444,7 @@ pub fn train(job: TrainJob, cancel: &CancelToken, mut on_step: impl FnMut(&Progr
         let picks = step_picks(train_set.len(), job.config.batch, job.config.seed, step);
         let batch = tensors(&train_set.batch(&picks), &job.device);
         let t = Instant::now();
-        let losses = trainer.step(&batch).map_err(|e| e.to_string())?;
+        let losses = trainer.step(&batch)?;
         let line = LogLine::Step {
             step,
             seconds: t.elapsed().as_secs_f64(),
