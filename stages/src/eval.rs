@@ -215,8 +215,50 @@ pub fn measure(
     m
 }
 
-fn read_frames(path: &Path) -> Result<Vec<Vec<Vec3>>, String> {
-    let c = read_pc2(path).map_err(|e| format!("{}: {e}", path.display()))?;
+/// Why an evaluation could not run or measure.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error(transparent)]
+    Data(#[from] crate::training_set::TrainingSetError),
+    #[error(transparent)]
+    Dataset(#[from] dataset::DatasetError),
+    #[error("{}: no {split:?} items to evaluate", data.display())]
+    NoItems { data: PathBuf, split: Split },
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The simulated data set's body could not be rebuilt.
+    #[error("{0}")]
+    Body(String),
+    #[error("{}: item {id} is not in the simulated data set", index.display())]
+    MissingItem { index: PathBuf, id: String },
+    #[error(transparent)]
+    Graph(#[from] drape_pipeline::PipelineError),
+    /// The caller's graph run failed.
+    #[error("{0}")]
+    Run(String),
+    #[error("cancelled")]
+    Cancelled,
+    #[error(transparent)]
+    Sequence(#[from] crate::sequence::SequenceError),
+    #[error(transparent)]
+    Garment(#[from] crate::garment::GarmentError),
+    #[error("{}: {source}", path.display())]
+    Cache {
+        path: PathBuf,
+        #[source]
+        source: drape_formats::cache::CacheError,
+    },
+}
+
+fn read_frames(path: &Path) -> Result<Vec<Vec<Vec3>>, EvalError> {
+    let c = read_pc2(path).map_err(|source| EvalError::Cache {
+        path: path.to_path_buf(),
+        source,
+    })?;
     let frames = c
         .frames
         .iter()
@@ -230,10 +272,10 @@ pub fn evaluate(
     job: &EvalJob,
     cancel: &CancelToken,
     run: impl FnOnce(drape_pipeline::Graph) -> Result<RunReport, String>,
-) -> Result<EvalReport, String> {
-    let index = TrainingIndex::read(&job.data).map_err(|e| e.to_string())?;
+) -> Result<EvalReport, EvalError> {
+    let index = TrainingIndex::read(&job.data)?;
     let src_path = index.source.join(dataset::INDEX_FILE);
-    let src: DatasetIndex = dataset::read_json(&src_path).map_err(|e| e.to_string())?;
+    let src: DatasetIndex = dataset::read_json(&src_path)?;
     let items: Vec<_> = index
         .items
         .iter()
@@ -241,21 +283,28 @@ pub fn evaluate(
         .filter(|i| job.filter.as_ref().is_none_or(|f| i.id.contains(f.as_str())))
         .collect();
     if items.is_empty() {
-        return Err(format!("{}: no {:?} items to evaluate", job.data.display(), job.split));
+        return Err(EvalError::NoItems {
+            data: job.data.clone(),
+            split: job.split,
+        });
     }
-    std::fs::create_dir_all(&job.work).map_err(|e| format!("{}: {e}", job.work.display()))?;
-    let model = crate::training_set::source_body(&src)?;
+    std::fs::create_dir_all(&job.work).map_err(|source| EvalError::Io {
+        path: job.work.clone(),
+        source,
+    })?;
+    let model = crate::training_set::source_body(&src).map_err(EvalError::Body)?;
     let assets = Arc::new(BodyAssets::new(model));
     let mut specs = Vec::new();
     let mut plan = Vec::new();
     for it in &items {
-        let rec = src.items.iter().find(|r| r.id == it.id).ok_or_else(|| {
-            format!(
-                "{}: item {} is not in the simulated data set",
-                src_path.display(),
-                it.id
-            )
-        })?;
+        let rec = src
+            .items
+            .iter()
+            .find(|r| r.id == it.id)
+            .ok_or_else(|| EvalError::MissingItem {
+                index: src_path.clone(),
+                id: it.id.clone(),
+            })?;
         let g = &index.garments[it.garment];
         let out = job.work.join(format!("{}.pc2", it.id));
         specs.push(SequenceSpec {
@@ -284,21 +333,25 @@ pub fn evaluate(
         push_out: None,
         ..GraphOptions::default()
     };
-    let built = drape::build(specs, opts, &graph_opts, None).map_err(|e| e.to_string())?;
-    let report = run(built.graph)?;
+    let built = drape::build(specs, opts, &graph_opts, None)?;
+    let report = run(built.graph).map_err(EvalError::Run)?;
     if cancel.is_cancelled() {
-        return Err("cancelled".into());
+        return Err(EvalError::Cancelled);
     }
-    if let Some(e) = built.log.lock().map_err(|_| "run log lock")?.failed.first() {
-        return Err(e.to_string());
+    let first_failure = built
+        .log
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .failed
+        .drain(..)
+        .next();
+    if let Some(e) = first_failure {
+        return Err(EvalError::Sequence(e));
     }
     let mut results = Vec::new();
     for (it, rec, out) in plan {
         let g = &index.garments[it.garment];
-        let garment = assets
-            .garment(&GarmentSpec::Obj(g.template.clone()))
-            .map_err(|e| e.to_string())?
-            .garment;
+        let garment = assets.garment(&GarmentSpec::Obj(g.template.clone()))?.garment;
         // PC2's rate field is the sample step, not frames per second: the record has the motion's.
         let pred = read_frames(&out)?;
         let fps = rec.fps as f64;
