@@ -34,6 +34,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::config::{ConfigError, DrapeSettings, RunConfig, Upscale, check_samples, relative_to};
+use crate::error::PathIo;
 use crate::garment::GarmentSpec;
 use crate::graph_file::{GraphFile, GraphShape};
 use crate::output::{Output, OutputKind};
@@ -47,12 +48,8 @@ use crate::sinks::metrics::SequenceMetrics;
 #[derive(Debug, thiserror::Error)]
 pub enum BatchError {
     /// The out folder, the lock or an output being hashed for the manifest.
-    #[error("{}: {source}", path.display())]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] crate::error::PathIo),
     /// Another batch that is still running holds the out folder's lock.
     #[error("{}: another batch (pid {pid}) is writing to this folder", out.display())]
     Locked { out: PathBuf, pid: String },
@@ -89,19 +86,8 @@ pub enum Incomplete {
     NotListed { path: PathBuf },
     #[error("{} changed since it was written", path.display())]
     Changed { path: PathBuf },
-    #[error("{}: {source}", path.display())]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
-}
-
-fn io_at(path: &Path) -> impl FnOnce(std::io::Error) -> BatchError + '_ {
-    move |source| BatchError::Io {
-        path: path.to_path_buf(),
-        source,
-    }
+    #[error(transparent)]
+    Io(#[from] crate::error::PathIo),
 }
 
 /// A job file as written.
@@ -515,8 +501,8 @@ impl Job {
     pub fn write_manifest(&self, item: &SequenceSpec, done: &CompletedSequence) -> Result<(), BatchError> {
         let mut files = Vec::new();
         for f in &done.files {
-            for p in files_under(f).map_err(io_at(f))? {
-                files.push(record(&p).map_err(io_at(&p))?);
+            for p in files_under(f).map_err(PathIo::at(f))? {
+                files.push(record(&p).map_err(PathIo::at(&p))?);
             }
         }
         let m = Manifest {
@@ -549,10 +535,7 @@ impl Job {
             }
         }
         for f in &m.files {
-            let now = record(&f.path).map_err(|source| Incomplete::Io {
-                path: f.path.clone(),
-                source,
-            })?;
+            let now = record(&f.path).map_err(PathIo::at(&f.path))?;
             if now != *f {
                 return Err(Incomplete::Changed { path: f.path.clone() });
             }
@@ -661,7 +644,7 @@ pub struct OutLock {
 
 impl OutLock {
     pub fn take(out: &Path) -> Result<OutLock, BatchError> {
-        std::fs::create_dir_all(out).map_err(io_at(out))?;
+        std::fs::create_dir_all(out).map_err(PathIo::at(out))?;
         let path = out.join(".drape-batch.lock");
         for _ in 0..2 {
             match std::fs::OpenOptions::new().write(true).create_new(true).open(&path) {
@@ -683,7 +666,7 @@ impl OutLock {
                     }
                     let _ = std::fs::remove_file(&path);
                 }
-                Err(e) => return Err(io_at(&path)(e)),
+                Err(e) => return Err(PathIo::at(&path)(e).into()),
             }
         }
         Err(BatchError::LockRace { path })

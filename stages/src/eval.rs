@@ -224,12 +224,8 @@ pub enum EvalError {
     Dataset(#[from] dataset::DatasetError),
     #[error("{}: no {split:?} items to evaluate", data.display())]
     NoItems { data: PathBuf, split: Split },
-    #[error("{}: {source}", path.display())]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] crate::error::PathIo),
     /// The simulated data set's body could not be rebuilt.
     #[error("{0}")]
     Body(String),
@@ -288,10 +284,7 @@ pub fn evaluate(
             split: job.split,
         });
     }
-    std::fs::create_dir_all(&job.work).map_err(|source| EvalError::Io {
-        path: job.work.clone(),
-        source,
-    })?;
+    std::fs::create_dir_all(&job.work).map_err(crate::error::PathIo::at(&job.work))?;
     let model = crate::training_set::source_body(&src).map_err(EvalError::Body)?;
     let assets = Arc::new(BodyAssets::new(model));
     let mut specs = Vec::new();

@@ -22,6 +22,7 @@ pub mod custom;
 pub mod demo;
 pub mod drape;
 pub mod encode;
+pub mod error;
 pub mod eval;
 pub mod farm;
 pub mod frame;

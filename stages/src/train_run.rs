@@ -16,6 +16,7 @@
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
+
 use std::time::{Duration, Instant};
 
 use drape_model::burn::module::Module;
@@ -26,6 +27,7 @@ use drape_model::{Conditions, Pyramid, PyramidConfig, SampleOptions, loss::maske
 use drape_pipeline::CancelToken;
 use serde::{Deserialize, Serialize};
 
+use crate::error::PathIo;
 use crate::training_set::{FlatBatch, Split, TrainingSet, step_picks};
 
 pub struct TrainJob {
@@ -102,12 +104,8 @@ pub struct TrainSummary {
 /// Why a training run could not start, go on or save.
 #[derive(Debug, thiserror::Error)]
 pub enum TrainRunError {
-    #[error("{}: {source}", path.display())]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Io(#[from] PathIo),
     #[error(transparent)]
     Data(#[from] crate::training_set::TrainingSetError),
     #[error(transparent)]
@@ -135,13 +133,6 @@ pub enum TrainRunError {
     },
     #[error("{}: a run is there already; --resume to go on with it, or choose another --out", checkpoint.display())]
     RunExists { checkpoint: PathBuf },
-}
-
-fn io(path: &Path, source: std::io::Error) -> TrainRunError {
-    TrainRunError::Io {
-        path: path.to_path_buf(),
-        source,
-    }
 }
 
 /// A batch of flat arrays as tensors on `device`.
@@ -226,7 +217,7 @@ fn read_log(path: &Path, before: usize) -> Result<Vec<LogLine>, TrainRunError> {
     let text = match std::fs::read_to_string(path) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(e) => return Err(io(path, e)),
+        Err(e) => return Err(PathIo::at(path)(e).into()),
     };
     let mut out = Vec::new();
     for (n, line) in text.lines().enumerate() {
@@ -355,7 +346,7 @@ pub fn train(
             data: train_set.index.atlas,
         });
     }
-    std::fs::create_dir_all(&job.out).map_err(|e| io(&job.out, e))?;
+    std::fs::create_dir_all(&job.out).map_err(PathIo::at(&job.out))?;
     let ckpt = job.out.join("checkpoint");
     let best = job.out.join("best");
     let log_path = job.out.join("log.jsonl");
@@ -397,7 +388,7 @@ pub fn train(
         .append(true)
         .create(true)
         .open(&log_path)
-        .map_err(|e| io(&log_path, e))?;
+        .map_err(PathIo::at(&log_path))?;
     let mut checkpoint =
         |trainer: &Trainer, log: &mut Vec<LogLine>, append: &mut std::fs::File| -> Result<Option<f64>, TrainRunError> {
             let step = trainer.state.step;
@@ -416,7 +407,7 @@ pub fn train(
                     baseline_inside_pct,
                 };
                 writeln!(append, "{}", serde_json::to_string(&line).expect("log serialises"))
-                    .map_err(|e| io(&log_path, e))?;
+                    .map_err(PathIo::at(&log_path))?;
                 log.push(line);
                 if best_val.is_none_or(|b| l2 < b) {
                     best_val = Some(l2);
@@ -450,7 +441,7 @@ pub fn train(
             seconds: t.elapsed().as_secs_f64(),
             losses: losses.clone(),
         };
-        writeln!(append, "{}", serde_json::to_string(&line).expect("log serialises")).map_err(|e| io(&log_path, e))?;
+        writeln!(append, "{}", serde_json::to_string(&line).expect("log serialises")).map_err(PathIo::at(&log_path))?;
         log.push(line);
         let done = trainer.state.step - first_step;
         on_step(&Progress {
