@@ -13,8 +13,10 @@ cargo clippy --workspace --all-targets -- -D warnings
 # The GPU backend (burn-wgpu) behind drape-model's `wgpu` feature: no GPU on CI, so it is type-checked
 # and linted here; its tests run where a Vulkan adapter exists:
 #   CUBECL_AUTOTUNE_LEVEL=minimal cargo test -p drape-model --release --features wgpu --test wgpu
-echo "== cargo clippy (drape-model, wgpu feature)"
-cargo clippy -p drape-model --all-targets --features wgpu -- -D warnings
+# burn-ndarray (`--device ndarray`, the forward bench's comparison column) is behind `ndarray`, off by
+# default for build time (notes/build-cost.md); it is linted in the same build.
+echo "== cargo clippy (drape-model, wgpu and ndarray features)"
+cargo clippy -p drape-model --all-targets --features wgpu,ndarray -- -D warnings
 # Every package that links burn resolves the workspace's features for its tree (hack/Cargo.toml), so no
 # command compiles burn a second time in one profile.
 echo "== feature drift"

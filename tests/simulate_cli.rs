@@ -172,22 +172,22 @@ fn simulate_draws_a_preview_sheet_of_the_draped_frames() {
         .output()
         .unwrap();
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    let img = image::open(&png).unwrap().to_rgb8();
-    let (w, h) = img.dimensions();
+    let img = drape_stages::formats::image::png::read_rgb8(&png).unwrap();
+    let (w, h) = (img.width, img.height);
     // Three frames across, a front and a side row of square tiles.
     assert!((w as f32 / h as f32 - 1.5).abs() < 0.02, "{w}×{h}");
     // Both meshes are drawn, each over a good part of the sheet (a dress covers about as much of a
     // tile as the body does): the garment's warm orange and the body's blue (shaded, so by hue).
     let (mut warm, mut blue) = (0usize, 0usize);
-    for p in img.pixels() {
-        let [r, g, b] = p.0.map(i32::from);
+    for p in img.rgb.chunks_exact(3) {
+        let [r, g, b] = [p[0], p[1], p[2]].map(i32::from);
         if r > g + 40 && g > b {
             warm += 1;
         } else if b > r + 30 {
             blue += 1;
         }
     }
-    let n = (w * h) as usize;
+    let n = w * h;
     assert!(warm > n / 50 && blue > n / 50, "warm {warm}, blue {blue} of {n} pixels");
     // No temporary file is left beside it.
     let mut names: Vec<String> = std::fs::read_dir(dir.path())

@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 
 use drape_formats::motion::amass::{array_f64, has};
 use drape_formats::motion::smpl::SMPL24_NAMES;
+use drape_formats::npz::NpzArchive;
 use glam::Vec3;
-use npyz::npz::NpzArchive;
 
 use crate::model::{BodyModel, JointRegressor, SkinWeights};
 

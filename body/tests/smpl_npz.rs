@@ -3,25 +3,19 @@
 use std::f32::consts::FRAC_PI_2;
 
 use drape_body::skin::BodyPose;
+use drape_formats::npz::NpzWriter;
 use glam::{Quat, Vec3};
-use npyz::WriterBuilder;
 
-fn put(npz: &mut npyz::npz::NpzWriter<std::io::BufWriter<std::fs::File>>, name: &str, shape: &[u64], v: &[f64]) {
-    let mut w = npz
-        .array::<f64>(name, Default::default())
-        .unwrap()
-        .default_dtype()
-        .shape(shape)
-        .begin_nd()
-        .unwrap();
-    w.extend(v.iter().copied()).unwrap();
-    w.finish().unwrap();
+type Npz = NpzWriter<std::io::BufWriter<std::fs::File>>;
+
+fn put(npz: &mut Npz, name: &str, shape: &[u64], v: &[f64]) {
+    npz.array(name, shape, v).unwrap();
 }
 
 /// Two joints (root at the origin, child at (0, 1, 0)), four vertices, one beta that stretches y,
 /// posedirs moving vertex 3 along x by the child's (R − I)[0][1] entry.
 fn write_model(path: &std::path::Path) {
-    let mut npz = npyz::npz::NpzWriter::create(path).unwrap();
+    let mut npz = NpzWriter::new(std::io::BufWriter::new(std::fs::File::create(path).unwrap()));
     let v = [0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.2, 0.5, 0.0, 0.0, 2.0, 0.0];
     put(&mut npz, "v_template", &[4, 3], &v);
     // shapedirs [4, 3, 1]: y of every vertex scales by (1 + 0.1 β).
@@ -43,7 +37,7 @@ fn write_model(path: &std::path::Path) {
     // kintree_table [2, 2], the root's parent written as u32::MAX, as the usual converters do.
     put(&mut npz, "kintree_table", &[2, 2], &[4294967295.0, 0.0, 0.0, 1.0]);
     put(&mut npz, "f", &[2, 3], &[0.0, 1.0, 2.0, 1.0, 3.0, 2.0]);
-    drop(npz);
+    npz.finish().unwrap();
 }
 
 #[test]

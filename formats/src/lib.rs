@@ -10,4 +10,5 @@ pub mod limits;
 pub mod mesh;
 pub mod motion;
 pub mod names;
+pub mod npz;
 pub mod preview;

@@ -6,68 +6,25 @@ use std::io::Cursor;
 use std::path::Path;
 
 use drape_formats::motion::{Gender, amass, cloth3d, mat5};
+use drape_formats::npz::NpzWriter;
 use glam::Vec3;
-use npyz::WriterBuilder;
 
 /// Write an AMASS-style npz: `poses` [F, stride], `trans` [F, 3], `betas` [16], `gender`, rate.
 pub fn amass_npz(poses: &[f64], stride: usize, trans: &[f64], fps: f64, gender: &str) -> Vec<u8> {
     let frames = poses.len() / stride;
-    let mut buf = Cursor::new(Vec::new());
-    {
-        let mut npz = npyz::npz::NpzWriter::new(&mut buf);
-        let opts = || zip::write::FileOptions::default().compression_method(zip::CompressionMethod::Deflated);
-        let mut w = npz
-            .array::<f64>("poses", opts())
-            .unwrap()
-            .default_dtype()
-            .shape(&[frames as u64, stride as u64])
-            .begin_nd()
-            .unwrap();
-        w.extend(poses.iter().copied()).unwrap();
-        w.finish().unwrap();
-        let mut w = npz
-            .array::<f64>("trans", opts())
-            .unwrap()
-            .default_dtype()
-            .shape(&if trans.len().is_multiple_of(3) {
-                vec![trans.len() as u64 / 3, 3]
-            } else {
-                vec![trans.len() as u64]
-            })
-            .begin_nd()
-            .unwrap();
-        w.extend(trans.iter().copied()).unwrap();
-        w.finish().unwrap();
-        let mut w = npz
-            .array::<f64>("betas", opts())
-            .unwrap()
-            .default_dtype()
-            .shape(&[16])
-            .begin_nd()
-            .unwrap();
-        w.extend((0..16).map(|i| i as f64 * 0.1)).unwrap();
-        w.finish().unwrap();
-        let mut w = npz
-            .array::<f64>("mocap_framerate", opts())
-            .unwrap()
-            .default_dtype()
-            .shape(&[])
-            .begin_nd()
-            .unwrap();
-        w.push(&fps).unwrap();
-        w.finish().unwrap();
-        let dt = npyz::DType::Plain(format!("<U{}", gender.len()).parse().unwrap());
-        let mut w = npz
-            .array::<str>("gender", opts())
-            .unwrap()
-            .dtype(dt)
-            .shape(&[])
-            .begin_nd()
-            .unwrap();
-        w.push(gender).unwrap();
-        w.finish().unwrap();
-    }
-    buf.into_inner()
+    let mut npz = NpzWriter::new(Cursor::new(Vec::new()));
+    npz.array("poses", &[frames as u64, stride as u64], poses).unwrap();
+    let trans_shape = if trans.len().is_multiple_of(3) {
+        vec![trans.len() as u64 / 3, 3]
+    } else {
+        vec![trans.len() as u64]
+    };
+    npz.array("trans", &trans_shape, trans).unwrap();
+    let betas: Vec<f64> = (0..16).map(|i| i as f64 * 0.1).collect();
+    npz.array("betas", &[16], &betas).unwrap();
+    npz.array("mocap_framerate", &[], &[fps]).unwrap();
+    npz.strings("gender", &[], &[gender]).unwrap();
+    npz.finish().unwrap().into_inner()
 }
 
 /// One frame: root turned +90° about AMASS's X (the usual Z-up fix, so the body stands up), left hip

@@ -5,7 +5,8 @@
 //!     RAYON_NUM_THREADS=2 cargo bench -p drape-model --bench forward -- \
 //!         --torch /tmp/torchvenv/bin/python --threads 2
 //!
-//! Options: `--configs paper,small`, `--batches 1,4`, `--backends flex,ndarray[,wgpu]`, `--iters N`,
+//! Options: `--configs paper,small`, `--batches 1,4`, `--backends flex[,ndarray][,wgpu]` (default:
+//! every backend built; ndarray and wgpu need `--features ndarray` / `wgpu`), `--iters N`,
 //! `--torch PYTHON` (omit to skip PyTorch), `--threads N` (PyTorch's; set RAYON_NUM_THREADS for burn),
 //! `--train-steps N` (time N Adam steps of the reconstruction path of each config at batch 4 on the
 //! flex autodiff device, 0 to skip; default 2, small config only unless `--train-paper`), `--upscale fill` (the
@@ -40,7 +41,7 @@ fn parse() -> Opts {
     let mut o = Opts {
         configs: vec!["paper".into(), "small".into()],
         batches: vec![1, 4],
-        backends: vec![BackendKind::Flex, BackendKind::NdArray],
+        backends: BackendKind::built(),
         iters: 2,
         torch: None,
         threads: std::env::var("RAYON_NUM_THREADS")
@@ -51,9 +52,6 @@ fn parse() -> Opts {
         train_paper: false,
         fill: false,
     };
-    if cfg!(feature = "wgpu") {
-        o.backends.push(BackendKind::Wgpu);
-    }
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut i = 0;
     while i < args.len() {

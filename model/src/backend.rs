@@ -1,6 +1,6 @@
 //! Backend choice. The embedded default is burn's Flex CPU backend (pure Rust, SIMD + rayon), chosen
-//! by measurement on these networks (notes/model-perf.md); NdArray stays selectable for comparison;
-//! burn-wgpu (the WGSL path) is behind the `wgpu` cargo feature.
+//! by measurement on these networks (notes/model-perf.md); burn-ndarray, for comparison only, is
+//! behind the `ndarray` cargo feature and burn-wgpu (the WGSL path) behind `wgpu`.
 
 use std::fmt;
 use std::str::FromStr;
@@ -14,7 +14,7 @@ pub enum BackendKind {
     /// burn-flex on the CPU (default).
     #[default]
     Flex,
-    /// burn-ndarray on the CPU (deprecated upstream; kept for measurements).
+    /// burn-ndarray on the CPU (deprecated upstream; kept for measurements; needs the `ndarray` feature).
     NdArray,
     /// burn-wgpu (`--device gpu`; needs the `wgpu` feature).
     Wgpu,
@@ -23,7 +23,10 @@ pub enum BackendKind {
 impl BackendKind {
     /// Every backend this build can run.
     pub fn built() -> Vec<BackendKind> {
-        let mut v = vec![BackendKind::Flex, BackendKind::NdArray];
+        let mut v = vec![BackendKind::Flex];
+        if cfg!(feature = "ndarray") {
+            v.push(BackendKind::NdArray);
+        }
         if cfg!(feature = "wgpu") {
             v.push(BackendKind::Wgpu);
         }
@@ -42,11 +45,24 @@ impl BackendKind {
     pub fn device(self) -> Result<Device, ModelError> {
         match self {
             BackendKind::Flex => Ok(Device::flex()),
-            #[allow(deprecated)]
-            BackendKind::NdArray => Ok(Device::ndarray()),
+            BackendKind::NdArray => ndarray_device(),
             BackendKind::Wgpu => wgpu_device(),
         }
     }
+}
+
+#[cfg(feature = "ndarray")]
+fn ndarray_device() -> Result<Device, ModelError> {
+    #[allow(deprecated)]
+    Ok(Device::ndarray())
+}
+
+#[cfg(not(feature = "ndarray"))]
+fn ndarray_device() -> Result<Device, ModelError> {
+    Err(ModelError::Device {
+        name: "ndarray".into(),
+        message: "this build has no ndarray backend; rebuild with `--features drape-model/ndarray`".into(),
+    })
 }
 
 #[cfg(feature = "wgpu")]

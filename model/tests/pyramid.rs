@@ -265,15 +265,30 @@ fn checkpoint_round_trip_and_config_check() {
     ));
 }
 
-/// The same seed gives the same output on every CPU backend (wgpu: tests/wgpu.rs, on smaller tensors).
+/// The whole sampling path of the inference device agrees with burn's own ops: the flex device without
+/// autodiff runs the model's kernels (its GELU and tanh everywhere, the fused ConvNeXt block and dense
+/// conv on AVX-512), the autodiff device burn's ops for every layer, so the second is an independent
+/// implementation of the same pyramid; burn-ndarray joins when the `ndarray` feature is built (wgpu:
+/// tests/wgpu.rs, on smaller tensors). The learned upscalers are swapped for the push-pull fill on
+/// both sides: on an autodiff device burn's BatchNorm normalises by the batch (training mode), so
+/// they differ by design; their dense conv is checked against burn's in kernels/dense_conv.
 #[test]
-#[allow(clippy::single_element_loop)] // one more CPU backend would join the list
-fn backends_agree() {
-    let config = PyramidConfig::small();
+fn inference_kernels_agree_with_burns_ops() {
+    // Fresh blocks start at layer scale 1e-6, where a wrong GELU would not show: make them count.
+    let json = PyramidConfig::small()
+        .to_json()
+        .replace("\"layer_scale\": 1e-6", "\"layer_scale\": 0.5");
+    assert!(
+        json.contains("\"layer_scale\": 0.5"),
+        "the small config's layer scales were not raised"
+    );
+    let config = PyramidConfig::from_json(&json, "small, layer scale 0.5").unwrap();
     let flex = BackendKind::Flex.device().unwrap();
     let model = config.init(&flex);
     let dir = tempfile::tempdir().unwrap();
     save_pyramid(&model, &config, dir.path()).unwrap();
+    let mut model = model;
+    model.use_fill_upscaling();
     let reference = to_vec(
         model
             .sample(&conditions(&config, 1, &flex), SampleOptions::seed(5))
@@ -281,20 +296,25 @@ fn backends_agree() {
             .uv,
     );
     let scale = reference.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-6);
-    for kind in [BackendKind::NdArray] {
-        let device = kind.device().unwrap();
-        let other = load_pyramid(dir.path(), &config, &device).unwrap();
+    let mut others = vec![("flex autodiff (burn's ops)", flex.clone().autodiff())];
+    if cfg!(feature = "ndarray") {
+        others.push(("ndarray", BackendKind::NdArray.device().unwrap()));
+    }
+    for (name, device) in others {
+        let mut other = load_pyramid(dir.path(), &config, &device).unwrap();
+        other.use_fill_upscaling();
         let got = to_vec(
             other
                 .sample(&conditions(&config, 1, &device), SampleOptions::seed(5))
                 .unwrap()
                 .uv,
         );
+        assert_eq!(got.len(), reference.len());
         let worst = reference
             .iter()
             .zip(&got)
             .map(|(a, b)| (a - b).abs())
             .fold(0.0f32, f32::max);
-        assert!(worst / scale < 1e-4, "{kind}: max difference {worst} (scale {scale})");
+        assert!(worst / scale < 1e-4, "{name}: max difference {worst} (scale {scale})");
     }
 }

@@ -50,7 +50,7 @@ enum ModelCommand {
         /// Stop after this level (0-based).
         #[arg(long)]
         stop_after: Option<usize>,
-        /// cpu (flex), ndarray or gpu (wgpu; needs the `wgpu` feature).
+        /// cpu (flex), gpu (wgpu; needs the `wgpu` feature) or ndarray (needs `ndarray`).
         #[arg(long, default_value = "cpu")]
         device: String,
         #[arg(long, default_value_t = 1)]

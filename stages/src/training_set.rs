@@ -209,10 +209,11 @@ pub fn source_body(src: &DatasetIndex) -> Result<BodyModel, String> {
 }
 
 /// The side of the split a motion is on. A left-right mirror (`STEM_mirror`, from
-/// scripts/mirror_deepmimic.py) goes with its original: it is the same performance, and training on
-/// it would leak the validation motion into training.
+/// scripts/mirror_deepmimic.py) and a perturbed variant (`STEM_pK`, scripts/perturb_deepmimic.py)
+/// go with their original: each is the same performance, and training on it would leak the
+/// validation motion into training.
 pub fn split_of(motion: &str, val_motions: &[String]) -> Split {
-    let original = motion.strip_suffix(MIRROR_SUFFIX).unwrap_or(motion);
+    let original = original_motion(motion);
     if val_motions.iter().any(|v| v == motion || v == original) {
         Split::Val
     } else {
@@ -222,6 +223,16 @@ pub fn split_of(motion: &str, val_motions: &[String]) -> Split {
 
 /// The stem suffix of a mirrored motion.
 pub const MIRROR_SUFFIX: &str = "_mirror";
+
+/// The motion a variant was made from: `STEM_pK` (K digits) and then `STEM_mirror` stripped, in
+/// that order (a perturbed mirror is `STEM_mirror_pK`); any other stem is its own original.
+pub fn original_motion(stem: &str) -> &str {
+    let unperturbed = match stem.rsplit_once("_p") {
+        Some((base, k)) if !k.is_empty() && k.bytes().all(|b| b.is_ascii_digit()) => base,
+        _ => stem,
+    };
+    unperturbed.strip_suffix(MIRROR_SUFFIX).unwrap_or(unperturbed)
+}
 
 /// One garment of the source data set, ready to encode frames with.
 struct GarmentEncoder {
@@ -616,10 +627,7 @@ impl TrainingSet {
             .iter()
             .map(|n| garments.is_empty() || garments.iter().any(|g| g == n))
             .collect();
-        let skipped = |m: &str| {
-            skip.iter()
-                .any(|s| m == s || m.strip_suffix("_mirror") == Some(s.as_str()))
-        };
+        let skipped = |m: &str| skip.iter().any(|s| m == s || original_motion(m) == s.as_str());
         index.items.retain(|i| !skipped(&i.motion) && kept[i.garment]);
         let [h, w] = index.atlas;
         let hw = h * w;
@@ -748,6 +756,19 @@ mod tests {
         assert_eq!(split_of("walk_mirror", &val), Split::Val);
         assert_eq!(split_of("walker", &val), Split::Train);
         assert_eq!(split_of("run_mirror", &val), Split::Train);
+    }
+
+    #[test]
+    fn a_perturbed_variant_goes_with_its_original() {
+        let val = vec!["walk".to_string()];
+        assert_eq!(split_of("walk_p1", &val), Split::Val);
+        assert_eq!(split_of("walk_mirror_p12", &val), Split::Val);
+        assert_eq!(split_of("run_p1", &val), Split::Train);
+        // Not a variant suffix: `_p` without digits, or digits elsewhere.
+        assert_eq!(original_motion("walk_p"), "walk_p");
+        assert_eq!(original_motion("walk_pa1"), "walk_pa1");
+        assert_eq!(original_motion("jump_p2_mirror"), "jump_p2");
+        assert_eq!(split_of("walk_punch", &val), Split::Train);
     }
 
     #[test]

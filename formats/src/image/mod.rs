@@ -6,6 +6,8 @@
 
 use std::path::{Path, PathBuf};
 
+pub mod png;
+
 /// A float image, `[H, W, C]` row-major.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FloatImage {
@@ -114,7 +116,7 @@ pub fn write_png(
             channels: img.channels,
         });
     }
-    let mut buf = image::RgbImage::new(img.width as u32, img.height as u32);
+    let mut buf = vec![0u8; img.width * img.height * 3]; // [H, W, 3]
     for y in 0..img.height {
         for x in 0..img.width {
             let on = mask.is_none_or(|m| m[y * img.width + x] > 0.0);
@@ -130,15 +132,14 @@ pub fn write_png(
                     *out = (t * 255.0).round() as u8;
                 }
             }
-            buf.put_pixel(x as u32, y as u32, image::Rgb(rgb));
+            buf[(y * img.width + x) * 3..][..3].copy_from_slice(&rgb);
         }
     }
-    let file = crate::atomic::AtomicFile::reserve(path);
-    buf.save_with_format(file.tmp_path(), image::ImageFormat::Png)
-        .map_err(|e| ImageError::Png {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
+    let mut file = crate::atomic::AtomicFile::create(path)?;
+    png::encode_rgb8(file.out(), img.width, img.height, &buf).map_err(|e| ImageError::Png {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
     file.commit()?;
     Ok(())
 }
@@ -186,9 +187,9 @@ mod tests {
         img.data = vec![0.0, 0.5, 1.0, 1.0, 1.0, 1.0];
         let p = dir.path().join("t.png");
         write_png(&p, &img, [0.0; 3], [1.0; 3], Some(&[1.0, 0.0]), [9, 9, 9]).unwrap();
-        let back = image::open(&p).unwrap().to_rgb8();
-        assert_eq!(back.get_pixel(0, 0).0, [0, 128, 255]);
-        assert_eq!(back.get_pixel(1, 0).0, [9, 9, 9]);
+        let back = png::read_rgb8(&p).unwrap();
+        assert_eq!(back.pixel(0, 0), [0, 128, 255]);
+        assert_eq!(back.pixel(1, 0), [9, 9, 9]);
     }
 
     #[test]

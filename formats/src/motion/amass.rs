@@ -7,7 +7,7 @@
 use std::io::{Read, Seek};
 use std::path::Path;
 
-use npyz::npz::NpzArchive;
+use crate::npz::NpzArchive;
 
 use super::smpl::{SmplPoses, motion_from_smpl};
 use super::{At, Gender, Motion, MotionError};

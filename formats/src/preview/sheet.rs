@@ -12,7 +12,7 @@ pub enum SheetError {
     Write {
         path: PathBuf,
         #[source]
-        source: image::ImageError,
+        source: png::EncodingError,
     },
     #[error("contact sheet: tile {index} is {got_w}×{got_h}, the sheet's tiles are {want_w}×{want_h}")]
     TileSize {
@@ -82,24 +82,18 @@ impl ContactSheet {
     /// Write the composed sheet as an RGB PNG, through a hidden temporary renamed into place once
     /// complete and synced (a full disk leaves no partial PNG under the final name, and no temporary).
     pub fn write_png(&self, path: &Path) -> Result<(), SheetError> {
-        use image::ImageEncoder as _;
         let img = self.compose();
         let file = |e: crate::atomic::WriteError| SheetError::File {
             path: path.to_path_buf(),
             message: e.to_string(),
         };
         let mut f = crate::atomic::AtomicFile::create(path).map_err(file)?;
-        image::codecs::png::PngEncoder::new(f.out())
-            .write_image(
-                &img.rgb,
-                img.width as u32,
-                img.height as u32,
-                image::ExtendedColorType::Rgb8,
-            )
-            .map_err(|source| SheetError::Write {
+        crate::image::png::encode_rgb8(f.out(), img.width, img.height, &img.rgb).map_err(|source| {
+            SheetError::Write {
                 path: path.to_path_buf(),
                 source,
-            })?;
+            }
+        })?;
         f.commit().map_err(file)?;
         Ok(())
     }
@@ -125,9 +119,9 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("s.png");
         s.write_png(&p).unwrap();
-        let back = image::open(&p).unwrap().to_rgb8();
-        assert_eq!(back.width() as usize, img.width);
-        assert_eq!(back.into_raw(), img.rgb, "the PNG holds the composed pixels");
+        let back = crate::image::png::read_rgb8(&p).unwrap();
+        assert_eq!(back.width, img.width);
+        assert_eq!(back.rgb, img.rgb, "the PNG holds the composed pixels");
         // Written through a temporary that is gone once the PNG is in place.
         let names: Vec<_> = std::fs::read_dir(dir.path())
             .unwrap()

@@ -35,23 +35,25 @@ use glb::{ARRAY_BUFFER, BinSpool, ELEMENT_ARRAY_BUFFER, FLOAT, UNSIGNED_INT, UNS
 /// A 128 × 128 PNG of 16 × 16 squares in two greys with a red and a green edge (v grows away from the
 /// red one, u toward the green one), so a viewer shows the UV layout's scale, stretch and orientation.
 fn checker_png() -> Result<Vec<u8>, String> {
-    const N: u32 = 128;
-    let img = image::RgbImage::from_fn(N, N, |x, y| {
-        // Row 0 of a PNG is the top, which glTF's v = 0 samples.
-        if y >= N - 3 {
-            image::Rgb([200, 60, 60])
-        } else if x >= N - 3 {
-            image::Rgb([60, 170, 60])
-        } else if ((x / 8) + (y / 8)) % 2 == 0 {
-            image::Rgb([225, 225, 225])
-        } else {
-            image::Rgb([150, 150, 160])
+    const N: usize = 128;
+    let mut rgb = Vec::with_capacity(N * N * 3); // [N, N, 3]
+    for y in 0..N {
+        for x in 0..N {
+            // Row 0 of a PNG is the top, which glTF's v = 0 samples.
+            rgb.extend_from_slice(&if y >= N - 3 {
+                [200, 60, 60]
+            } else if x >= N - 3 {
+                [60, 170, 60]
+            } else if ((x / 8) + (y / 8)) % 2 == 0 {
+                [225, 225, 225]
+            } else {
+                [150, 150, 160]
+            });
         }
-    });
-    let mut out = std::io::Cursor::new(Vec::new());
-    img.write_to(&mut out, image::ImageFormat::Png)
-        .map_err(|e| e.to_string())?;
-    Ok(out.into_inner())
+    }
+    let mut out = Vec::new();
+    crate::image::png::encode_rgb8(&mut out, N, N, &rgb).map_err(|e| e.to_string())?;
+    Ok(out)
 }
 
 /// Most frames a morph-target GLB takes: the weights matrix is frames² elements.
