@@ -284,10 +284,9 @@ fn inference_kernels_agree_with_burns_ops() {
     );
     let config = PyramidConfig::from_json(&json, "small, layer scale 0.5").unwrap();
     let flex = BackendKind::Flex.device().unwrap();
-    let model = config.init(&flex);
+    let mut model = config.init(&flex);
     let dir = tempfile::tempdir().unwrap();
     save_pyramid(&model, &config, dir.path()).unwrap();
-    let mut model = model;
     model.use_fill_upscaling();
     let reference = to_vec(
         model

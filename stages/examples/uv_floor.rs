@@ -48,7 +48,7 @@ fn main() {
         "| garment | frames | template | {} |",
         sizes
             .iter()
-            .map(|s| format!("{}×{}", s[1], s[0]))
+            .map(|[h, w]| format!("{h}×{w}"))
             .collect::<Vec<_>>()
             .join(" | ")
     );
