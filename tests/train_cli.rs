@@ -132,6 +132,74 @@ fn build_train_resume_and_evaluate_on_tiny_data() {
         stderr(&again)
     );
 
+    // The motion cues: one file per item, a frame of CUES numbers each; the first frame of a clip
+    // has the body at rest before it (no velocity, no spin), so it feels plain gravity (unit length
+    // in units of g). A set built before the cues gets them, and only them, from a second build.
+    let cues_of = |id: &str| std::fs::read(data.join(format!("items/{id}.cues"))).unwrap();
+    let walk_id = index["items"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|i| i["motion"] == "walk6")
+        .unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let cues = cues_of(&walk_id);
+    let n = drape_stages::body::motion_cues::CUES;
+    assert_eq!(cues.len(), 6 * n * 4);
+    let first: Vec<f32> = cues[..n * 4]
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
+        .collect();
+    let g = (first[0].powi(2) + first[1].powi(2) + first[2].powi(2)).sqrt();
+    assert!((g - 1.0).abs() < 1e-4, "frame 0 effective gravity {g} g: {first:?}");
+    assert!(
+        first[3..6].iter().chain(&first[n - 3..]).all(|v| v.abs() < 1e-6),
+        "{first:?}"
+    );
+    let img = std::fs::metadata(data.join(format!("items/{walk_id}.img")))
+        .unwrap()
+        .modified()
+        .unwrap();
+    std::fs::remove_file(data.join(format!("items/{walk_id}.cues"))).unwrap();
+    let set = TrainingSet::open(&data, Split::Train).unwrap();
+    assert!(!set.has_cues && set.batch(&[0]).motion.is_empty());
+    // A model that reads cues is refused such a set, with what to do.
+    let no_cues = drape()
+        .args([
+            "--quiet",
+            "train",
+            "--config",
+            "small",
+            "--levels",
+            "1",
+            "--steps",
+            "1",
+            "--motion-cues",
+        ])
+        .arg("--data")
+        .arg(&data)
+        .arg("--out")
+        .arg(d.join("no-cues"))
+        .output()
+        .unwrap();
+    refused(&no_cues, &["motion cues", "drape dataset build"]);
+    ok(drape()
+        .args(["--quiet", "dataset", "build", "--val", "run5", "--sim"])
+        .arg(&sim)
+        .arg("--out")
+        .arg(&data));
+    assert_eq!(cues_of(&walk_id), cues, "the rebuilt cues differ");
+    let img_after = std::fs::metadata(data.join(format!("items/{walk_id}.img")))
+        .unwrap()
+        .modified()
+        .unwrap();
+    assert_eq!(img, img_after, "the images were rebuilt for the cues");
+    let set = TrainingSet::open(&data, Split::Train).unwrap();
+    assert!(set.has_cues);
+    assert_eq!(set.batch(&[0, 1]).motion.len(), 2 * n);
+
     // Four steps straight, and two + a resume to four: the same weights.
     let train = |out: &Path, steps: &str, resume: bool| {
         let mut c = drape();
@@ -246,6 +314,28 @@ fn build_train_resume_and_evaluate_on_tiny_data() {
     assert!(!coarse.join("best/levels.1.bpk").exists());
     let pc = drape_with(&coarse.join("best"), &d.join("coarse.pc2"));
     assert!(pc != baseline, "the level-0 model drapes as the baseline");
+    // A model that reads motion cues, from the level-0 one: saved with its cue embedding, and
+    // `drape run` makes the cues of every frame (the model refuses a frame without them).
+    let cued = d.join("cued");
+    let init = coarse.join("best");
+    let mut args = vec![
+        "--config",
+        "small",
+        "--levels",
+        "1",
+        "--steps",
+        "2",
+        "--motion-cues",
+        "--init",
+    ];
+    args.push(init.to_str().unwrap());
+    assert!(phase(&cued, &args).status.success());
+    assert!(cued.join("best/motion.bpk").is_file());
+    let cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(cued.join("best/config.json")).unwrap()).unwrap();
+    assert_eq!(cfg["motion"]["cues"], n, "{cfg}");
+    let pq = drape_with(&cued.join("best"), &d.join("cued.pc2"));
+    assert!(pq != pc && pq != baseline, "two steps with cues changed nothing");
     // Shipped weights drape only the garments their card lists: a working directory whose
     // samples/models/trained/body/ is this checkpoint, with a card for trousers only, drapes the
     // t-shirt as the baseline and says why; with a card for the t-shirt, with the model.

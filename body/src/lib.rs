@@ -8,6 +8,8 @@
 //! - [`makehuman`]: builds the default body from the CC0 MakeHuman assets (`drape body build`).
 //! - [`retarget`]: maps any [`drape_formats::motion::Motion`] onto the body's rig; [`canonical`]: removes
 //!   and restores the global orientation (the paper's canonical space).
+//! - [`motion_cues`]: the root's effective gravity, spin and velocity per frame, the condition beyond
+//!   the paper's single frame.
 
 pub mod canonical;
 pub mod default_body;
@@ -16,6 +18,7 @@ pub mod garment;
 pub mod linalg;
 pub mod makehuman;
 pub mod model;
+pub mod motion_cues;
 pub mod obj;
 pub mod preview;
 pub mod retarget;

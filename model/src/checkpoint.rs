@@ -1,7 +1,8 @@
 //! Checkpoints: every part is saved as burnpack weights (`<part>.bpk`) with its config as JSON beside
 //! them (`<part>.json`); loading checks the stored config against the expected one and names the
 //! first field that differs. A whole pyramid is a directory: `config.json` plus one pair per part
-//! (`conditions.template`, `conditions.body`, `conditions.normals`, `levels.<i>`, `vae_norm`).
+//! (`conditions.template`, `conditions.body`, `conditions.normals`, `levels.<i>`, `vae_norm`, and
+//! `motion` for a model that reads motion cues).
 
 use std::path::{Path, PathBuf};
 
@@ -177,7 +178,11 @@ pub fn save_pyramid(model: &Pyramid, config: &PyramidConfig, dir: &Path) -> Resu
     for (i, (level, lc)) in model.levels.iter().zip(&config.levels).enumerate() {
         save_part(level, lc, &dir.join(format!("levels.{i}")))?;
     }
-    save_part(&model.vae_norm, &config.vae_norm, &dir.join("vae_norm"))
+    save_part(&model.vae_norm, &config.vae_norm, &dir.join("vae_norm"))?;
+    match (&model.motion, &config.motion) {
+        (Some(m), Some(mc)) => save_part(m, mc, &dir.join("motion")),
+        _ => Ok(()),
+    }
 }
 
 /// Loads a pyramid saved by [`save_pyramid`], checking every stored config against `expected`.
@@ -212,10 +217,16 @@ pub fn load_pyramid(dir: &Path, expected: &PyramidConfig, device: &Device) -> Re
         .map(|(i, lc)| load_part(&dir.join(format!("levels.{i}")), lc, |lc| lc.init(device)))
         .collect::<Result<Vec<_>, _>>()?;
     let vae_norm = load_part(&dir.join("vae_norm"), &expected.vae_norm, |v| v.init(device))?;
+    let code = expected.code_shape();
+    let motion = expected
+        .motion
+        .map(|mc| load_part(&dir.join("motion"), &mc, |mc| mc.init(code, device)))
+        .transpose()?;
     Ok(Pyramid {
         conditions,
         levels,
         vae_norm,
+        motion,
     })
 }
 

@@ -133,6 +133,17 @@ pub struct VaeNormConfig {
     pub decoder: DecoderConfig,
 }
 
+/// The motion-cue embedding (`drape_body::motion_cues`, beyond the paper): the cue vector of a
+/// frame through Linear(cues → hidden), GELU, Linear(hidden → Cc·h·w), added to the condition code
+/// `[Cc, h, w]` that every level decoder reads. Its last layer starts at zero, so a trained model
+/// given cues starts exactly where it was.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MotionConfig {
+    /// Numbers per frame (`drape_body::motion_cues::CUES`).
+    pub cues: usize,
+    pub hidden: usize,
+}
+
 /// The whole generative pyramid.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct PyramidConfig {
@@ -149,6 +160,9 @@ pub struct PyramidConfig {
     /// configs and the authors' checkpoints read unchanged.
     #[serde(default, skip_serializing_if = "UvTarget::is_absolute")]
     pub target: UvTarget,
+    /// The motion cues added to the condition code; left out of the JSON when none (the paper's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub motion: Option<MotionConfig>,
 }
 
 /// What the pyramid's UV image (its target and its output) holds, in metres, canonical space.
@@ -360,6 +374,14 @@ impl PyramidConfig {
             self.vae_norm_latent_channels() + tb,
             self.atlas,
         )?;
+        if let Some(m) = &self.motion
+            && (m.cues == 0 || m.hidden == 0)
+        {
+            return Err(format!(
+                "motion: cues and hidden must be > 0, are {} and {}",
+                m.cues, m.hidden
+            ));
+        }
         Ok(())
     }
 }

@@ -21,6 +21,7 @@ pub mod info;
 mod kernels;
 pub mod level;
 pub mod loss;
+pub mod motion;
 pub mod noise;
 pub mod pyramid;
 pub mod torch_import;

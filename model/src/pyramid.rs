@@ -9,6 +9,7 @@ use crate::config::PyramidConfig;
 use crate::encoder::Posterior;
 use crate::error::ModelError;
 use crate::level::PyramidLevel;
+use crate::motion::MotionEmbedding;
 use crate::noise::{VAE_NORM_STREAM, gaussian};
 use crate::upscaler::resize_to;
 use crate::vae_norm::VaeNorm;
@@ -18,6 +19,8 @@ pub struct Pyramid {
     pub conditions: ConditionEncoders,
     pub levels: Vec<PyramidLevel>,
     pub vae_norm: VaeNorm,
+    /// The motion-cue embedding, when the config has one.
+    pub motion: Option<MotionEmbedding>,
 }
 
 impl PyramidConfig {
@@ -26,7 +29,14 @@ impl PyramidConfig {
             conditions: self.conditions.init(device),
             levels: self.levels.iter().map(|l| l.init(device)).collect(),
             vae_norm: self.vae_norm.init(device),
+            motion: self.motion.map(|m| m.init(self.code_shape(), device)),
         }
+    }
+
+    /// `[Cc, h, w]` of the condition code.
+    pub fn code_shape(&self) -> [usize; 3] {
+        let [h, w] = self.latent_hw();
+        [self.condition_channels(), h, w]
     }
 }
 
@@ -43,6 +53,8 @@ pub struct Conditions {
     pub mask: Tensor<4>,
     /// Garment mask at each level's resolution `[B, 1, h, w]`.
     pub level_masks: Vec<Tensor<4>>,
+    /// The frame's motion cues `[B, cues]` (`drape_body::motion_cues`), for a model that reads them.
+    pub motion: Option<Tensor<2>>,
 }
 
 impl Conditions {
@@ -59,7 +71,13 @@ impl Conditions {
             normals: None,
             mask,
             level_masks,
+            motion: None,
         }
+    }
+
+    pub fn with_motion(mut self, cues: Tensor<2>) -> Self {
+        self.motion = Some(cues);
+        self
     }
 
     pub fn with_normals(mut self, normals: Tensor<4>) -> Self {
@@ -266,7 +284,7 @@ impl Pyramid {
             });
         }
         let last = stop_after.unwrap_or(self.levels.len() - 1).min(self.levels.len() - 1);
-        let (z_cond, normals) = self.condition_code(conds, &latents.vae_norm);
+        let (z_cond, normals) = self.condition_code(conds, &latents.vae_norm)?;
         let mut outputs = Vec::with_capacity(last + 1);
         let mut carry: Option<Tensor<4>> = None;
         for i in 0..=last {
@@ -286,7 +304,11 @@ impl Pyramid {
     /// `vae_norm_latent` `[B, Cv, 8, 4]` unless `conds` carries normals. Computed once per frame and
     /// shared by every level (the first step of the sampling path, split out so a graph can run the
     /// levels as separate stages).
-    pub fn condition_code(&self, conds: &Conditions, vae_norm_latent: &Tensor<4>) -> (Tensor<4>, Tensor<4>) {
+    pub fn condition_code(
+        &self,
+        conds: &Conditions,
+        vae_norm_latent: &Tensor<4>,
+    ) -> Result<(Tensor<4>, Tensor<4>), ModelError> {
         let z_tb = self
             .conditions
             .encode_template_body(conds.template.clone(), conds.body.clone()); // [B, Ct+Cb, 8, 4]
@@ -296,7 +318,30 @@ impl Pyramid {
                 .vae_norm
                 .decode(vae_norm_latent.clone(), z_tb.clone(), conds.mask.clone()), // [B, 3, H, W]
         };
-        (self.conditions.with_normals(z_tb, normals.clone()), normals)
+        let code = self.with_motion(self.conditions.with_normals(z_tb, normals.clone()), conds)?;
+        Ok((code, normals))
+    }
+
+    /// The condition code `[B, Cc, h, w]` shifted by the motion embedding of `conds.motion`; unchanged
+    /// for a model without one. A model with one needs the cues (no silent zero: a frame at rest
+    /// has cues too, gravity among them).
+    fn with_motion(&self, code: Tensor<4>, conds: &Conditions) -> Result<Tensor<4>, ModelError> {
+        let Some(embedding) = &self.motion else {
+            return Ok(code);
+        };
+        let cues = conds.motion.clone().ok_or_else(|| ModelError::Input {
+            name: "motion".into(),
+            message: "the model reads motion cues and none were given".into(),
+        })?;
+        let [b, c, h, w] = code.dims();
+        let want = embedding.hidden.weight.dims()[0];
+        if cues.dims() != [b, want] {
+            return Err(ModelError::Input {
+                name: "motion".into(),
+                message: format!("shape {:?}, expected {:?}", cues.dims(), [b, want]),
+            });
+        }
+        Ok(code + embedding.forward(cues, [c, h, w]))
     }
 
     /// One level of the sampling path: decode `latent` `[B, C, 8, 4]` with the condition code, add the
@@ -351,7 +396,7 @@ impl Pyramid {
         let z_tb = self
             .conditions
             .encode_template_body(conds.template.clone(), conds.body.clone());
-        let z_cond = self.conditions.with_normals(z_tb, normals); // [B, Cc, 8, 4]
+        let z_cond = self.with_motion(self.conditions.with_normals(z_tb, normals), conds)?; // [B, Cc, 8, 4]
 
         let mut levels = Vec::with_capacity(self.levels.len());
         let mut upscaled: Option<Tensor<4>> = None;

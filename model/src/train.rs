@@ -151,6 +151,8 @@ pub struct TrainBatch {
     pub mask: Tensor<4>,
     /// The body contact planes, for the collision term (needed when its weight is not 0).
     pub contact: Option<BodyContact>,
+    /// Each frame's motion cues `[B, cues]`, for a model that reads them.
+    pub motion: Option<Tensor<2>>,
 }
 
 /// Per pixel, the body's tangent plane nearest the simulated garment, in the pixel's canonical
@@ -168,8 +170,11 @@ impl TrainBatch {
     /// box-downscaled and masked (the level images feed only the encoders, which the sampling path
     /// never runs; the decoders' conditions are the atlas-resolution images).
     pub fn prepare(&self, config: &PyramidConfig) -> (Conditions, Vec<LevelImages>) {
-        let conds = Conditions::new(config, self.template.clone(), self.body.clone(), self.mask.clone())
+        let mut conds = Conditions::new(config, self.template.clone(), self.body.clone(), self.mask.clone())
             .with_normals(self.normals.clone());
+        if let Some(m) = &self.motion {
+            conds = conds.with_motion(m.clone());
+        }
         let images = conds
             .level_masks
             .iter()
@@ -519,8 +524,9 @@ pub fn fresh_model(pyramid: &PyramidConfig, seed: u64, device: &Device) -> Pyram
 
 /// A model of `pyramid` that starts from `trained`, a checkpoint of its first levels (the paper's
 /// incremental phases): the condition encoders, VAE_norm and those levels are `trained`'s, the finer
-/// levels fresh (zero heads: they add nothing until trained). `None` when `trained`'s config is not
-/// a prefix of `pyramid` (other levels, conditions, atlas or target).
+/// levels fresh (zero heads: they add nothing until trained), and so is a motion-cue embedding the
+/// trained model lacks (zero output: it starts as the trained model). `None` when `trained`'s config
+/// is not a prefix of `pyramid` (other levels, conditions, atlas, target or motion embedding).
 pub fn extend_model(
     trained: Pyramid,
     trained_config: &PyramidConfig,
@@ -544,13 +550,17 @@ pub fn extend_model(
         && trained_config.vae_norm == pyramid.vae_norm
         && trained_config.atlas == pyramid.atlas
         && trained_config.latent == pyramid.latent
-        && trained_config.target == pyramid.target;
+        && trained_config.target == pyramid.target
+        && (trained_config.motion.is_none() || trained_config.motion == pyramid.motion);
     if !prefix {
         return None;
     }
     let mut model = fresh_model(pyramid, seed, device);
     model.conditions = trained.conditions;
     model.vae_norm = trained.vae_norm;
+    if trained.motion.is_some() {
+        model.motion = trained.motion;
+    }
     for (i, mut level) in trained.levels.into_iter().enumerate() {
         if pyramid.levels[i].upscaler.is_none() {
             level.upscaler = None;

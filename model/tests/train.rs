@@ -51,6 +51,7 @@ fn batch(config: &PyramidConfig, b: usize, seed: u64, device: &Device) -> TrainB
         normals: rand([b, 3, h, w], seed + 2, 1.0, device) * mask.clone(),
         mask,
         contact: None,
+        motion: None,
     }
 }
 
@@ -70,6 +71,7 @@ fn fingerprint(t: &Trainer, b: &TrainBatch) -> Vec<f32> {
         normals: b.normals.clone().to_device(&dev),
         mask: b.mask.clone().to_device(&dev),
         contact: None,
+        motion: None,
     };
     let conds = Conditions::new(&t.pyramid, b.template.clone(), b.body.clone(), b.mask.clone());
     let mut v = to_vec(model.sample(&conds, SampleOptions::seed(3)).unwrap().uv);
@@ -358,4 +360,107 @@ fn frozen_levels_keep_their_weights_while_the_finer_ones_learn() {
     let all = TrainConfig { frozen_levels: 2, ..tc };
     let mut n = Trainer::from_model(f.model.clone(), whole, all);
     assert!(n.step(&b).is_err());
+}
+
+/// Two frames alike in every image but with opposite targets and opposite motion cues: a level that
+/// sees only the images can do no better than their mean (zero) on the sampling path, one that reads
+/// the cues tells them apart. (One level, a KL weight of 1 so the latent cannot carry the sign.) And the cue embedding added to a trained model starts as
+/// nothing: the extended model samples bit for bit what the trained one does.
+#[test]
+fn motion_cues_start_as_nothing_and_tell_apart_what_the_images_cannot() {
+    use drape_model::config::MotionConfig;
+    use drape_model::train::extend_model;
+    let device = Device::flex().autodiff();
+    let mut plain = tiny();
+    plain.levels.truncate(1);
+    let mut cued = plain.clone();
+    cued.motion = Some(MotionConfig { cues: 2, hidden: 8 });
+    // One frame's images twice; the target and the cues flip sign between them.
+    let one = batch(&plain, 1, 21, &device);
+    let two = |t: &Tensor<4>| Tensor::cat(vec![t.clone(), t.clone()], 0);
+    let target = Tensor::cat(vec![one.target.clone(), one.target.clone().neg()], 0);
+    let cues = Tensor::<2>::from_data(TensorData::new(vec![1.0f32, 0.0, -1.0, 0.0], [2, 2]), &device);
+    let b = TrainBatch {
+        target: target.clone(),
+        template: two(&one.template),
+        body: two(&one.body),
+        normals: two(&one.normals),
+        mask: two(&one.mask),
+        contact: None,
+        motion: Some(cues.clone()),
+    };
+    let tc = TrainConfig {
+        lr: 2e-3,
+        batch: 2,
+        // A KL weight that closes the latent fast: what the decoder learns must come from the
+        // conditions, as on the sampling path.
+        beta_start: 1.0,
+        beta_max: 1.0,
+        ..TrainConfig::default()
+    };
+    let dev = Device::flex();
+    let sampled_l2 = |t: &Trainer, with_cues: bool| {
+        let model = t.model.valid();
+        // The ground-truth normals, as in training: what is measured is the cues, not VAE_norm.
+        let mut conds = Conditions::new(
+            &t.pyramid,
+            b.template.clone().to_device(&dev),
+            b.body.clone().to_device(&dev),
+            b.mask.clone().to_device(&dev),
+        )
+        .with_normals(b.normals.clone().to_device(&dev));
+        if with_cues {
+            conds = conds.with_motion(cues.clone().to_device(&dev));
+        }
+        let uv = model.sample(&conds, SampleOptions::seed(2)).unwrap().uv;
+        let d = (uv - target.clone().to_device(&dev)) * b.mask.clone().to_device(&dev);
+        d.powf_scalar(2.0).sum().into_scalar::<f32>() / b.mask.clone().sum().into_scalar::<f32>()
+    };
+    let mut blind = Trainer::new(plain.clone(), tc.clone(), &device);
+    let extended = extend_model(blind.model.clone(), &plain, &cued, 0, &device).expect("a prefix");
+    let mut seeing = Trainer::from_model(extended, cued.clone(), tc);
+    let (a, b0) = (blind.model.valid(), seeing.model.valid());
+    let conds = Conditions::new(
+        &plain,
+        one.template.clone().to_device(&dev),
+        one.body.clone().to_device(&dev),
+        one.mask.clone().to_device(&dev),
+    );
+    let before = to_vec(a.sample(&conds, SampleOptions::seed(4)).unwrap().uv);
+    let conds = conds.with_motion(Tensor::from_data(TensorData::new(vec![0.7f32, -2.0], [1, 2]), &dev));
+    assert_eq!(before, to_vec(b0.sample(&conds, SampleOptions::seed(4)).unwrap().uv));
+    // A cue-reading model refuses frames without cues rather than reading them as zero.
+    let no_cues = Conditions::new(
+        &cued,
+        one.template.clone().to_device(&dev),
+        one.body.clone().to_device(&dev),
+        one.mask.clone().to_device(&dev),
+    );
+    assert!(b0.sample(&no_cues, SampleOptions::seed(4)).is_err());
+
+    let blind_batch = TrainBatch {
+        motion: None,
+        ..b.clone()
+    };
+    // 250 steps: with the cues the sampled L2 is at 0.51 × the floor (measured; 0.49 × by 400),
+    // without them it stays at 1.02 ×.
+    for _ in 0..250 {
+        blind.step(&blind_batch).unwrap();
+        seeing.step(&b).unwrap();
+    }
+    // The best that ignores the sign: zero offset, an L2 of the target's own mean square.
+    let floor = {
+        let m = b.mask.clone().to_device(&dev);
+        let t = target.clone().to_device(&dev) * m.clone();
+        t.powf_scalar(2.0).sum().into_scalar::<f32>() / m.sum().into_scalar::<f32>()
+    };
+    let (lb, ls) = (sampled_l2(&blind, false), sampled_l2(&seeing, true));
+    assert!(
+        lb > 0.9 * floor,
+        "blind {lb:.3e} against the sign-blind floor {floor:.3e}"
+    );
+    assert!(
+        ls < 0.7 * floor,
+        "with cues {ls:.3e} against the sign-blind floor {floor:.3e} (blind {lb:.3e})"
+    );
 }

@@ -96,6 +96,11 @@ pub struct Args {
     /// `--levels 2 --freeze-levels 1`). A step then runs no backward pass through the frozen parts.
     #[arg(long, default_value_t = 0)]
     pub freeze_levels: usize,
+    /// Condition the decoders on the frame's motion cues (the root's effective gravity, spin and
+    /// velocity over the last quarter second: `drape_body::motion_cues`), beyond the paper's single
+    /// frame; with --init from a model without them, the cue embedding starts at zero.
+    #[arg(long)]
+    pub motion_cues: bool,
 }
 
 pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
@@ -138,6 +143,13 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
             pyramid.levels.truncate(l);
             pyramid.name = format!("{}-L{l}", pyramid.name);
         }
+    }
+    if a.motion_cues {
+        pyramid.motion = Some(drape_stages::model::config::MotionConfig {
+            cues: drape_stages::body::motion_cues::CUES,
+            hidden: 64,
+        });
+        pyramid.name = format!("{}-motion", pyramid.name);
     }
     let config = TrainConfig {
         lr: a.lr,

@@ -1,8 +1,11 @@
 //! Encode the conditions (model mode): the posed body's UV image in canonical space each frame, the
 //! sequence's template image and mask (made once per sequence), and from them the condition code and
-//! VAE_norm's normal map, once per frame for every level.
+//! VAE_norm's normal map, once per frame for every level; for a model that reads them, the frame's
+//! motion cues (`drape_body::motion_cues`).
 
+use drape_body::motion_cues::{CUES, motion_cues};
 use drape_body::unpose::GarmentFrame;
+use drape_model::burn::prelude::{Tensor, TensorData};
 use drape_model::{Conditions, Pyramid, PyramidConfig};
 use drape_pipeline::{FrameMeta, StageError, Transform};
 
@@ -33,9 +36,16 @@ impl Transform for EncodeConditions {
         let body = tensor(&sm.body_image(&body_canonical), [1, 3, h, w], d); // [1, 3, H, W]
         let template = tensor(&sm.template, [1, 3, h, w], d); // [1, 3, H, W]
         let mask = tensor(&sm.mask, [1, 1, h, w], d); // [1, 1, H, W]
-        let conds = Conditions::new(config, template, body, mask);
+        let mut conds = Conditions::new(config, template, body, mask);
+        if config.motion.is_some() {
+            // The cues of this frame from the frames at and before it (the whole motion is at hand).
+            let cues = motion_cues(|k| seq.retargeter.pose(&seq.motion, k), f.motion_frame, seq.fps);
+            conds = conds.with_motion(Tensor::from_data(TensorData::new(cues.to_vec(), [1, CUES]), d));
+        }
         let (lat, shape) = &sm.vae_norm_latent;
-        let (z_cond, _normals) = pyramid.condition_code(&conds, &tensor(lat, *shape, d)); // [1, Cc, 8, 4]
+        let (z_cond, _normals) = pyramid
+            .condition_code(&conds, &tensor(lat, *shape, d)) // [1, Cc, 8, 4]
+            .map_err(|e| StageError::new(format!("{}: frame {}: {e}", seq.name(), f.motion_frame)))?;
         f.model = Some(ModelState {
             conds,
             z_cond,

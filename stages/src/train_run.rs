@@ -131,6 +131,11 @@ pub enum TrainRunError {
         set: PathBuf,
         data: [usize; 2],
     },
+    #[error(
+        "{}: the training set has no motion cues, which model {config} reads (run `drape dataset build` on it again: it adds only the cues)",
+        set.display()
+    )]
+    NoCues { config: String, set: PathBuf },
     #[error("{}: a run is there already; --resume to go on with it, or choose another --out", checkpoint.display())]
     RunExists { checkpoint: PathBuf },
 }
@@ -148,6 +153,10 @@ pub fn tensors(b: &FlatBatch, device: &Device) -> TrainBatch {
         contact: Some(BodyContact {
             point: t(&b.contact_point, 3),
             normal: t(&b.contact_normal, 3),
+        }),
+        motion: (!b.motion.is_empty()).then(|| {
+            let cues = b.motion.len() / b.batch;
+            Tensor::<2>::from_data(TensorData::new(b.motion.clone(), [b.batch, cues]), device)
         }),
     }
 }
@@ -189,7 +198,10 @@ pub fn validation_pass(
         let b = tensors(&val.batch(p), device);
         let uv = match model {
             Some(model) => {
-                let conds = Conditions::new(config, b.template.clone(), b.body.clone(), b.mask.clone());
+                let mut conds = Conditions::new(config, b.template.clone(), b.body.clone(), b.mask.clone());
+                if let Some(m) = &b.motion {
+                    conds = conds.with_motion(m.clone());
+                }
                 model
                     .sample(&conds, SampleOptions::seed(0))
                     .expect("validated shapes")
@@ -344,6 +356,13 @@ pub fn train(
             model: pyramid.atlas,
             set: job.data.clone(),
             data: train_set.index.atlas,
+        });
+    }
+    let val_lacks = val_set.as_ref().is_some_and(|v| !v.has_cues);
+    if pyramid.motion.is_some() && (!train_set.has_cues || val_lacks) {
+        return Err(TrainRunError::NoCues {
+            config: pyramid.name.clone(),
+            set: job.data.clone(),
         });
     }
     std::fs::create_dir_all(&job.out).map_err(PathIo::at(&job.out))?;

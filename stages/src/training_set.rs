@@ -8,6 +8,9 @@
 //! DIR/garments/NAME.img        the garment's template xyz [3, H, W] then its mask [H, W], f32 LE
 //! DIR/items/ID.img             per frame: target, normals, contact offset, contact normal [3, H, W]
 //!                              each f16, then body [3, H, W] f32
+//! DIR/items/ID.cues            per frame: the motion cues [CUES] f32 LE (drape_body::motion_cues;
+//!                              a set built before them gets them from `drape dataset build` again,
+//!                              which writes only what is missing)
 //! ```
 //!
 //! Per frame (DESIGN.md §2): the simulated garment (world space) has the global orientation removed
@@ -30,6 +33,7 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use drape_body::garment::mesh::vertex_normals;
+use drape_body::motion_cues::{CUES, motion_cues};
 use drape_body::retarget::Retargeter;
 use drape_body::unpose::GarmentFrame;
 use drape_body::uv::RasterPlan;
@@ -37,7 +41,7 @@ use drape_body::uv::atlas::{HEIGHT, WIDTH};
 use drape_body::uv::encode::whole_topology;
 use drape_body::{BodyModel, BodyPose};
 use drape_formats::cache::pc2::read_pc2;
-use drape_formats::motion::read_motion;
+use drape_formats::motion::{Motion, read_motion, standard_rate};
 use drape_pipeline::CancelToken;
 use drape_sim::dataset::{self, DatasetIndex, ItemRecord};
 use glam::Vec3;
@@ -191,6 +195,11 @@ pub enum BuildOutcome {
 
 /// Channels of f16 per frame (target, normals, contact offset, contact normal), then 3 of f32.
 const HALF_CHANNELS: usize = 12;
+
+/// An item's motion-cue file, relative to the set's folder.
+fn cues_file(id: &str) -> String {
+    format!("items/{id}.cues")
+}
 
 fn frame_bytes(hw: usize) -> usize {
     hw * (HALF_CHANNELS * 2 + 3 * 4)
@@ -439,16 +448,35 @@ pub fn build(
         let path = job.out.join(&file);
         let record_path = job.out.join(format!("items/{}.json", rec.id));
         let split = split_of(&motion, &job.val_motions);
+        let motion_path = Path::new(&rec.key.motion);
+        let read = || -> Result<_, TrainingSetError> {
+            let m = read_motion(motion_path).map_err(|e| invalid(motion_path, e.to_string()))?;
+            let retarget = Retargeter::new(&assets.model, &[], &m).map_err(|e| invalid(motion_path, e.to_string()))?;
+            Ok((m, retarget))
+        };
+        let cues_path = job.out.join(cues_file(&rec.id));
+        let write_cues = |m: &Motion, retarget: &Retargeter| {
+            let fps = standard_rate(m.fps as f64);
+            let bytes: Vec<u8> = (0..rec.frames)
+                .flat_map(|k| motion_cues(|f| retarget.pose(m, f), rec.first_frame + k, fps))
+                .flat_map(f32::to_le_bytes)
+                .collect();
+            write_atomic(&cues_path, &bytes)
+        };
         if let Ok(item) = dataset::read_json::<TrainingItem>(&record_path)
             && item.frames == rec.frames
             && item.split == split
             && std::fs::metadata(&path).is_ok_and(|m| m.len() as usize == rec.frames * frame_bytes(h * w))
         {
+            // A set built before the cues: only they are made (a fraction of a second an item).
+            if !std::fs::metadata(&cues_path).is_ok_and(|m| m.len() as usize == rec.frames * CUES * 4) {
+                let (m, retarget) = read()?;
+                write_cues(&m, &retarget)?;
+            }
             return Ok(BuildOutcome::Skipped(item));
         }
-        let motion_path = Path::new(&rec.key.motion);
-        let m = read_motion(motion_path).map_err(|e| invalid(motion_path, e.to_string()))?;
-        let retarget = Retargeter::new(&assets.model, &[], &m).map_err(|e| invalid(motion_path, e.to_string()))?;
+        let (m, retarget) = read()?;
+        write_cues(&m, &retarget)?;
         let cache_path = job.sim.join(&rec.output);
         let cache = read_pc2(&cache_path).map_err(|e| invalid(&cache_path, e.to_string()))?;
         if cache.frames.len() != rec.frames || cache.num_points != ge.loaded.garment.num_vertices() {
@@ -557,6 +585,8 @@ struct StoredFrame {
     half: Vec<f16>,
     /// `[3, H, W]`.
     body: Vec<f32>,
+    /// `[CUES]`; empty when the set has no cue files.
+    cues: Vec<f32>,
 }
 
 /// A split of a training set, read into memory.
@@ -565,6 +595,8 @@ pub struct TrainingSet {
     /// Per garment: template `[3, H, W]` and mask `[H, W]`.
     garments: Vec<GarmentImages>,
     frames: Vec<StoredFrame>,
+    /// Every item has its motion cues (a set built before them has none).
+    pub has_cues: bool,
 }
 
 struct GarmentImages {
@@ -590,6 +622,8 @@ pub struct FlatBatch {
     /// `FrameImages::contact_offset`) `[B, 3, H, W]` each.
     pub contact_point: Vec<f32>,
     pub contact_normal: Vec<f32>,
+    /// `[B, CUES]` motion cues; empty when the set has none.
+    pub motion: Vec<f32>,
 }
 
 impl TrainingSet {
@@ -649,7 +683,33 @@ impl TrainingSet {
             });
         }
         let mut frames = Vec::new();
-        for item in index.items.iter().filter(|i| i.split == split) {
+        let items: Vec<&TrainingItem> = index.items.iter().filter(|i| i.split == split).collect();
+        let has_cues = items.iter().all(|i| dir.join(cues_file(&i.id)).exists());
+        for item in items {
+            let cues = if has_cues {
+                let path = dir.join(cues_file(&item.id));
+                let bytes = std::fs::read(&path).map_err(io_err(&path, "read"))?;
+                if bytes.len() != item.frames * CUES * 4 {
+                    return Err(invalid(
+                        &path,
+                        format!("{} bytes, expected {} frames of {CUES} f32", bytes.len(), item.frames),
+                    ));
+                }
+                let v: Vec<f32> = bytes
+                    .chunks_exact(4)
+                    .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                    .collect();
+                if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                    return Err(invalid(
+                        &path,
+                        format!("frame {}: cue {} is not finite", i / CUES, i % CUES),
+                    ));
+                }
+                v
+            } else {
+                Vec::new()
+            };
+            let mut cues = cues.chunks(CUES);
             let path = dir.join(&item.file);
             let bytes = std::fs::read(&path).map_err(io_err(&path, "read"))?;
             let fb = frame_bytes(hw);
@@ -670,6 +730,7 @@ impl TrainingSet {
                     garment: item.garment,
                     half,
                     body,
+                    cues: cues.next().map(<[f32]>::to_vec).unwrap_or_default(),
                 });
             }
         }
@@ -680,6 +741,7 @@ impl TrainingSet {
             index,
             garments,
             frames,
+            has_cues,
         })
     }
 
@@ -706,6 +768,7 @@ impl TrainingSet {
             mask: Vec::with_capacity(b * hw),
             contact_point: Vec::with_capacity(b * 3 * hw),
             contact_normal: Vec::with_capacity(b * 3 * hw),
+            motion: Vec::with_capacity(b * CUES),
         };
         for &i in picks {
             let f = &self.frames[i];
@@ -719,6 +782,7 @@ impl TrainingSet {
             out.body.extend_from_slice(&f.body);
             out.template.extend_from_slice(&g.template);
             out.mask.extend_from_slice(&g.mask);
+            out.motion.extend_from_slice(&f.cues);
         }
         out
     }

@@ -82,6 +82,12 @@ pub enum ModelSetError {
     Model(#[from] drape_model::ModelError),
     #[error("model {}: no checkpoint (expected config.json there, or body/ and skirt/ checkpoints)", dir.display())]
     NoCheckpoint { dir: PathBuf },
+    #[error(
+        "model {}: it reads {found} motion cues per frame, this build makes {}",
+        dir.display(),
+        drape_body::motion_cues::CUES
+    )]
+    MotionCues { dir: PathBuf, found: usize },
 }
 
 impl ModelSet {
@@ -89,7 +95,16 @@ impl ModelSet {
     /// whichever it is) or `body/` and `skirt/` checkpoints, the non-skirt and the skirt model.
     pub fn open(dir: &Path, backend: BackendKind) -> Result<ModelSet, ModelSetError> {
         let device = backend.device()?;
-        let open = |d: &Path| checkpoint::open_pyramid(d, &device);
+        let open = |d: &Path| -> Result<_, ModelSetError> {
+            let (pyramid, config) = checkpoint::open_pyramid(d, &device)?;
+            match config.motion {
+                Some(m) if m.cues != drape_body::motion_cues::CUES => Err(ModelSetError::MotionCues {
+                    dir: d.into(),
+                    found: m.cues,
+                }),
+                _ => Ok((pyramid, config)),
+            }
+        };
         let single = dir.join("config.json").is_file();
         let cards = if single {
             [ModelCard::read(dir), ModelCard::read(dir)]
