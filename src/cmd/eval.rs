@@ -76,7 +76,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
             filter: a.only.clone(),
         },
         &ctx.cancel,
-        |g| run_graph(g, ctx, "evaluating").map_err(|e| format!("{e:#}")),
+        |g| run_graph(g, ctx, "evaluating").map_err(|e| format!("{e:#}").into()),
     )
     .map_err(anyhow::Error::msg)?;
     let md = eval::markdown(&report);

@@ -19,7 +19,7 @@ struct Lift {
 }
 
 impl FrameStage for Lift {
-    fn apply(&mut self, mut f: DrapedFrame) -> Result<DrapedFrame, String> {
+    fn apply(&mut self, mut f: DrapedFrame) -> Result<DrapedFrame, drape_stages::error::BoxError> {
         f.garment.iter_mut().for_each(|p| p[1] += self.metres);
         Ok(f)
     }

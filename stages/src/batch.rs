@@ -606,9 +606,8 @@ pub fn run_batch(
     let on_complete: crate::drape::OnComplete = Box::new(move |seq, done| {
         let item = by_name
             .get(seq.name())
-            .ok_or_else(|| BatchError::UnknownItem(seq.name().to_string()).to_string())?;
-        // The completion callback's error is the sink's message (the pipeline's errors are text).
-        manifest_job.complete_item(item, done).map_err(|e| e.to_string())
+            .ok_or_else(|| BatchError::UnknownItem(seq.name().to_string()))?;
+        Ok(manifest_job.complete_item(item, done)?)
     });
     let built = crate::drape::build(todo, prepared.run, &prepared.graph, Some(on_complete))?;
     let result = run(built.graph);

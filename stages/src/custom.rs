@@ -6,12 +6,13 @@
 //!
 //! ```no_run
 //! use drape_stages::custom::{CustomStage, FrameStage};
+//! use drape_stages::error::BoxError;
 //! use drape_stages::frame::DrapedFrame;
 //!
 //! /// Lifts the garment by 1 cm (the push-out, after it, still keeps it off the body).
 //! struct Lift;
 //! impl FrameStage for Lift {
-//!     fn apply(&mut self, mut f: DrapedFrame) -> Result<DrapedFrame, String> {
+//!     fn apply(&mut self, mut f: DrapedFrame) -> Result<DrapedFrame, BoxError> {
 //!         f.garment.iter_mut().for_each(|p| p[1] += 0.01);
 //!         Ok(f)
 //!     }
@@ -27,16 +28,18 @@ use drape_body::garment::mesh::vertex_normals;
 use drape_pipeline::{FrameMeta, StageError, Transform};
 use serde::{Serialize, Serializer};
 
+use crate::error::BoxError;
 use crate::frame::DrapedFrame;
 
 /// A stage of your own: one value per worker (per-worker state needs no locking). Frames reach a
 /// stage's workers in any order; each carries its sequence and motion frame.
 pub trait FrameStage: Send + 'static {
     /// The frame, changed or not. An error stops the run (the message is shown with the stage's name
-    /// and the frame); outputs of unfinished sequences are not left.
-    fn apply(&mut self, frame: DrapedFrame) -> Result<DrapedFrame, String>;
+    /// and the frame); outputs of unfinished sequences are not left. Any error type goes (`?`), or a
+    /// message: `Err("why".into())`.
+    fn apply(&mut self, frame: DrapedFrame) -> Result<DrapedFrame, BoxError>;
     /// The input ended (every frame was applied).
-    fn finish(&mut self) -> Result<(), String> {
+    fn finish(&mut self) -> Result<(), BoxError> {
         Ok(())
     }
 }
@@ -123,6 +126,6 @@ impl Transform for CustomTransform {
     }
 
     fn finish(&mut self) -> Result<(), StageError> {
-        self.stage.finish().map_err(StageError::new)
+        self.stage.finish().map_err(|e| StageError::new(e.to_string()))
     }
 }

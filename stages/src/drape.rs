@@ -99,7 +99,7 @@ pub struct DrapeRun {
 }
 
 /// Called when a sequence's outputs are all final (a batch writes the item's manifest).
-pub type OnComplete = Box<dyn Fn(&Sequence, &CompletedSequence) -> Result<(), String> + Send + Sync>;
+pub type OnComplete = Box<dyn Fn(&Sequence, &CompletedSequence) -> Result<(), crate::error::BoxError> + Send + Sync>;
 
 /// The per-worker copies of the models (burn modules clone cheaply; parameters are shared).
 fn worker_models(set: &Option<Arc<ModelSet>>) -> [Option<(drape_model::Pyramid, drape_model::PyramidConfig)>; 2] {

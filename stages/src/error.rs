@@ -20,3 +20,8 @@ impl PathIo {
         }
     }
 }
+
+/// The error of code that callers write (a custom stage, a completion hook): any error type, so an
+/// implementation can use `?` on its own errors, and `"message".into()` or `format!(..).into()`
+/// for a plain message. Shown with its `Display`, after the stage and frame it happened in.
+pub type BoxError = Box<dyn std::error::Error + Send + Sync + 'static>;

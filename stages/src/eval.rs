@@ -227,15 +227,15 @@ pub enum EvalError {
     #[error(transparent)]
     Io(#[from] crate::error::PathIo),
     /// The simulated data set's body could not be rebuilt.
-    #[error("{0}")]
-    Body(String),
+    #[error(transparent)]
+    Body(#[from] crate::training_set::SourceBodyError),
     #[error("{}: item {id} is not in the simulated data set", index.display())]
     MissingItem { index: PathBuf, id: String },
     #[error(transparent)]
     Graph(#[from] drape_pipeline::PipelineError),
     /// The caller's graph run failed.
-    #[error("{0}")]
-    Run(String),
+    #[error(transparent)]
+    Run(crate::error::BoxError),
     #[error("cancelled")]
     Cancelled,
     #[error(transparent)]
@@ -267,7 +267,7 @@ fn read_frames(path: &Path) -> Result<Vec<Vec<Vec3>>, EvalError> {
 pub fn evaluate(
     job: &EvalJob,
     cancel: &CancelToken,
-    run: impl FnOnce(drape_pipeline::Graph) -> Result<RunReport, String>,
+    run: impl FnOnce(drape_pipeline::Graph) -> Result<RunReport, crate::error::BoxError>,
 ) -> Result<EvalReport, EvalError> {
     let index = TrainingIndex::read(&job.data)?;
     let src_path = index.source.join(dataset::INDEX_FILE);
@@ -285,7 +285,7 @@ pub fn evaluate(
         });
     }
     std::fs::create_dir_all(&job.work).map_err(crate::error::PathIo::at(&job.work))?;
-    let model = crate::training_set::source_body(&src).map_err(EvalError::Body)?;
+    let model = crate::training_set::source_body(&src)?;
     let assets = Arc::new(BodyAssets::new(model));
     let mut specs = Vec::new();
     let mut plan = Vec::new();

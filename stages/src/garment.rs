@@ -79,10 +79,20 @@ impl std::fmt::Display for GarmentSpec {
 static BODY_ATLAS: &[u8] = include_bytes!("../../samples/atlas/body.uvatlas");
 static SKIRT_ATLAS: &[u8] = include_bytes!("../../samples/atlas/skirt.uvatlas");
 
+/// A body asset that could not be made: the skirt topology (the body lacks a joint it is cut by) or
+/// a topology's UV atlas. Kept with the asset's cache, so shared by every sequence that asks.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum AssetError {
+    #[error("the skirt topology: {0}")]
+    Skirt(Arc<drape_body::garment::parts::MissingJoint>),
+    #[error("the UV atlas of the {0:?} topology: {1}")]
+    Atlas(TopologyKind, Arc<drape_body::uv::atlas::AtlasError>),
+}
+
 /// One topology of the body with its UV atlas (made on first use: baseline runs never need it).
 pub struct TopologyAtlas {
     pub topology: Topology,
-    atlas: OnceLock<Result<UvAtlas, String>>,
+    atlas: OnceLock<Result<UvAtlas, AssetError>>,
 }
 
 impl TopologyAtlas {
@@ -94,7 +104,7 @@ impl TopologyAtlas {
     }
 
     /// The atlas: the shipped one when `model` is the default body it was made from, else built now.
-    pub fn atlas(&self, model: &BodyModel) -> Result<&UvAtlas, String> {
+    pub fn atlas(&self, model: &BodyModel) -> Result<&UvAtlas, AssetError> {
         self.atlas
             .get_or_init(|| {
                 let shipped = match self.topology.kind {
@@ -109,7 +119,8 @@ impl TopologyAtlas {
                 };
                 match UvAtlas::from_bytes(shipped) {
                     Some(a) if fits(&a) => Ok(a),
-                    _ => UvAtlas::try_build(model, &self.topology).map_err(|e| e.to_string()),
+                    _ => UvAtlas::try_build(model, &self.topology)
+                        .map_err(|e| AssetError::Atlas(self.topology.kind, Arc::new(e))),
                 }
             })
             .as_ref()
@@ -124,8 +135,8 @@ pub const DEFAULT_BODY_NAME: &str = "makehuman-cmu_mb";
 /// an atlas for a body other than the default takes about half a second) and shared by every sequence.
 pub struct BodyAssets {
     pub model: BodyModel,
-    body: OnceLock<Result<Arc<TopologyAtlas>, String>>,
-    skirt: OnceLock<Result<Arc<TopologyAtlas>, String>>,
+    body: OnceLock<Result<Arc<TopologyAtlas>, AssetError>>,
+    skirt: OnceLock<Result<Arc<TopologyAtlas>, AssetError>>,
     body_uv: OnceLock<Option<CornerUv>>,
 }
 
@@ -177,7 +188,7 @@ impl BodyAssets {
     }
 
     /// The topology of `kind` (with its atlas, made when first asked for).
-    pub fn topology(&self, kind: TopologyKind) -> Result<Arc<TopologyAtlas>, String> {
+    pub fn topology(&self, kind: TopologyKind) -> Result<Arc<TopologyAtlas>, AssetError> {
         let cell = match kind {
             TopologyKind::Body => &self.body,
             TopologyKind::Skirt => &self.skirt,
@@ -185,7 +196,9 @@ impl BodyAssets {
         cell.get_or_init(|| {
             let topology = match kind {
                 TopologyKind::Body => Topology::body(&self.model),
-                TopologyKind::Skirt => garment::skirt::skirt_topology(&self.model).map_err(|e| e.to_string())?,
+                TopologyKind::Skirt => {
+                    garment::skirt::skirt_topology(&self.model).map_err(|e| AssetError::Skirt(Arc::new(e)))?
+                }
             };
             Ok(Arc::new(TopologyAtlas::new(topology)))
         })
@@ -201,7 +214,7 @@ impl BodyAssets {
         };
         match spec {
             GarmentSpec::Kind(kind, fit) => {
-                let topo = self.topology(kind.topology()).map_err(make)?;
+                let topo = self.topology(kind.topology()).map_err(|e| make(e.to_string()))?;
                 let params = GarmentParams::for_fit(*kind, *fit);
                 let g = template::make(&self.model, &topo.topology, *kind, &params, &[])
                     .map_err(|e| make(e.to_string()))?;
@@ -227,7 +240,7 @@ impl BodyAssets {
         if file::mask_path(path).is_file() {
             // Registered already (`drape garment make|register`): rest positions + mask.
             let m = file::read_mask(path).map_err(|e| load(e.to_string()))?;
-            let topo = self.topology(m.topology).map_err(load)?;
+            let topo = self.topology(m.topology).map_err(|e| load(e.to_string()))?;
             // Its own UVs where the OBJ has them for every face (`garment register` keeps a raw
             // mesh's), else the atlas layout.
             let (g, own) = file::read_with_uv(path, &topo.topology).map_err(|e| load(e.to_string()))?;
@@ -255,7 +268,7 @@ impl BodyAssets {
         } else {
             TopologyKind::Body
         };
-        let topo = self.topology(kind).map_err(load)?;
+        let topo = self.topology(kind).map_err(|e| load(e.to_string()))?;
         let name = GarmentSpec::Obj(path.into()).name();
         let r = register::register(
             &name,

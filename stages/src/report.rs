@@ -189,26 +189,36 @@ pub fn judge(mut shots: Vec<Shot>, t: &Thresholds) -> QualityReport {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Limit(pub Option<f64>);
 
+/// A threshold that is not a number >= 0 (nor `off`), as given.
+#[derive(Debug, thiserror::Error)]
+pub enum BadLimit {
+    #[error("{0} is not a limit >= 0")]
+    Number(f64),
+    #[error("`{0}` is not a number >= 0 or `off`")]
+    Text(String),
+}
+
 impl Limit {
     /// A finite limit >= 0.
-    pub fn at(v: f64) -> Result<Limit, String> {
+    pub fn at(v: f64) -> Result<Limit, BadLimit> {
         if v.is_finite() && v >= 0.0 {
             Ok(Limit(Some(v)))
         } else {
-            Err(format!("{v} is not a limit >= 0"))
+            Err(BadLimit::Number(v))
         }
     }
 }
 
 /// `off`, or a number >= 0 (the command line's form, and a job file's string form).
 impl std::str::FromStr for Limit {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Limit, String> {
+    type Err = BadLimit;
+    fn from_str(s: &str) -> Result<Limit, BadLimit> {
         if s == "off" {
             return Ok(Limit(None));
         }
-        let v: f64 = s.parse().map_err(|_| format!("`{s}` is not a number >= 0 or `off`"))?;
-        Limit::at(v).map_err(|_| format!("`{s}` is not a number >= 0 or `off`"))
+        let bad = || BadLimit::Text(s.into());
+        let v: f64 = s.parse().map_err(|_| bad())?;
+        Limit::at(v).map_err(|_| bad())
     }
 }
 

@@ -293,7 +293,8 @@ impl Sequence {
             None => None,
             Some(set) if set.shipped_skips(&garment).is_some() => None,
             Some(set) => Some(
-                SequenceModel::prepare(set, &opts.assets, &topology, &garment, spec.seed, opts.levels).map_err(fail)?,
+                SequenceModel::prepare(set, &opts.assets, &topology, &garment, spec.seed, opts.levels)
+                    .map_err(|e| fail(e.to_string()))?,
             ),
         };
         Ok(Sequence {

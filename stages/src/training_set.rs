@@ -70,8 +70,27 @@ pub enum TrainingSetError {
     Invalid { path: PathBuf, message: String },
     #[error(transparent)]
     Dataset(#[from] dataset::DatasetError),
+    #[error(transparent)]
+    Garment(#[from] crate::garment::GarmentError),
+    #[error(transparent)]
+    Asset(#[from] crate::garment::AssetError),
+    #[error("{}: {source}", path.display())]
+    Body {
+        path: PathBuf,
+        #[source]
+        source: Box<SourceBodyError>,
+    },
     #[error("cancelled")]
     Cancelled,
+}
+
+/// The body a simulated data set was made on could not be loaded.
+#[derive(Debug, thiserror::Error)]
+#[error("body `{body}`: {source}")]
+pub struct SourceBodyError {
+    pub body: String,
+    #[source]
+    pub source: drape_body::default_body::LoadError,
 }
 
 fn io_err<'a>(path: &'a Path, action: &'static str) -> impl FnOnce(std::io::Error) -> TrainingSetError + 'a {
@@ -97,12 +116,17 @@ pub enum Split {
     Val,
 }
 
+/// A split name that is neither `train` nor `val`.
+#[derive(Debug, thiserror::Error)]
+#[error("split `{0}`: expected train or val")]
+pub struct UnknownSplit(pub String);
+
 impl Split {
-    pub fn parse(s: &str) -> Result<Split, String> {
+    pub fn parse(s: &str) -> Result<Split, UnknownSplit> {
         match s {
             "train" => Ok(Split::Train),
             "val" => Ok(Split::Val),
-            other => Err(format!("split `{other}`: expected train or val")),
+            other => Err(UnknownSplit(other.into())),
         }
     }
 }
@@ -212,9 +236,12 @@ fn motion_stem(motion: &str) -> String {
 }
 
 /// The body model a simulated data set was made on: the embedded default, or the file its index names.
-pub fn source_body(src: &DatasetIndex) -> Result<BodyModel, String> {
+pub fn source_body(src: &DatasetIndex) -> Result<BodyModel, SourceBodyError> {
     crate::body::default_body::load_body((src.body != crate::garment::DEFAULT_BODY_NAME).then(|| Path::new(&src.body)))
-        .map_err(|e| format!("body `{}`: {e}", src.body))
+        .map_err(|source| SourceBodyError {
+            body: src.body.clone(),
+            source,
+        })
 }
 
 /// The side of the split a motion is on. A left-right mirror (`STEM_mirror`, from
@@ -261,10 +288,8 @@ struct GarmentEncoder {
 }
 
 impl GarmentEncoder {
-    fn new(assets: &BodyAssets, template_path: &Path, atlas_hw: [usize; 2]) -> Result<Self, String> {
-        let loaded = assets
-            .garment(&GarmentSpec::Obj(template_path.to_path_buf()))
-            .map_err(|e| e.to_string())?;
+    fn new(assets: &BodyAssets, template_path: &Path, atlas_hw: [usize; 2]) -> Result<Self, TrainingSetError> {
+        let loaded = assets.garment(&GarmentSpec::Obj(template_path.to_path_buf()))?;
         let atlas = loaded.topology.atlas(&assets.model)?;
         let g = &loaded.garment;
         let plan = RasterPlan::new(atlas, g, HEIGHT, WIDTH);
@@ -408,7 +433,10 @@ pub fn build(
             ));
         }
     }
-    let model = source_body(&src).map_err(|m| invalid(&src_index_path, m))?;
+    let model = source_body(&src).map_err(|source| TrainingSetError::Body {
+        path: src_index_path.clone(),
+        source: Box::new(source),
+    })?;
     let assets = BodyAssets::new(model);
     for d in ["items", "garments"] {
         let p = job.out.join(d);
@@ -422,7 +450,7 @@ pub fn build(
     let mut garments = Vec::new();
     for t in &templates {
         let path = job.sim.join(t);
-        let ge = GarmentEncoder::new(&assets, &path, job.atlas).map_err(|m| invalid(&path, m))?;
+        let ge = GarmentEncoder::new(&assets, &path, job.atlas)?;
         let image = format!("garments/{}.img", ge.name);
         let mut bytes = Vec::with_capacity((ge.template.len() + ge.mask.len()) * 4);
         for v in ge.template.iter().chain(&ge.mask) {

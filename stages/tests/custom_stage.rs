@@ -16,7 +16,7 @@ use drape_stages::sequence::{FrameRange, SequenceSpec};
 
 struct Lift;
 impl FrameStage for Lift {
-    fn apply(&mut self, mut f: DrapedFrame) -> Result<DrapedFrame, String> {
+    fn apply(&mut self, mut f: DrapedFrame) -> Result<DrapedFrame, drape_stages::error::BoxError> {
         f.garment.iter_mut().for_each(|p| p[1] += 0.01);
         Ok(f)
     }
@@ -24,7 +24,7 @@ impl FrameStage for Lift {
 
 struct Fails;
 impl FrameStage for Fails {
-    fn apply(&mut self, f: DrapedFrame) -> Result<DrapedFrame, String> {
+    fn apply(&mut self, f: DrapedFrame) -> Result<DrapedFrame, drape_stages::error::BoxError> {
         if f.motion_frame == 3 {
             return Err("the wind died".into());
         }

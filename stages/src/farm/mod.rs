@@ -38,6 +38,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::batch::{FileRecord, Job, JobError, fnv1a, record};
+use crate::error::PathIo;
 use crate::output::OutputKind;
 use crate::sequence::{Sequence, SequenceSpec};
 use crate::sinks::completion::CompletedSequence;
@@ -72,6 +73,37 @@ pub enum FarmError {
     },
     #[error("{}: {message}", path.display())]
     Io { path: PathBuf, message: String },
+}
+
+/// Why a chunk (or a stitched item) is not complete from an earlier run, or its record could not be
+/// written: shown after the chunk's name ("draping (...)", "incomplete: ...").
+#[derive(Debug, thiserror::Error)]
+pub enum NotComplete {
+    /// No record, or one that does not read (the chunk never finished).
+    #[error(transparent)]
+    Record(#[from] drape_sim::dataset::DatasetError),
+    #[error("it is a chunk of `{0}`")]
+    OtherItem(String),
+    #[error("it was draped with other settings (its settings fingerprint differs from the job's)")]
+    OtherSettings,
+    #[error("{}: records chunk {chunk} frames {}..{}", path.display(), frames[0], frames[1])]
+    OtherWindow {
+        path: PathBuf,
+        chunk: usize,
+        frames: [usize; 2],
+    },
+    #[error(transparent)]
+    Unreadable(#[from] crate::error::PathIo),
+    #[error("{} changed since its task wrote it (or a re-run was cut short)", .0.display())]
+    Changed(PathBuf),
+    #[error("the metrics cover {got} frames of the chunk's {want}")]
+    Metrics { got: usize, want: usize },
+    #[error("not stitched")]
+    NotStitched,
+    #[error("stitched with other settings")]
+    StitchedWithOtherSettings,
+    #[error("{} changed since it was stitched", .0.display())]
+    ChangedSinceStitched(PathBuf),
 }
 
 impl FarmError {
@@ -282,38 +314,33 @@ impl FarmJob {
 
     /// Is the chunk complete from an earlier run: its record matches this job and every file it lists
     /// still has its size and hash? Returns the record, or why not.
-    pub fn check_chunk(&self, t: &ChunkTask) -> Result<ChunkRecord, String> {
+    pub fn check_chunk(&self, t: &ChunkTask) -> Result<ChunkRecord, NotComplete> {
         let path = self.record_path(&t.item.name, t.chunk);
-        let r: ChunkRecord = drape_sim::dataset::read_json(&path).map_err(|e| e.to_string())?;
+        let r: ChunkRecord = drape_sim::dataset::read_json(&path)?;
         self.verify_record(&t.item, &r)?;
         if r.chunk != t.chunk || r.frames != [t.frames.start, t.frames.end] {
-            return Err(format!(
-                "{}: records chunk {} frames {}..{}",
-                path.display(),
-                r.chunk,
-                r.frames[0],
-                r.frames[1]
-            ));
+            return Err(NotComplete::OtherWindow {
+                path,
+                chunk: r.chunk,
+                frames: r.frames,
+            });
         }
         Ok(r)
     }
 
     /// A record's fingerprint against the job's, and its files against the disk.
-    pub(crate) fn verify_record(&self, item: &SequenceSpec, r: &ChunkRecord) -> Result<(), String> {
+    pub(crate) fn verify_record(&self, item: &SequenceSpec, r: &ChunkRecord) -> Result<(), NotComplete> {
         if r.item != item.name {
-            return Err(format!("it is a chunk of `{}`", r.item));
+            return Err(NotComplete::OtherItem(r.item.clone()));
         }
         if r.fingerprint != self.job.fingerprint(item) {
-            return Err("it was draped with other settings (its settings fingerprint differs from the job's)".into());
+            return Err(NotComplete::OtherSettings);
         }
         for f in &r.files {
             let path = self.job.out.join(&f.path);
-            let now = record(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+            let now = record(&path).map_err(PathIo::at(&path))?;
             if (now.bytes, &now.fnv1a64) != (f.bytes, &f.fnv1a64) {
-                return Err(format!(
-                    "{} changed since its task wrote it (or a re-run was cut short)",
-                    path.display()
-                ));
+                return Err(NotComplete::Changed(path));
             }
         }
         Ok(())
@@ -321,10 +348,15 @@ impl FarmJob {
 
     /// Write the record of a chunk whose files are all final (atomically; last, so a record means a
     /// complete chunk).
-    pub fn write_record(&self, t: &ChunkTask, seq: &Sequence, done: &CompletedSequence) -> Result<ChunkRecord, String> {
+    pub fn write_record(
+        &self,
+        t: &ChunkTask,
+        seq: &Sequence,
+        done: &CompletedSequence,
+    ) -> Result<ChunkRecord, NotComplete> {
         let mut files = Vec::new();
         for f in &done.files {
-            let mut r = record(f).map_err(|e| format!("{}: {e}", f.display()))?;
+            let mut r = record(f).map_err(PathIo::at(f))?;
             r.path = f
                 .strip_prefix(&self.job.out)
                 .map_or_else(|_| f.clone(), Path::to_path_buf);
@@ -345,14 +377,13 @@ impl FarmJob {
             per_frame: metrics.per_frame,
         };
         if rec.per_frame.len() != t.frames.len() {
-            return Err(format!(
-                "the metrics cover {} frames of the chunk's {}",
-                rec.per_frame.len(),
-                t.frames.len()
-            ));
+            return Err(NotComplete::Metrics {
+                got: rec.per_frame.len(),
+                want: t.frames.len(),
+            });
         }
         let path = self.record_path(&t.item.name, t.chunk);
-        drape_sim::dataset::write_json_atomic(&path, &rec).map_err(|e| e.to_string())?;
+        drape_sim::dataset::write_json_atomic(&path, &rec)?;
         Ok(rec)
     }
 }

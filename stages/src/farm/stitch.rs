@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::{ChunkRecord, FarmError, FarmJob, topology_signature};
+use super::{ChunkRecord, FarmError, FarmJob, NotComplete, topology_signature};
 use crate::batch::Manifest;
 use crate::output::OutputKind;
 use crate::sequence::{RunOptions, Sequence, SequenceSpec};
@@ -214,7 +214,7 @@ fn chunk_records(farm: &FarmJob, item: &SequenceSpec, seq: &Sequence) -> Result<
                 first.draped_with
             )));
         }
-        farm.verify_record(item, &r).map_err(bad)?;
+        farm.verify_record(item, &r).map_err(|e| bad(e.to_string()))?;
         found[i] = Some((path, r));
     }
     let missing: Vec<String> = found
@@ -326,16 +326,16 @@ impl FarmJob {
         }
     }
 
-    fn manifest_unchanged(&self, item: &SequenceSpec) -> Result<Manifest, String> {
+    fn manifest_unchanged(&self, item: &SequenceSpec) -> Result<Manifest, NotComplete> {
         let path = self.job.manifest_path(item);
-        let m: Manifest = drape_sim::dataset::read_json(&path).map_err(|_| "not stitched".to_string())?;
+        let m: Manifest = drape_sim::dataset::read_json(&path).map_err(|_| NotComplete::NotStitched)?;
         if m.fingerprint != self.job.fingerprint(item) {
-            return Err("stitched with other settings".into());
+            return Err(NotComplete::StitchedWithOtherSettings);
         }
         for f in &m.files {
             let len = std::fs::metadata(&f.path).map(|m| m.len());
             if len.as_ref().ok() != Some(&f.bytes) {
-                return Err(format!("{} changed since it was stitched", f.path.display()));
+                return Err(NotComplete::ChangedSinceStitched(f.path.clone()));
             }
         }
         Ok(m)

@@ -8,7 +8,24 @@ use drape_body::uv::encode::whole_topology;
 use drape_model::burn::prelude::Tensor;
 
 use super::{ModelSet, at_resolution, channel_first};
-use crate::garment::{BodyAssets, TopologyAtlas};
+use crate::garment::{AssetError, BodyAssets, TopologyAtlas};
+
+/// Why a sequence cannot be draped with the run's models.
+#[derive(Debug, thiserror::Error)]
+pub enum SequenceModelError {
+    #[error("model {}: no {} model for this garment (it drapes on the {} topology)", dir.display(), if *kind == TopologyKind::Skirt { "skirt" } else { "non-skirt" }, kind.name())]
+    NoModel {
+        dir: std::path::PathBuf,
+        kind: TopologyKind,
+    },
+    #[error("model {}: atlas {}x{} is not the {HEIGHT}x{WIDTH} atlas scaled down by a power of two", dir.display(), atlas[0], atlas[1])]
+    Atlas { dir: std::path::PathBuf, atlas: [usize; 2] },
+    #[error(transparent)]
+    Asset(#[from] AssetError),
+    /// The backend could not hand back a latent it drew.
+    #[error("latent: {0}")]
+    Latent(String),
+}
 
 /// What a sequence keeps for model mode: computed once, shared by every frame.
 pub struct SequenceModel {
@@ -39,26 +56,18 @@ impl SequenceModel {
         g: &Garment,
         seed: u64,
         levels: Option<usize>,
-    ) -> Result<SequenceModel, String> {
+    ) -> Result<SequenceModel, SequenceModelError> {
         let kind = topo.topology.kind;
-        let (pyramid, config) = set.get(kind).ok_or_else(|| {
-            format!(
-                "model {}: no {} model for this garment (it drapes on the {} topology)",
-                set.dir.display(),
-                if kind == TopologyKind::Skirt {
-                    "skirt"
-                } else {
-                    "non-skirt"
-                },
-                kind.name()
-            )
+        let (pyramid, config) = set.get(kind).ok_or_else(|| SequenceModelError::NoModel {
+            dir: set.dir.clone(),
+            kind,
         })?;
         let [h, w] = config.atlas;
         if !HEIGHT.is_multiple_of(h) || !WIDTH.is_multiple_of(w) || HEIGHT / h != WIDTH / w {
-            return Err(format!(
-                "model {}: atlas {h}x{w} is not the {HEIGHT}x{WIDTH} atlas scaled down by a power of two",
-                set.dir.display()
-            ));
+            return Err(SequenceModelError::Atlas {
+                dir: set.dir.clone(),
+                atlas: [h, w],
+            });
         }
         let atlas = topo.atlas(&assets.model)?;
         let rest: Vec<f32> = g.rest.iter().flat_map(|p| p.to_array()).collect();
@@ -68,12 +77,12 @@ impl SequenceModel {
         let body_plan = RasterPlan::new(atlas, &body_garment, HEIGHT, WIDTH);
         let garment_plan = RasterPlan::new(atlas, g, h, w);
         let lat = pyramid.seeded_latents(1, seed, config.latent_hw(), &set.device);
-        let flat = |t: &Tensor<4>| -> Result<(Vec<f32>, [usize; 4]), String> {
+        let flat = |t: &Tensor<4>| -> Result<(Vec<f32>, [usize; 4]), SequenceModelError> {
             let v = t
                 .clone()
                 .into_data()
                 .try_to_vec::<f32>()
-                .map_err(|e| format!("latent: {e:?}"))?;
+                .map_err(|e| SequenceModelError::Latent(format!("{e:?}")))?;
             Ok((v, t.dims()))
         };
         let latents = lat.levels.iter().map(flat).collect::<Result<Vec<_>, _>>()?;

@@ -120,6 +120,23 @@ struct DatasetItem {
     fabric: Fabric,
 }
 
+/// Why one item of a data-set run failed: recorded in the index (`FailedItem::error`) and printed.
+#[derive(Debug, thiserror::Error)]
+enum ItemError {
+    #[error("another worker panicked holding the motion cache")]
+    Lock,
+    #[error(transparent)]
+    Motion(#[from] drape_formats::motion::MotionError),
+    #[error("{0}: not complete (its simulate task has not run or failed)")]
+    NotComplete(String),
+    #[error(transparent)]
+    Simulate(#[from] SimulateError),
+    #[error(transparent)]
+    Graph(#[from] PipelineError),
+    #[error(transparent)]
+    Dataset(#[from] dataset::DatasetError),
+}
+
 fn io_err(path: &Path, e: impl std::fmt::Display) -> SimulateError {
     SimulateError::Io {
         path: path.to_path_buf(),
@@ -207,15 +224,15 @@ pub fn run_dataset(
     let workers = job.jobs.max(1).min(plan.len().max(1));
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let item_threads = (cores / workers).max(1);
-    let run_item = |item: &DatasetItem| -> Result<ItemOutcome, String> {
+    let run_item = |item: &DatasetItem| -> Result<ItemOutcome, ItemError> {
         let id = item.key.id();
         // Motions are read once, by the first item that needs one.
         let motion = {
-            let mut slot = motions[item.motion].lock().map_err(|_| "motion lock".to_string())?;
+            let mut slot = motions[item.motion].lock().map_err(|_| ItemError::Lock)?;
             match &*slot {
                 Some(m) => m.clone(),
                 None => {
-                    let m = Arc::new(read_motion(&job.motions[item.motion]).map_err(|e| e.to_string())?);
+                    let m = Arc::new(read_motion(&job.motions[item.motion])?);
                     *slot = Some(m.clone());
                     m
                 }
@@ -229,7 +246,7 @@ pub fn run_dataset(
             return Ok(ItemOutcome::Skipped(rec));
         }
         if job.mode == DatasetMode::Index {
-            return Err(format!("{id}: not complete (its simulate task has not run or failed)"));
+            return Err(ItemError::NotComplete(id));
         }
         // Not complete: whatever is there is stale or partial and is replaced.
         let _ = std::fs::remove_file(&record_path);
@@ -246,9 +263,8 @@ pub fn run_dataset(
             with_body: false,
             threads: item_threads,
             preview: None,
-        })
-        .map_err(|e| e.to_string())?;
-        graph.run_with(cancel, |_| {}).map_err(|e| e.to_string())?;
+        })?;
+        graph.run_with(cancel, |_| {})?;
         let s = summary();
         let record = ItemRecord {
             id: id.clone(),
@@ -261,7 +277,7 @@ pub fn run_dataset(
             template: template.clone(),
             quality: s.quality,
         };
-        dataset::write_json_atomic(&record_path, &record).map_err(|e| e.to_string())?;
+        dataset::write_json_atomic(&record_path, &record)?;
         Ok(ItemOutcome::Done(record))
     };
     std::thread::scope(|scope| {
@@ -277,7 +293,7 @@ pub fn run_dataset(
                         ItemOutcome::Failed(FailedItem {
                             id: item.key.id(),
                             key: item.key.clone(),
-                            error,
+                            error: error.to_string(),
                         })
                     });
                     // A cancelled item is not a failure of the item: it is simply not done.

@@ -20,7 +20,7 @@ pub struct CompletedSequence {
     pub metrics: Option<SequenceMetrics>,
 }
 
-type Hook = Box<dyn Fn(&Sequence, &CompletedSequence) -> Result<(), String> + Send + Sync>;
+type Hook = crate::drape::OnComplete;
 
 #[derive(Default)]
 struct Pending {

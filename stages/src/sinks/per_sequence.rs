@@ -28,8 +28,14 @@ pub enum SinkError {
     #[error(transparent)]
     Cache(#[from] drape_formats::cache::CacheError),
     /// A preview sheet could not be written (the message carries the OS reason).
-    #[error("preview {0}")]
-    Preview(String),
+    #[error("preview {sheet}{}", with_reason(sheet))]
+    Preview { sheet: drape_formats::preview::SheetError },
+}
+
+/// `": REASON"` from an error's source (the OS's or the encoder's), which the sheet's own message
+/// leaves out.
+fn with_reason(e: &dyn std::error::Error) -> String {
+    e.source().map(|s| format!(": {s}")).unwrap_or_default()
 }
 
 /// What a sink writes for one sequence; name the frame in an error where it matters.

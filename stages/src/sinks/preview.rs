@@ -23,14 +23,12 @@ pub(crate) fn picked(i: usize, n: usize, count: usize) -> bool {
 }
 
 /// Write `sheet` to `out` under a temporary name first, so a failed write leaves nothing there.
-pub(crate) fn write_sheet(sheet: &drape_formats::preview::ContactSheet, out: &std::path::Path) -> Result<(), String> {
+pub(crate) fn write_sheet(
+    sheet: &drape_formats::preview::ContactSheet,
+    out: &std::path::Path,
+) -> Result<(), SinkError> {
     // The sheet writes through a temporary and renames it into place itself.
-    sheet.write_png(out).map_err(|e| {
-        let reason = std::error::Error::source(&e)
-            .map(|s| format!(": {s}"))
-            .unwrap_or_default();
-        format!("{e}{reason}")
-    })
+    sheet.write_png(out).map_err(|sheet| SinkError::Preview { sheet })
 }
 
 /// A picked frame: (tile centre, garment, body), metres.
@@ -85,7 +83,7 @@ impl PreviewSink {
             .collect()
     }
 
-    fn write_sheets(&self, seq: &Sequence, frames: &[Picked]) -> Result<Vec<PathBuf>, String> {
+    fn write_sheets(&self, seq: &Sequence, frames: &[Picked]) -> Result<Vec<PathBuf>, SinkError> {
         let facing = seq.retargeter.pose(&seq.motion, seq.frames.start).rotations[0];
         let sheet = draw_sheet(frames, &seq.assets.model.faces, &seq.garment.faces, facing);
         let mut written = Vec::new();
@@ -121,7 +119,7 @@ impl SequenceSink for PreviewSink {
         if Self::outputs(seq).is_empty() {
             return Ok(Finished::default());
         }
-        let files = self.write_sheets(seq, &frames).map_err(SinkError::Preview)?;
+        let files = self.write_sheets(seq, &frames)?;
         Ok(Finished::files(files))
     }
 }
