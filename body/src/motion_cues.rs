@@ -5,12 +5,13 @@
 //! turns or how hard it accelerates; yet a garment hangs along the effective gravity it feels in the
 //! body's frame (g − a: none in the flight of a jump, sideways in a spin's turn) and lags behind its
 //! recent swings. These cues carry that, beyond the paper's single-frame conditions (notes/
-//! training.md, session 16: on our data a ridge and a random-feature map from the body image gain
-//! 10-12 % of validation error with them, mostly from the lagged effective gravity).
+//! training.md, session 16: on our data a kernel map from the body image loses 7-13 % of its
+//! validation error on the bottoms with them, mostly from the lagged effective gravity).
 //!
 //! Per frame, [`CUES`] numbers, all in the root's frame (the canonical frame), dimensionless:
 //! for each lag in [`LAGS_S`]: the effective gravity `R₀⁻¹ (g − a)` / 9.81 (3), the root's angular
-//! velocity / 2π (3, turns per second); then the root's linear velocity / 2 m/s (3). Causal (frames
+//! velocity / 2π (3, turns per second); then the root's linear velocity / 2 m/s (3): 33 numbers.
+//! Lags and steps are in seconds, so a clip's frame rate does not change what they mean. Causal (frames
 //! at and before `f` only, a streaming stage can compute them) and deterministic; frames before the
 //! first are the first (the body is taken as at rest before the clip starts).
 
@@ -18,13 +19,15 @@ use glam::{Quat, Vec3};
 
 use crate::skin::BodyPose;
 
-/// Lags of the gravity and spin cues, seconds (0, 3, 8 and 15 frames at 60 fps).
-pub const LAGS_S: [f64; 4] = [0.0, 0.05, 0.1333, 0.25];
+/// Lags of the gravity and spin cues, seconds: the cloth still swings from what the body did half a
+/// second and more ago (scripts/motion_cue_probe.py: lags to 0.75 s explain 7-13 % of the bottoms'
+/// validation error beyond the body image, lags to 0.25 s 3-7 %).
+pub const LAGS_S: [f64; 5] = [0.0, 0.1, 0.25, 0.5, 0.75];
 /// Numbers per frame: 6 per lag and the velocity.
 pub const CUES: usize = 6 * LAGS_S.len() + 3;
-/// Finite-difference step, seconds (2 frames at 60 fps): one frame of 60 fps motion capture makes
+/// Finite-difference step, seconds (4 frames at 60 fps, 2 at 30): one frame of motion capture makes
 /// accelerations noisy, and the cloth responds to forces over tens of milliseconds anyway.
-const STEP_S: f64 = 1.0 / 30.0;
+const STEP_S: f64 = 1.0 / 15.0;
 /// Standard gravity, m/s², along −Y (the simulator's and the body's up is +Y).
 pub const GRAVITY: Vec3 = Vec3::new(0.0, -9.81, 0.0);
 
@@ -120,8 +123,8 @@ mod tests {
             close(&c[6 * i..6 * i + 3], &[0.0; 3], 1e-3);
         }
         // Falling for a second at the lag-0 frame: the velocity is g·t (less half a step, the
-        // backward difference's centre), in units of 2 m/s.
-        let t = 1.0 - 1.0 / 60.0;
+        // backward difference's centre: 2 frames), in units of 2 m/s.
+        let t = 1.0 - 2.0 / 60.0;
         close(&c[CUES - 3..], &[0.0, -9.81 * t / 2.0, 0.0], 2e-3);
         // Accelerating along world +Z at 4.905 m/s² while turned 90° about Y: the cloth feels g and
         // half of g backwards, which is along the root's +X.
@@ -161,22 +164,23 @@ mod tests {
 
     #[test]
     fn the_cues_are_causal_and_lag_by_their_stated_times() {
-        // A step in acceleration at frame 100: frame 100's lag-0 cue sees it, its 0.25 s cue (15
+        // A step in acceleration at frame 100: frame 108's lag-0 cue sees it, its 0.25 s cue (15
         // frames back) does not; later frames never change an earlier frame's cues.
         let jerk = |f: usize| {
             let t = f.saturating_sub(100) as f32 / FPS as f32;
             pose(Quat::IDENTITY, Vec3::new(0.5 * 9.81 * t * t, 0.0, 0.0))
         };
-        let c = motion_cues(jerk, 104, FPS);
+        let c = motion_cues(jerk, 108, FPS);
         assert!(c[0] < -0.5, "lag 0 feels the push backwards: {:?}", &c[0..3]);
-        close(&c[18..21], &[0.0, -1.0, 0.0], 1e-6);
+        assert_eq!(LAGS_S[2], 0.25);
+        close(&c[12..15], &[0.0, -1.0, 0.0], 1e-6);
         let rest = |f: usize| {
-            if f <= 104 {
+            if f <= 108 {
                 jerk(f)
             } else {
                 pose(Quat::IDENTITY, Vec3::splat(9.0))
             }
         };
-        assert_eq!(motion_cues(rest, 104, FPS), c);
+        assert_eq!(motion_cues(rest, 108, FPS), c);
     }
 }
