@@ -245,8 +245,7 @@ fn linear_fields_rasterise_exactly_and_masks_have_no_holes() {
     let img = plan.rasterize(&vals, 3);
     let mut checked = 0;
     for t in &plan.taps {
-        let verts_front = t.verts.iter().all(|&v| plan.vertex_px[v as usize][0].is_finite());
-        if !verts_front || t.bary.iter().any(|w| *w < 0.0) || (t.pixel as usize / WIDTH) >= HALF {
+        if t.bary.iter().any(|w| *w < 0.0) || (t.pixel as usize / WIDTH) >= HALF {
             continue;
         }
         let want = (
@@ -254,14 +253,15 @@ fn linear_fields_rasterise_exactly_and_masks_have_no_holes() {
             (t.pixel as usize / WIDTH) as f32 + 0.5,
         );
         let got = img.px(t.pixel as usize / WIDTH, t.pixel as usize % WIDTH);
-        if (got[0] - want.0).abs() < 1e-3 && (got[1] - want.1).abs() < 1e-3 {
-            checked += 1;
-        } else {
-            // A pixel of a face whose corners are seam vertices with a front UV from another face.
-            continue;
-        }
+        assert!(
+            (got[0] - want.0).abs() < 1e-3 && (got[1] - want.1).abs() < 1e-3,
+            "pixel {}: {got:?} for its centre {want:?}",
+            t.pixel
+        );
+        checked += 1;
     }
-    assert!(checked > 5000, "{checked}");
+    // Every front pixel inside a face (the extended ones: every_pixel_weights_its_face_corners...).
+    assert!(checked > 30_000, "{checked}");
     // No background pixel is enclosed by the mask in either half (holes were inpainted into it).
     assert!(plan.taps.len() + plan.holes.len() == img.mask.iter().filter(|m| **m > 0.0).count());
     let posn: Vec<f32> = g.rest.iter().flat_map(|p| p.to_array()).collect();
@@ -359,4 +359,53 @@ fn a_frame_encodes_into_four_masked_images() {
     assert!(unit as f32 > 0.95 * n.mask.iter().sum::<f32>());
     // The body image covers more than the garment.
     assert!(enc.images[2].1.mask.iter().sum::<f32>() > u.mask.iter().sum::<f32>() * 1.5);
+}
+
+/// Every pixel's barycentric weights, inside a face or extended past its edge, are the affine
+/// coordinates of the pixel's centre in that face's corner positions (taken from the atlas, not
+/// from the plan): so any field linear in the UV is reproduced exactly, at every pixel of both
+/// halves, at the atlas resolution and a pyramid level's. No pixel is skipped: a wrong weight on any
+/// one fails this.
+#[test]
+fn every_pixel_weights_its_face_corners_to_its_own_centre() {
+    let m = garment_common::body();
+    let body = Topology::body(&m);
+    let skirt = skirt_topology(&m).unwrap();
+    for kind in [
+        template::GarmentKind::LongSleeve,
+        template::GarmentKind::Trousers,
+        template::GarmentKind::Dress,
+    ] {
+        let topo = if kind.topology() == TopologyKind::Skirt {
+            &skirt
+        } else {
+            &body
+        };
+        let a = UvAtlas::build(&m, topo).unwrap();
+        let g = template::make(&m, topo, kind, &GarmentParams::default_for(kind), &[]).unwrap();
+        for (h, w) in [(HEIGHT, WIDTH), (HEIGHT / 4, WIDTH / 4)] {
+            let plan = RasterPlan::new(&a, &g, h, w);
+            let half_rows = h / 2;
+            let (mut worst, mut worst_sum) = (0.0f32, 0.0f32);
+            for t in &plan.taps {
+                let (y, x) = (t.pixel as usize / w, t.pixel as usize % w);
+                let half = (y / half_rows) as u8;
+                let corner = |k: usize| a.corner_px(half, g.vertices[t.verts[k] as usize], h, w);
+                let at: Vec2 = (0..3).map(|k| corner(k) * t.bary[k]).sum();
+                let centre = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+                worst = worst.max(at.distance(centre));
+                worst_sum = worst_sum.max((t.bary.iter().sum::<f32>() - 1.0).abs());
+            }
+            println!(
+                "{} at {h}x{w}: {} pixels, worst {worst:.2e} px, weights sum to 1 within {worst_sum:.1e}",
+                kind.name(),
+                plan.taps.len()
+            );
+            assert!(
+                worst < 1e-3 && worst_sum < 1e-5,
+                "{} at {h}x{w}: {worst} px, {worst_sum}",
+                kind.name()
+            );
+        }
+    }
 }

@@ -349,6 +349,12 @@ fn every_garment_on_every_clip_stays_finite_and_on_the_body() {
                 worst_inside = worst_inside.max(f.quality.inside_percent);
             }
             eprintln!("{label}: worst inside {worst_inside:.3}%");
+            // Measured (session 16): 0-1.7 % in the worst frame of any garment and clip (trousers in
+            // the backflip's tuck); with body collision off, 15-61 %.
+            assert!(
+                worst_inside < 3.0,
+                "{label}: {worst_inside:.3}% of the vertices inside the body in a frame"
+            );
         }
     }
 }
@@ -379,6 +385,13 @@ fn every_clip_with_every_fabric_stays_finite_and_on_the_body() {
                 worst_mean * 100.0,
                 strain_sum / 12.0 * 100.0,
                 glued_sum / 12.0 * 100.0
+            );
+            // Measured (session 16): 0-3.8 % in the worst of the 12 fastest frames (denim in the
+            // backflip); with body collision off, 15-61 %.
+            assert!(
+                worst_inside < 6.0,
+                "shorts/{clip}/{}: {worst_inside:.3}% of the vertices inside the body in a frame",
+                fabric.name
             );
             // The shorts' fast clips miss the 3 % goal because the body forces it: the skin under them
             // stretches more (linear blend skinning at the hips), and the cloth must stay below that.
