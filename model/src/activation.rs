@@ -288,6 +288,10 @@ mod tests {
     }
 
     #[test]
+    #[cfg_attr(
+        not(host_avx512),
+        ignore = "needs AVX-512F: elsewhere the vector path is the scalar one"
+    )]
     fn the_vector_path_matches_the_scalar_one() {
         // −20 … 20 plus the special values, 16 lanes and a partial tail.
         let mut v: Vec<f32> = (-200_000..=200_000).map(|i| i as f32 * 1e-4).collect();

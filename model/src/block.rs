@@ -338,7 +338,7 @@ mod fused_tests {
         let x = rand_tensor(dims, 5, &dev) * 2.0 + 0.3;
         let want = to_vec(block.forward_ops(x.clone()));
         if !applies(&block.dwconv, &x) {
-            eprintln!("no avx512f on this CPU: the fused block is not tested here");
+            // Only where the CPU lacks the kernel's path (the tests that need it are ignored there).
             assert_eq!(
                 to_vec(block.forward(x)),
                 want,
@@ -361,6 +361,10 @@ mod fused_tests {
     }
 
     #[test]
+    #[cfg_attr(
+        not(host_avx512),
+        ignore = "needs AVX-512F, the fused block's only path (issue 18 adds AVX2)"
+    )]
     fn matches_burns_ops() {
         check(8, 7, [1, 8, 16, 8], None);
         check(32, 7, [2, 32, 12, 20], None); // batch 2, a tile shorter than the default
@@ -368,12 +372,27 @@ mod fused_tests {
     }
 
     #[test]
+    #[cfg_attr(
+        not(host_avx512),
+        ignore = "needs AVX-512F, the fused block's only path (issue 18 adds AVX2)"
+    )]
     fn covers_partial_panels_tiles_and_rows() {
         // 12 channels: a partial last panel of the second layer (12 = 8 + 4); tiles of 32 and 64
         // pixels that start mid-row and end in a partial 32-column block (7·13 = 91 pixels).
         check(12, 7, [1, 12, 7, 13], Some(32));
         check(12, 7, [2, 12, 7, 13], Some(64));
         check(4, 7, [1, 4, 3, 2], Some(32)); // image smaller than the kernel: every tap clipped
+    }
+
+    /// Where the fused block cannot run, `forward` is the block's burn ops, bit for bit.
+    #[test]
+    #[cfg_attr(host_avx512, ignore = "this CPU has AVX-512F: forward() runs the fused block")]
+    fn without_the_kernel_forward_is_burns_ops() {
+        let dev = device();
+        let block = ConvNextBlockConfig::new(8, 7).with_layer_scale(0.7).init(&dev);
+        let x = rand_tensor([1, 8, 9, 6], 5, &dev);
+        assert!(!applies(&block.dwconv, &x));
+        assert_eq!(to_vec(block.forward(x.clone())), to_vec(block.forward_ops(x)));
     }
 
     #[test]

@@ -114,16 +114,16 @@ mod tests {
         let want = to_vec(conv.forward(input.clone()));
         let got = to_vec(forward(&conv, input));
         assert_eq!(got.len(), want.len());
-        if !available() {
-            eprintln!("no avx512f on this CPU: the direct kernel is not tested here");
-            assert_eq!(got, want, "without the kernel, forward() is burn's conv");
-            return;
-        }
+        assert!(available(), "the kernel's path cannot run on this CPU");
         let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
         assert!(worst < 1e-5, "{cin}->{cout} k{k:?} {x:?}: max diff {worst}");
     }
 
     #[test]
+    #[cfg_attr(
+        not(host_avx512),
+        ignore = "needs AVX-512F, the kernel's only path (issue 18 adds AVX2)"
+    )]
     fn matches_burn_conv2d_with_same_padding() {
         check(3, 16, [5, 5], PaddingConfig2d::Same, [1, 3, 12, 9]);
         check(16, 8, [3, 3], PaddingConfig2d::Same, [2, 16, 10, 7]);
@@ -131,6 +131,10 @@ mod tests {
     }
 
     #[test]
+    #[cfg_attr(
+        not(host_avx512),
+        ignore = "needs AVX-512F, the kernel's only path (issue 18 adds AVX2)"
+    )]
     fn covers_partial_blocks_tiles_and_row_groups() {
         // Two channel blocks (40 = 32 + 8), a partial last weight panel (19 = 2·8 + 3), rows wider
         // than a tile with a partial last tile (45 = 32 + 13), a partial last row group (9 = 2·4 + 1).
@@ -139,10 +143,27 @@ mod tests {
     }
 
     #[test]
+    #[cfg_attr(
+        not(host_avx512),
+        ignore = "needs AVX-512F, the kernel's only path (issue 18 adds AVX2)"
+    )]
     fn handles_valid_asymmetric_and_wide_padding() {
         check(3, 4, [3, 5], PaddingConfig2d::Valid, [1, 3, 9, 11]);
         check(3, 4, [4, 2], PaddingConfig2d::Same, [1, 3, 8, 6]); // even kernel: uneven padding
         check(2, 3, [3, 3], PaddingConfig2d::Explicit(4, 1, 4, 1), [1, 2, 5, 4]); // padding > k/2
+    }
+
+    /// Where the kernel cannot run, `forward` is burn's conv, bit for bit.
+    #[test]
+    #[cfg_attr(host_avx512, ignore = "this CPU has AVX-512F: forward() runs the kernel")]
+    fn without_the_kernel_forward_is_burns_conv() {
+        let dev = device();
+        let conv = Conv2dConfig::new([3, 4], [3, 3])
+            .with_padding(PaddingConfig2d::Same)
+            .init(&dev);
+        let input = rand_tensor([1, 3, 6, 5], 7, &dev);
+        assert!(!available());
+        assert_eq!(to_vec(forward(&conv, input.clone())), to_vec(conv.forward(input)));
     }
 
     #[test]
