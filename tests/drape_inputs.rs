@@ -56,21 +56,34 @@ fn a_bvh_of_the_walk_drapes_like_the_deepmimic_walk() {
 fn an_amass_npz_drapes_and_moves_the_legs() {
     let dir = tempfile::tempdir().unwrap();
     let npz = dir.path().join("stride.npz");
-    // A synthetic AMASS (SMPL-H, 156 values a frame) stride: hips swing ±0.5 rad about x in opposite
-    // phase at 60 fps, the root walks forward 1 m/s.
+    // A synthetic AMASS (SMPL-H, 156 values a frame) stride, in AMASS's own convention: Z up, so the
+    // root is turned +90° about x (SMPL's Y-up body stands in the Z-up world) with the pelvis 0.9 m
+    // up; hips swing ±0.5 rad about x in opposite phase at 60 fps; the root walks 1 m/s along y.
     let script = format!(
         "import numpy as np\n\
          f = {FRAMES}\n\
          t = np.arange(f) / 60.0\n\
          poses = np.zeros((f, 156))\n\
+         poses[:, 0] = np.pi / 2\n\
          poses[:, 3] = 0.5 * np.sin(2 * np.pi * t * 3)\n\
          poses[:, 6] = -0.5 * np.sin(2 * np.pi * t * 3)\n\
-         trans = np.stack([np.zeros(f), np.full(f, 0.9), t], axis=1)\n\
+         trans = np.stack([np.zeros(f), t, np.full(f, 0.9)], axis=1)\n\
          np.savez(r'{}', poses=poses, trans=trans, betas=np.zeros(16), mocap_framerate=np.array(60.0), gender=np.array('neutral'))\n",
         npz.display()
     );
     ok(Command::new(python()).args(["-c", &script]));
     let frames = drape_and_check(&npz, dir.path());
+    // The body stands (Y up after the reader's conversion): the trousers reach from the waist, near
+    // 1 m, to the ankles; a body lying on the floor (the clip read in the wrong up axis) spans 0.3 m.
+    let (lo, hi) = frames[0]
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p[1]), hi.max(p[1]))
+        });
+    assert!(
+        hi > 0.85 && lo < 0.2 && hi - lo > 0.7,
+        "trousers span y {lo}..{hi}: the body is not standing"
+    );
     // The legs swing: trouser vertices below the knees move between frames 0 and 4 by several cm.
     let low: Vec<usize> = (0..frames[0].len()).filter(|&i| frames[0][i][1] < 0.4).collect();
     assert!(low.len() > 50, "no trouser vertices below the knee");
