@@ -102,3 +102,50 @@ impl Error for PipelineError {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An error with a cause, as a reader's "file X: ..." over the OS's reason.
+    #[derive(Debug)]
+    struct Reading(std::io::Error);
+
+    impl fmt::Display for Reading {
+        fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+            write!(f, "reading frames.bin")
+        }
+    }
+
+    impl Error for Reading {
+        fn source(&self) -> Option<&(dyn Error + 'static)> {
+            Some(&self.0)
+        }
+    }
+
+    #[test]
+    fn the_cause_chain_survives_the_stage_and_the_run() {
+        let io = std::io::Error::new(std::io::ErrorKind::StorageFull, "no space left on device");
+        let e = PipelineError::Stage {
+            stage: "write".into(),
+            frame: None,
+            error: StageError::new(Reading(io)),
+        };
+        // What `anyhow`'s `{:#}` and every error reporter walk: each link's own message.
+        let mut chain = vec![e.to_string()];
+        let mut next = e.source();
+        while let Some(s) = next {
+            chain.push(s.to_string());
+            next = s.source();
+        }
+        assert_eq!(
+            chain,
+            [
+                "stage 'write' failed: reading frames.bin",
+                "reading frames.bin",
+                "no space left on device"
+            ]
+        );
+        assert!(StageError::new("a message").source().is_none());
+    }
+}
