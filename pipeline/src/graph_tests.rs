@@ -207,6 +207,43 @@ fn backpressure_bounds_live_messages_under_a_slow_sink() {
     assert_eq!(report.bottleneck().unwrap().name, "slow", "{report}");
 }
 
+/// The bound is the sum of what each part can hold, as `max_in_flight` documents it: the source's
+/// one frame; per transform, its input edge's capacity and one frame per worker; per sink, its edge's
+/// capacity and the one it is writing; and with an ordered sink, the frames an unordered sink may
+/// still hold beyond the credit window. Not only an upper bound (the test above): this one.
+#[test]
+fn the_in_flight_bound_counts_every_edge_worker_and_sink() {
+    let graph = |ordered_too: bool| {
+        let source = source_fn(Some(0), || Ok(None::<(FrameMeta, u32)>));
+        let g = Graph::source("make", source)
+            .transform(Spec::new("a").workers(3).capacity(2), |_| {
+                transform_fn(|_, x: u32| Ok(x))
+            })
+            .transform(Spec::new("b").workers(2).capacity(7), |_| {
+                transform_fn(|_, x: u32| Ok(x))
+            });
+        let g = if ordered_too {
+            g.sink(SinkSpec::new("ordered").capacity(4), sink_fn(|_, _: &u32| Ok(())))
+                .sink(
+                    SinkSpec::new("loose").capacity(5).unordered(),
+                    sink_fn(|_, _: &u32| Ok(())),
+                )
+        } else {
+            g.sink(
+                SinkSpec::new("loose").capacity(5).unordered(),
+                sink_fn(|_, _: &u32| Ok(())),
+            )
+        };
+        g.build().unwrap().max_in_flight()
+    };
+    let (source, a, b) = (1, 2 + 3, 7 + 2);
+    // Unordered sinks only: every slot holds at most one frame.
+    assert_eq!(graph(false), source + a + b + (5 + 1));
+    // An ordered sink: the window (all slots) plus what the unordered sink may hold past it.
+    let slots = source + a + b + (4 + 1) + (5 + 1);
+    assert_eq!(graph(true), slots + (5 + 1));
+}
+
 #[test]
 fn reorder_memory_is_bounded_by_the_window_when_one_frame_is_stuck() {
     // Frame 0 takes long in one worker while the other worker races ahead. Without the credit window
@@ -362,6 +399,38 @@ fn errors_in_source_sink_and_finish_are_reported_by_stage() {
         .unwrap_err();
     assert_eq!(err.stage(), Some("usd"));
     assert!(err.frame().is_none());
+}
+
+/// Errors that a cancel causes (a stage that gives up once it sees the token) are consequences, not
+/// the cause: the run reports the cancel, never one of them.
+#[test]
+fn errors_after_a_cancel_are_not_reported_as_its_cause() {
+    let cancel = CancelToken::new();
+    let (c1, c2) = (cancel.clone(), cancel.clone());
+    let mut i = 0u64;
+    let source = source_fn(None, move || {
+        i += 1;
+        if i == 20 {
+            c1.cancel();
+        }
+        Ok(Some((FrameMeta::new(0, (i - 1) as u32, 0.0), i)))
+    });
+    let graph = Graph::source("make", source)
+        .transform(Spec::new("gives up").workers(2), move |_| {
+            let c = c2.clone();
+            transform_fn(move |_, x: u64| {
+                if c.is_cancelled() {
+                    Err(StageError::new("interrupted"))
+                } else {
+                    Ok(x)
+                }
+            })
+        })
+        .sink(SinkSpec::new("out"), sink_fn(|_, _: &u64| Ok(())))
+        .build()
+        .unwrap();
+    let err = graph.run_with(&cancel, |_| {}).unwrap_err();
+    assert!(matches!(err, PipelineError::Cancelled), "{err}");
 }
 
 #[test]
