@@ -23,6 +23,7 @@ use crate::skin::BodyPose;
 /// second and more ago (scripts/motion_cue_probe.py: lags to 0.75 s explain 7-13 % of the bottoms'
 /// validation error beyond the body image, lags to 0.25 s 3-7 %).
 pub const LAGS_S: [f64; 5] = [0.0, 0.1, 0.25, 0.5, 0.75];
+const _: () = assert!(LAGS_S[0] == 0.0, "the velocity cue is taken at the first lag");
 /// Numbers per frame: 6 per lag and the velocity.
 pub const CUES: usize = 6 * LAGS_S.len() + 3;
 /// Finite-difference step, seconds (4 frames at 60 fps, 2 at 30): one frame of motion capture makes
@@ -44,11 +45,11 @@ pub fn motion_cues(pose_at: impl Fn(usize) -> BodyPose, f: usize, fps: f64) -> [
     let k = frames(STEP_S).max(1);
     let dt = (k as f64 / fps) as f32;
     let at = |back: usize| root(&pose_at(f.saturating_sub(back)));
-    // Velocity and angular velocity over [t − k, t], at `back` frames before f.
-    let velocity = |back: usize| {
-        let ((r1, p1), (r0, p0)) = (at(back), at(back + k));
-        let v = (p1 - p0) / dt; // world m/s
-        // The turn in the earlier root frame, on the short way round (q and −q are one rotation).
+    // Velocity (world m/s) and angular velocity (rad/s, in the earlier root frame) over one step,
+    // from the roots at its end and its start.
+    let velocity = |(r1, p1): (Quat, Vec3), (r0, p0): (Quat, Vec3)| {
+        let v = (p1 - p0) / dt;
+        // The turn on the short way round (q and −q are one rotation).
         let d = r0.inverse() * r1;
         let (axis, angle) = if d.w < 0.0 { -d } else { d }.to_axis_angle();
         let w = if angle.is_finite() {
@@ -56,21 +57,26 @@ pub fn motion_cues(pose_at: impl Fn(usize) -> BodyPose, f: usize, fps: f64) -> [
         } else {
             Vec3::ZERO
         };
-        (r1, v, w)
+        (v, w)
     };
     let mut out = [0.0f32; CUES];
     for (i, &lag) in LAGS_S.iter().enumerate() {
         let back = frames(lag);
-        let (r, v1, w) = velocity(back);
-        let (_, v0, _) = velocity(back + k);
+        // Three roots a step apart: each pose is evaluated once (a frame's cues take 15).
+        let (now, before, earlier) = (at(back), at(back + k), at(back + 2 * k));
+        let (v1, w) = velocity(now, before);
+        let (v0, _) = velocity(before, earlier);
         let a = (v1 - v0) / dt; // world m/s²
+        let r = now.0;
         let g = r.inverse() * (GRAVITY - a) / 9.81;
         let w = w / std::f32::consts::TAU;
         out[6 * i..6 * i + 3].copy_from_slice(&g.to_array());
         out[6 * i + 3..6 * i + 6].copy_from_slice(&w.to_array());
+        if i == 0 {
+            // The velocity now (the first lag is 0: checked below at compile time).
+            out[CUES - 3..].copy_from_slice(&(r.inverse() * v1 / 2.0).to_array());
+        }
     }
-    let (r, v, _) = velocity(0);
-    out[CUES - 3..].copy_from_slice(&(r.inverse() * v / 2.0).to_array());
     out
 }
 
