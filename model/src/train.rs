@@ -170,11 +170,11 @@ impl TrainBatch {
     /// box-downscaled and masked (the level images feed only the encoders, which the sampling path
     /// never runs; the decoders' conditions are the atlas-resolution images).
     pub fn prepare(&self, config: &PyramidConfig) -> (Conditions, Vec<LevelImages>) {
-        let mut conds = Conditions::new(config, self.template.clone(), self.body.clone(), self.mask.clone())
-            .with_normals(self.normals.clone());
-        if let Some(m) = &self.motion {
-            conds = conds.with_motion(m.clone());
-        }
+        let conds = Conditions {
+            motion: self.motion.clone(),
+            ..Conditions::new(config, self.template.clone(), self.body.clone(), self.mask.clone())
+                .with_normals(self.normals.clone())
+        };
         let images = conds
             .level_masks
             .iter()

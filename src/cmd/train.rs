@@ -97,7 +97,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     pub freeze_levels: usize,
     /// Condition the decoders on the frame's motion cues (the root's effective gravity, spin and
-    /// velocity over the last quarter second: `drape_body::motion_cues`), beyond the paper's single
+    /// velocity now and up to 0.75 s ago: `drape_body::motion_cues`), beyond the paper's single
     /// frame; with --init from a model without them, the cue embedding starts at zero.
     #[arg(long)]
     pub motion_cues: bool,

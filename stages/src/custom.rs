@@ -126,6 +126,6 @@ impl Transform for CustomTransform {
     }
 
     fn finish(&mut self) -> Result<(), StageError> {
-        self.stage.finish().map_err(|e| StageError::new(e.to_string()))
+        self.stage.finish().map_err(StageError::new)
     }
 }

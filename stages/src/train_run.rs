@@ -198,10 +198,10 @@ pub fn validation_pass(
         let b = tensors(&val.batch(p), device);
         let uv = match model {
             Some(model) => {
-                let mut conds = Conditions::new(config, b.template.clone(), b.body.clone(), b.mask.clone());
-                if let Some(m) = &b.motion {
-                    conds = conds.with_motion(m.clone());
-                }
+                let conds = Conditions {
+                    motion: b.motion.clone(),
+                    ..Conditions::new(config, b.template.clone(), b.body.clone(), b.mask.clone())
+                };
                 model
                     .sample(&conds, SampleOptions::seed(0))
                     .expect("validated shapes")

@@ -220,6 +220,14 @@ pub enum BuildOutcome {
 /// Channels of f16 per frame (target, normals, contact offset, contact normal), then 3 of f32.
 const HALF_CHANNELS: usize = 12;
 
+/// Little-endian f32s, as every float array of the set is stored (a trailing partial value is none).
+fn f32s_le(bytes: &[u8]) -> Vec<f32> {
+    bytes
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect()
+}
+
 /// An item's motion-cue file, relative to the set's folder.
 fn cues_file(id: &str) -> String {
     format!("items/{id}.cues")
@@ -701,10 +709,7 @@ impl TrainingSet {
             if bytes.len() != want {
                 return Err(invalid(&path, format!("{} bytes, expected {want}", bytes.len())));
             }
-            let v: Vec<f32> = bytes
-                .chunks_exact(4)
-                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-                .collect();
+            let v = f32s_le(&bytes);
             garments.push(GarmentImages {
                 template: v[..3 * hw].to_vec(),
                 mask: v[3 * hw..].to_vec(),
@@ -723,10 +728,7 @@ impl TrainingSet {
                         format!("{} bytes, expected {} frames of {CUES} f32", bytes.len(), item.frames),
                     ));
                 }
-                let v: Vec<f32> = bytes
-                    .chunks_exact(4)
-                    .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-                    .collect();
+                let v = f32s_le(&bytes);
                 if let Some(i) = v.iter().position(|x| !x.is_finite()) {
                     return Err(invalid(
                         &path,
@@ -750,10 +752,7 @@ impl TrainingSet {
             for fr in bytes.chunks_exact(fb) {
                 let (a, b) = fr.split_at(HALF_CHANNELS * hw * 2);
                 let half: Vec<f16> = a.chunks_exact(2).map(|x| f16::from_le_bytes([x[0], x[1]])).collect();
-                let body: Vec<f32> = b
-                    .chunks_exact(4)
-                    .map(|x| f32::from_le_bytes([x[0], x[1], x[2], x[3]]))
-                    .collect();
+                let body = f32s_le(b);
                 frames.push(StoredFrame {
                     garment: item.garment,
                     half,

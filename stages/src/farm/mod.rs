@@ -79,7 +79,7 @@ pub enum FarmError {
 /// written: shown after the chunk's name ("draping (...)", "incomplete: ...").
 #[derive(Debug, thiserror::Error)]
 pub enum NotComplete {
-    /// No record, or one that does not read (the chunk never finished).
+    /// No record, one that does not read (the chunk never finished), or one that could not be written.
     #[error(transparent)]
     Record(#[from] drape_sim::dataset::DatasetError),
     #[error("it is a chunk of `{0}`")]

@@ -163,7 +163,7 @@ impl Sink for PreviewSheet {
             &self.garment.garment.faces,
             self.facing,
         );
-        crate::sinks::preview::write_sheet(&sheet, &self.path).map_err(|e| StageError::new(e.to_string()))?;
+        crate::sinks::preview::write_sheet(&sheet, &self.path).map_err(StageError::new)?;
         self.files
             .lock()
             .map_err(|_| StageError::new("files lock"))?
