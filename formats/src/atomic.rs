@@ -88,6 +88,23 @@ impl AtomicFile {
 
     /// Flush, fsync, rename onto the final name (replacing what was there), fsync the directory.
     pub fn commit(mut self) -> Result<PathBuf, WriteError> {
+        self.sync()?;
+        self.rename()
+    }
+
+    /// Files that belong together (a garment's OBJ and its mask): every one flushed and synced
+    /// before any is renamed, so a full disk or a failed write leaves the old set whole, never a
+    /// new OBJ beside an old mask.
+    pub fn commit_together(files: Vec<AtomicFile>) -> Result<Vec<PathBuf>, WriteError> {
+        let mut files = files;
+        for f in &mut files {
+            f.sync()?;
+        }
+        files.into_iter().map(AtomicFile::rename).collect()
+    }
+
+    /// Flush and fsync the temporary (the writer closed).
+    fn sync(&mut self) -> Result<(), WriteError> {
         let path = self.final_path.clone();
         let file = match self.out.take() {
             Some(mut out) => {
@@ -101,7 +118,11 @@ impl AtomicFile {
                 .map_err(|e| WriteError::new(&path, "reopen temporary file", e))?,
         };
         file.sync_all().map_err(|e| WriteError::new(&path, "fsync", e))?;
-        drop(file);
+        Ok(())
+    }
+
+    fn rename(mut self) -> Result<PathBuf, WriteError> {
+        let path = self.final_path.clone();
         fs::rename(&self.tmp_path, &path).map_err(|e| WriteError::new(&path, "rename temporary file", e))?;
         self.done = true;
         sync_parent(&path);
@@ -313,6 +334,34 @@ fn sync_dir(dir: &Path) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Files committed together land together: when one cannot be synced, none is renamed and the
+    /// old files stay; when all can, all are in place and no temporary is left.
+    #[test]
+    fn files_committed_together_land_together_or_not_at_all() {
+        let d = tempfile::tempdir().unwrap();
+        let (a, b) = (d.path().join("g.obj"), d.path().join("g.garment.json"));
+        fs::write(&a, "old obj").unwrap();
+        fs::write(&b, "old mask").unwrap();
+        let mut fa = AtomicFile::create(&a).unwrap();
+        fa.out().write_all(b"new obj").unwrap();
+        // A reserved path nobody wrote: its sync fails (no temporary to reopen).
+        let fb = AtomicFile::reserve(&b);
+        assert!(AtomicFile::commit_together(vec![fa, fb]).is_err());
+        assert_eq!(fs::read_to_string(&a).unwrap(), "old obj");
+        assert_eq!(fs::read_to_string(&b).unwrap(), "old mask");
+        assert_eq!(names(d.path()), ["g.garment.json", "g.obj"], "no temporary left");
+        let mut files = Vec::new();
+        for (p, text) in [(&a, "new obj"), (&b, "new mask")] {
+            let mut f = AtomicFile::create(p).unwrap();
+            f.out().write_all(text.as_bytes()).unwrap();
+            files.push(f);
+        }
+        assert_eq!(AtomicFile::commit_together(files).unwrap(), [a.clone(), b.clone()]);
+        assert_eq!(fs::read_to_string(&a).unwrap(), "new obj");
+        assert_eq!(fs::read_to_string(&b).unwrap(), "new mask");
+        assert_eq!(names(d.path()), ["g.garment.json", "g.obj"]);
+    }
 
     fn names(dir: &Path) -> Vec<String> {
         let mut v: Vec<String> = fs::read_dir(dir)

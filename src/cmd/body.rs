@@ -141,6 +141,11 @@ fn pose(a: PoseArgs, ctx: &Ctx) -> anyhow::Result<()> {
     use drape_stages::output::{Output, OutputKind};
     // The format first: a wrong one is refused before any work.
     let out = Output::among(a.out.clone(), &OutputKind::caches()).context("--out")?;
+    let inputs: Vec<&Path> = [Some(a.motion.as_path()), a.body.as_deref()]
+        .into_iter()
+        .flatten()
+        .collect();
+    out.check_place(false, &inputs).context("--out")?;
     let m = motion::read_motion(&a.motion)?;
     let model = body::default_body::load_body(a.body.as_deref())?;
     let range = frame_range(a.frames.as_deref(), m.frames())?;

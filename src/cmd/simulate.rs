@@ -45,6 +45,21 @@ pub struct Args {
 }
 
 pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
+    // No output may replace an input (`--motion walk.glb --out walk.glb`).
+    let mut inputs: Vec<PathBuf> = [Some(a.motion.clone()), a.body.clone()].into_iter().flatten().collect();
+    if let Ok(GarmentSpec::Obj(obj)) = GarmentSpec::parse(&a.garment) {
+        inputs.push(drape_stages::body::garment::file::mask_path(&obj));
+        inputs.push(obj);
+    }
+    let inputs: Vec<&std::path::Path> = inputs.iter().map(PathBuf::as_path).collect();
+    if let Ok(out) = drape_stages::output::Output::among(a.out.clone(), &drape_stages::output::OutputKind::caches()) {
+        out.check_place(a.with_body, &inputs).context("--out")?;
+    }
+    if let Some(p) = &a.preview
+        && let Ok(out) = drape_stages::output::Output::new(p.clone())
+    {
+        out.check_place(false, &inputs).context("--preview")?;
+    }
     let model = Arc::new(load_body(a.body.as_deref())?);
     let motion = Arc::new(read_motion(&a.motion)?);
     let frames = frame_range(a.frames.as_deref(), motion.frames())?;

@@ -313,7 +313,14 @@ pub fn check_unfitted(path: &Path) -> Result<(), GarmentError> {
         path: path.into(),
         message,
     };
-    let (verts, _) = mesh::read_obj(path).map_err(|e| load(e.to_string()))?;
+    let (verts, faces) = mesh::read_obj(path).map_err(|e| load(e.to_string()))?;
+    // An empty or cut-short file is that, not a mesh of the wrong size ("0 units across").
+    if faces.is_empty() {
+        return Err(load(format!(
+            "{} vertices and no triangles (an empty or truncated file?)",
+            verts.len()
+        )));
+    }
     let e = garment::foreign::units::extent(&verts);
     if !garment::foreign::units::GARMENT_SIZE_M.contains(&e) {
         let guess = match garment::foreign::units::units(&verts, None) {

@@ -254,3 +254,56 @@ mod tests {
         );
     }
 }
+
+/// Why an output cannot be written where it is named: found before any work, since the writers
+/// replace what is there only when they finish.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputPlaceError {
+    /// `--motion walk.glb --out walk.glb`: the input would be replaced by the result.
+    #[error("output {}: it would overwrite the input {}", output.display(), input.display())]
+    OverwritesInput { output: PathBuf, input: PathBuf },
+    /// An OBJ sequence's folder holds something not of its own frames (the user's files, the
+    /// garment being draped): it is replaced whole when the sequence is complete.
+    #[error(
+        "output {}: its folder {} holds {}, which is not one of its frames; an OBJ sequence replaces its folder whole (name another output)",
+        output.display(), folder.display(), entry.display()
+    )]
+    ForeignFolder {
+        output: PathBuf,
+        folder: PathBuf,
+        entry: PathBuf,
+    },
+}
+
+impl Output {
+    /// Refuses an output that would overwrite one of `inputs` (compared as canonical paths, so a
+    /// symlink or `./` does not hide it) or an OBJ folder that holds anything but its own frames.
+    pub fn check_place(&self, with_body: bool, inputs: &[&Path]) -> Result<(), OutputPlaceError> {
+        let inputs: Vec<(PathBuf, &Path)> = inputs
+            .iter()
+            .filter_map(|p| std::fs::canonicalize(p).ok().map(|c| (c, *p)))
+            .collect();
+        for written in self.written_paths(with_body) {
+            let Ok(w) = std::fs::canonicalize(&written) else {
+                continue; // not there yet: it is no input
+            };
+            let folder = self.kind == OutputKind::Obj;
+            if let Some((_, input)) = inputs.iter().find(|(c, _)| *c == w || (folder && c.starts_with(&w))) {
+                return Err(OutputPlaceError::OverwritesInput {
+                    output: self.path.clone(),
+                    input: input.to_path_buf(),
+                });
+            }
+        }
+        if self.kind == OutputKind::Obj
+            && let Some(entry) = drape_formats::cache::foreign_entry(&self.path)
+        {
+            return Err(OutputPlaceError::ForeignFolder {
+                output: self.path.clone(),
+                folder: drape_formats::cache::obj_folder(&self.path),
+                entry,
+            });
+        }
+        Ok(())
+    }
+}

@@ -48,6 +48,8 @@ pub enum SpecError {
     },
     #[error("output {}: is a folder", path.display())]
     OutputIsFolder { path: PathBuf },
+    #[error(transparent)]
+    Place(#[from] crate::output::OutputPlaceError),
 }
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -277,8 +279,15 @@ impl Sequence {
             registration,
             uv: garment_uv,
         } = opts.assets.garment(&spec.garment).map_err(|e| fail(e.to_string()))?;
+        // The files read: no output may replace them.
+        let mut inputs: Vec<PathBuf> = vec![spec.motion.clone()];
+        if let crate::garment::GarmentSpec::Obj(obj) = &spec.garment {
+            inputs.push(obj.clone());
+            inputs.push(drape_body::garment::file::mask_path(obj));
+        }
+        let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
         for out in &spec.outputs {
-            check_output(out).map_err(|e| fail(e.to_string()))?;
+            check_output(out, opts.with_body, &inputs).map_err(|e| fail(e.to_string()))?;
         }
         check_distinct(&spec.outputs, opts.with_body).map_err(|e| fail(e.to_string()))?;
         // What a killed run of these outputs left behind goes now (a USD's value clips included).
@@ -351,9 +360,9 @@ fn check_distinct(outputs: &[Output], with_body: bool) -> Result<(), SpecError> 
     Ok(())
 }
 
-/// An output needs a folder it can be written in (made if missing); its kind was checked when it was
-/// named.
-fn check_output(out: &Output) -> Result<(), SpecError> {
+/// An output needs a folder it can be written in (made if missing), and must not replace an input or
+/// a folder of other files; its kind was checked when it was named.
+fn check_output(out: &Output, with_body: bool, inputs: &[&Path]) -> Result<(), SpecError> {
     let path = out.path();
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
@@ -368,6 +377,7 @@ fn check_output(out: &Output) -> Result<(), SpecError> {
             path: path.to_path_buf(),
         });
     }
+    out.check_place(with_body, inputs)?;
     Ok(())
 }
 

@@ -81,13 +81,10 @@ pub fn write(
         g.num_vertices(),
         mask_path(&obj).file_name().unwrap_or_default().to_string_lossy()
     );
-    match uv.filter(|u| u.indices.len() == 3 * g.faces.len()) {
-        Some(u) => drape_formats::atomic::write_bytes(
-            &obj,
-            crate::obj::to_obj_uv(&verts, &g.faces, &u.values, &u.indices, &note).as_bytes(),
-        )?,
-        None => crate::obj::write_obj(&obj, &verts, &g.faces, &note)?,
-    }
+    let obj_text = match uv.filter(|u| u.indices.len() == 3 * g.faces.len()) {
+        Some(u) => crate::obj::to_obj_uv(&verts, &g.faces, &u.values, &u.indices, &note),
+        None => crate::obj::to_obj(&verts, &g.faces, &note),
+    };
     let m = MaskFile {
         format: FORMAT.into(),
         version: VERSION,
@@ -105,7 +102,19 @@ pub fn write(
         path: mp.clone(),
         message: e.to_string(),
     })?;
-    drape_formats::atomic::write_bytes(&mp, text.as_bytes())?;
+    // The OBJ and its mask are one garment: both written, then both renamed into place (a full disk
+    // left a new OBJ without its mask).
+    use drape_formats::atomic::{AtomicFile, WriteError};
+    use std::io::Write as _;
+    let mut files = Vec::with_capacity(2);
+    for (path, bytes) in [(&obj, obj_text.as_bytes()), (&mp, text.as_bytes())] {
+        let mut f = AtomicFile::create(path)?;
+        f.out()
+            .write_all(bytes)
+            .map_err(|e| WriteError::new(path, "write", e))?;
+        files.push(f);
+    }
+    AtomicFile::commit_together(files)?;
     Ok(obj)
 }
 

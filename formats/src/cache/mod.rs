@@ -43,7 +43,7 @@ use std::path::Path;
 pub use error::{CacheError, CacheResult};
 pub use gltf::{GltfCacheDesc, GltfCacheWriter, Skeleton, SkinnedMeshDesc, Trs};
 pub use mesh::{AnimatedMeshWriter, CacheMeta, MeshDesc, MeshFrame, MeshTopology, UvSet};
-pub use obj::{ObjSequenceWriter, obj_folder};
+pub use obj::{ObjSequenceWriter, foreign_entry, obj_folder};
 pub use pc2::{Pc2Cache, Pc2Writer, read_pc2, read_pc16};
 pub use usd::{ClipChunk, UsdCacheOptions, UsdCacheWriter, UsdEncoding, write_clip_set};
 

@@ -19,6 +19,29 @@ pub fn obj_folder(out: &Path) -> PathBuf {
     out.with_extension("")
 }
 
+/// The first entry of the output's existing folder that is not one of its own frames
+/// (`STEM.NNNN.obj`), if any. The folder is replaced whole when the sequence is complete, so a
+/// folder holding anything else (`--out shots.obj` with a `shots/` of the user's files, or the
+/// garment OBJ being draped) would be lost: such an output is refused.
+pub fn foreign_entry(out: &Path) -> Option<PathBuf> {
+    let folder = obj_folder(out);
+    let stem = folder.file_name()?.to_string_lossy().into_owned();
+    let own = |name: &str| {
+        name.strip_prefix(&stem)
+            .and_then(|r| r.strip_prefix('.'))
+            .and_then(|r| r.strip_suffix(".obj"))
+            .is_some_and(|n| {
+                let digits = n.strip_prefix('-').unwrap_or(n);
+                !digits.is_empty() && digits.bytes().all(|b| b.is_ascii_digit())
+            })
+    };
+    let entries = std::fs::read_dir(&folder).ok()?;
+    entries
+        .flatten()
+        .find(|e| !(own(&e.file_name().to_string_lossy()) && e.file_type().is_ok_and(|t| t.is_file())))
+        .map(|e| e.path())
+}
+
 /// Streams frames into a folder of OBJs.
 pub struct ObjSequenceWriter {
     dir: Option<AtomicDir>,
@@ -40,6 +63,17 @@ impl ObjSequenceWriter {
             .ok_or_else(|| CacheError::invalid(path, "path", "an OBJ output needs a file name"))?;
         // What a killed run left of this folder goes first.
         crate::atomic::remove_stale_temporaries(&folder);
+        if let Some(other) = foreign_entry(path) {
+            return Err(CacheError::invalid(
+                path,
+                "path",
+                format!(
+                    "its folder {} holds {}, which is not one of its frames: an OBJ sequence replaces its folder whole (name another output)",
+                    folder.display(),
+                    other.display()
+                ),
+            ));
+        }
         Ok(ObjSequenceWriter {
             dir: Some(AtomicDir::create(&folder)?),
             stem,
@@ -219,6 +253,44 @@ mod tests {
         assert_eq!(lines.iter().filter(|l| l.starts_with("vt ")).count(), 4);
         assert_eq!(lines.iter().filter(|l| l.starts_with("vn ")).count(), 3);
         assert_eq!(lines.iter().filter(|l| l.starts_with("v ")).count(), 7);
+    }
+
+    /// An OBJ sequence replaces its folder whole: one that holds anything but its own frames (the
+    /// user's files, a sub-folder) is refused and left as it was; its own older frames are not.
+    #[test]
+    fn a_folder_of_other_files_is_refused_and_kept() {
+        let d = tempfile::tempdir().unwrap();
+        let out = d.path().join("shot.obj");
+        let folder = d.path().join("shot");
+        std::fs::create_dir(&folder).unwrap();
+        for own in ["shot.0007.obj", "shot.-002.obj"] {
+            std::fs::write(folder.join(own), "# old frame").unwrap();
+        }
+        assert_eq!(foreign_entry(&out), None);
+        assert!(ObjSequenceWriter::create(&out, &meta(None)).is_ok());
+        for other in [
+            "mine.txt",
+            "shot.obj",
+            "shot.12a.obj",
+            "other.0001.obj",
+            "shot.0001.obj.bak",
+        ] {
+            std::fs::write(folder.join(other), "keep").unwrap();
+            assert_eq!(foreign_entry(&out), Some(folder.join(other)), "{other}");
+            let e = ObjSequenceWriter::create(&out, &meta(None))
+                .err()
+                .expect("refused")
+                .to_string();
+            assert!(e.contains(other) && e.contains("replaces its folder whole"), "{e}");
+            assert_eq!(std::fs::read_to_string(folder.join(other)).unwrap(), "keep");
+            std::fs::remove_file(folder.join(other)).unwrap();
+        }
+        std::fs::create_dir(folder.join("shot.0009.obj")).unwrap();
+        assert_eq!(
+            foreign_entry(&out),
+            Some(folder.join("shot.0009.obj")),
+            "a folder is not a frame"
+        );
     }
 
     #[test]

@@ -254,8 +254,18 @@ impl Motion {
             ));
         }
         for fi in 0..f {
-            if !finite3(self.root_translation[fi]) {
+            let root = self.root_translation[fi];
+            if !finite3(root) {
                 return Err(err(Some(fi), "root translation", "is not finite".into()));
+            }
+            if root.abs().max_element() > MAX_ROOT_TRANSLATION_M {
+                return Err(err(
+                    Some(fi),
+                    "root translation",
+                    format!(
+                        "{root} m is more than {MAX_ROOT_TRANSLATION_M} m from the origin (the wrong units, or a damaged file)"
+                    ),
+                ));
             }
             for (ji, q) in self.frame_rotations(fi).iter().enumerate() {
                 if !q.is_finite() || (q.length() - 1.0).abs() > 1e-3 {
@@ -267,12 +277,14 @@ impl Motion {
                 }
             }
             if let Some(t) = self.frame_translations(fi)
-                && let Some(ji) = t.iter().position(|v| !finite3(*v))
+                && let Some(ji) = t
+                    .iter()
+                    .position(|v| !finite3(*v) || v.abs().max_element() > MAX_JOINT_TRANSLATION_M)
             {
                 return Err(err(
                     Some(fi),
                     &format!("translation of joint `{}`", s.names[ji]),
-                    "is not finite".into(),
+                    format!("{} is not a finite offset within {MAX_JOINT_TRANSLATION_M} m", t[ji]),
                 ));
             }
         }
@@ -284,6 +296,13 @@ impl Motion {
         Ok(())
     }
 }
+
+/// How far from the origin a root may go (m): f32 positions keep millimetres to about 16 km, and a
+/// root 10^30 m away (a damaged GLB key) made caches of nothing but overflow.
+pub const MAX_ROOT_TRANSLATION_M: f32 = 1.0e4;
+
+/// How far a joint may be from its parent (m): a skeleton is a couple of metres across.
+pub const MAX_JOINT_TRANSLATION_M: f32 = 100.0;
 
 fn finite3(v: Vec3) -> bool {
     v.is_finite()

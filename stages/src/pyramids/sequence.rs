@@ -20,6 +20,13 @@ pub enum SequenceModelError {
     },
     #[error("model {}: atlas {}x{} is not the {HEIGHT}x{WIDTH} atlas scaled down by a power of two", dir.display(), atlas[0], atlas[1])]
     Atlas { dir: std::path::PathBuf, atlas: [usize; 2] },
+    /// `--levels N` beyond the model's levels (it ran the model's own quietly before).
+    #[error("levels: {asked} asked for (--levels, or `levels` in a job file), but the model {} has {has}", dir.display())]
+    Levels {
+        dir: std::path::PathBuf,
+        asked: usize,
+        has: usize,
+    },
     #[error(transparent)]
     Asset(#[from] AssetError),
     /// The backend could not hand back a latent it drew.
@@ -88,6 +95,13 @@ impl SequenceModel {
         let latents = lat.levels.iter().map(flat).collect::<Result<Vec<_>, _>>()?;
         let vae_norm_latent = flat(&lat.vae_norm)?;
         let n = config.levels.len();
+        if let Some(l) = levels.filter(|&l| l > n) {
+            return Err(SequenceModelError::Levels {
+                dir: set.dir.clone(),
+                asked: l,
+                has: n,
+            });
+        }
         let last_level = levels.map_or(n - 1, |l| l.clamp(1, n) - 1);
         Ok(SequenceModel {
             atlas: [h, w],
