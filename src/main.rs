@@ -59,7 +59,10 @@ fn main() -> ExitCode {
     drape_stages::memory::single_malloc_arena();
     drape_stages::model::backend::keep_large_buffers();
     let cli = Cli::parse();
-    let cancel = CancelToken::new();
+    // The signal's own token, and the commands' child of it: a failing graph cancels the commands'
+    // token to stop its stages, which must not read as a signal (exit 130) here.
+    let signalled = CancelToken::new();
+    let cancel = signalled.child();
     // The commands that poll the token stop cleanly (stages stop, sinks discard partial output); the
     // others (quick, or not yet cancellable) exit at once rather than ignore the signal.
     let polls = matches!(
@@ -77,11 +80,13 @@ fn main() -> ExitCode {
     {
         // Ctrl-C, SIGTERM (what farm schedulers and Kubernetes send first) and SIGHUP cancel
         // (ctrlc's `termination` feature).
-        let cancel = cancel.clone();
+        let signalled = signalled.clone();
         let handler = move || {
             if polls {
-                cancel.cancel();
+                signalled.cancel();
             } else {
+                // No writer gets to drop on an exit: remove their temporaries first.
+                drape_stages::formats::atomic::remove_live_temporaries();
                 eprintln!("error: cancelled");
                 std::process::exit(130);
             }
@@ -118,9 +123,12 @@ fn main() -> ExitCode {
             eprintln!("error: {}", error_chain(&err));
             // 130 is the shell's code for "ended by SIGINT", what scripts expect after Ctrl-C (a
             // SIGTERM exits the same way: the handler does not say which signal came).
-            let cancelled = err
-                .downcast_ref::<PipelineError>()
-                .is_some_and(|e| matches!(e, PipelineError::Cancelled));
+            // A signal came, whatever error its cancel surfaced as (a data set's items each run a
+            // graph of their own, and the run then reports the items it lost).
+            let cancelled = signalled.is_cancelled()
+                || err
+                    .downcast_ref::<PipelineError>()
+                    .is_some_and(|e| matches!(e, PipelineError::Cancelled));
             let quality = err.downcast_ref::<cmd::QualityFailed>().is_some();
             ExitCode::from(if cancelled {
                 130

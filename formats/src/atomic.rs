@@ -21,6 +21,47 @@ pub const MAX_NAME_BYTES: usize = 255;
 
 static COUNTER: AtomicU64 = AtomicU64::new(0);
 
+/// The temporaries this process has open (files and folders), for [`remove_live_temporaries`].
+static LIVE: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
+
+fn live() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+    LIVE.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn track(tmp: &Path) {
+    live().push(tmp.to_path_buf());
+}
+
+fn untrack(tmp: &Path) {
+    let mut l = live();
+    if let Some(i) = l.iter().rposition(|p| p == tmp) {
+        l.swap_remove(i);
+    }
+}
+
+/// Removes every temporary this process has open: for a command that exits at once on a signal
+/// (no writer gets to drop), so that SIGINT or SIGTERM leaves nothing behind (a rerun would remove
+/// it too, but only when it writes the same file). Returns how many were removed.
+pub fn remove_live_temporaries() -> usize {
+    remove_live_where(|_| true)
+}
+
+fn remove_live_where(which: impl Fn(&Path) -> bool) -> usize {
+    let mut l = live();
+    let (gone, kept): (Vec<PathBuf>, Vec<PathBuf>) = std::mem::take(&mut *l).into_iter().partition(|p| which(p));
+    *l = kept;
+    drop(l);
+    gone.iter()
+        .filter(|p| {
+            if p.is_dir() {
+                fs::remove_dir_all(p).is_ok()
+            } else {
+                fs::remove_file(p).is_ok()
+            }
+        })
+        .count()
+}
+
 /// An OS-level failure writing `path`: what was being done, and the OS's reason.
 #[derive(Debug, thiserror::Error)]
 #[error("{}: {what}: {source}", path.display())]
@@ -62,9 +103,11 @@ impl AtomicFile {
     /// Only names the temporary, for a library that writes to a path itself (it writes
     /// [`AtomicFile::tmp_path`], then [`AtomicFile::commit`] syncs and renames it).
     pub fn reserve(final_path: &Path) -> Self {
+        let tmp_path = temp_name(final_path);
+        track(&tmp_path);
         AtomicFile {
             final_path: final_path.to_path_buf(),
-            tmp_path: temp_name(final_path),
+            tmp_path,
             out: None,
             done: false,
         }
@@ -125,6 +168,7 @@ impl AtomicFile {
         let path = self.final_path.clone();
         fs::rename(&self.tmp_path, &path).map_err(|e| WriteError::new(&path, "rename temporary file", e))?;
         self.done = true;
+        untrack(&self.tmp_path);
         sync_parent(&path);
         Ok(path)
     }
@@ -135,6 +179,7 @@ impl Drop for AtomicFile {
         if !self.done {
             drop(self.out.take());
             let _ = fs::remove_file(&self.tmp_path);
+            untrack(&self.tmp_path);
         }
     }
 }
@@ -165,6 +210,7 @@ impl AtomicDir {
     pub fn create(final_path: &Path) -> Result<Self, WriteError> {
         let tmp_path = temp_name(final_path);
         fs::create_dir(&tmp_path).map_err(|e| WriteError::new(final_path, "create temporary folder", e))?;
+        track(&tmp_path);
         Ok(AtomicDir {
             final_path: final_path.to_path_buf(),
             tmp_path,
@@ -197,6 +243,7 @@ impl AtomicDir {
             return Err(WriteError::new(&path, "rename temporary folder", e));
         }
         self.done = true;
+        untrack(&self.tmp_path);
         if let Some(old) = &old {
             let _ = fs::remove_dir_all(old);
         }
@@ -209,6 +256,7 @@ impl Drop for AtomicDir {
     fn drop(&mut self) {
         if !self.done {
             let _ = fs::remove_dir_all(&self.tmp_path);
+            untrack(&self.tmp_path);
         }
     }
 }
@@ -334,6 +382,26 @@ fn sync_dir(dir: &Path) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// What a signal's immediate exit would leave: the open temporaries (a file and a folder) are
+    /// removed, committed and dropped ones are no longer tracked, final files stay.
+    #[test]
+    fn live_temporaries_are_removed_on_request() {
+        let d = tempfile::tempdir().unwrap();
+        let mut open = AtomicFile::create(&d.path().join("open.usdc")).unwrap();
+        open.out().write_all(b"half").unwrap();
+        let dir = AtomicDir::create(&d.path().join("frames")).unwrap();
+        fs::write(dir.path().join("f.0001.obj"), "v 0 0 0").unwrap();
+        write_bytes(&d.path().join("done.pc2"), b"whole").unwrap();
+        drop(AtomicFile::create(&d.path().join("dropped.glb")).unwrap());
+        let before = names(d.path());
+        assert_eq!(before.len(), 3, "{before:?}");
+        // (Other tests of this binary hold temporaries of their own at the same time.)
+        assert_eq!(remove_live_where(|p| p.starts_with(d.path())), 2);
+        assert_eq!(names(d.path()), ["done.pc2"]);
+        drop((open, dir)); // their drops find nothing left to remove
+        assert_eq!(names(d.path()), ["done.pc2"]);
+    }
 
     /// Files committed together land together: when one cannot be synced, none is renamed and the
     /// old files stay; when all can, all are in place and no temporary is left.

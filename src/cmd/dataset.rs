@@ -130,7 +130,8 @@ fn simulate_cmd(a: SimulateArgs, ctx: &Ctx) -> anyhow::Result<()> {
         &ctx.cancel,
         |o| {
             let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-            if quiet {
+            // --quiet still prints errors, and a failed item is one.
+            if quiet && !matches!(o, ItemOutcome::Failed(_)) {
                 return;
             }
             match o {
@@ -158,11 +159,17 @@ fn simulate_cmd(a: SimulateArgs, ctx: &Ctx) -> anyhow::Result<()> {
             report.outcomes.len() - failed
         );
     }
-    anyhow::ensure!(
-        failed == 0,
-        "{failed} of {items} items failed (listed under `failed` in {})",
-        report.index.display()
-    );
+    if let Some(first) = report.outcomes.iter().find_map(|o| match o {
+        ItemOutcome::Failed(f) => Some(f),
+        _ => None,
+    }) {
+        anyhow::bail!(
+            "{failed} of {items} items failed, the first {}: {} (all listed under `failed` in {})",
+            first.id,
+            first.error,
+            report.index.display()
+        );
+    }
     Ok(())
 }
 

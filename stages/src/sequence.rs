@@ -432,11 +432,38 @@ mod tests {
     fn an_output_that_is_a_folder_is_refused() {
         let d = tempfile::tempdir().unwrap();
         std::fs::create_dir(d.path().join("x.usdc")).unwrap();
-        let e = check_output(&Output::new(d.path().join("x.usdc")).unwrap())
+        let e = check_output(&Output::new(d.path().join("x.usdc")).unwrap(), false, &[])
             .unwrap_err()
             .to_string();
         assert!(e.contains("x.usdc") && e.contains("is a folder"), "{e}");
-        assert!(check_output(&Output::new(d.path().join("new/y.usdc")).unwrap()).is_ok());
+        assert!(check_output(&Output::new(d.path().join("new/y.usdc")).unwrap(), false, &[]).is_ok());
         assert!(d.path().join("new").is_dir(), "its folder is made");
+    }
+
+    /// An output that is an input (by another spelling, or through a symlink) is refused; so is an
+    /// OBJ sequence whose folder holds an input; a body cache beside a PC2 counts as written.
+    #[test]
+    fn an_output_that_would_replace_an_input_is_refused() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path();
+        std::fs::write(p.join("walk.glb"), "motion").unwrap();
+        std::fs::create_dir(p.join("g")).unwrap();
+        std::fs::write(p.join("g/shorts.obj"), "garment").unwrap();
+        std::fs::write(p.join("a.body.pc2"), "a body cache").unwrap();
+        std::os::unix::fs::symlink(p.join("walk.glb"), p.join("link.glb")).unwrap();
+        let inputs = [p.join("walk.glb"), p.join("g/shorts.obj"), p.join("a.body.pc2")];
+        let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
+        let refused = |out: &str, body: bool| {
+            check_output(&Output::new(p.join(out)).unwrap(), body, &inputs)
+                .err()
+                .map(|e| e.to_string())
+        };
+        for out in ["walk.glb", "./walk.glb", "link.glb", "g.obj"] {
+            let e = refused(out, false).unwrap_or_else(|| panic!("{out} accepted"));
+            assert!(e.contains("would overwrite the input"), "{e}");
+        }
+        assert!(refused("a.pc2", true).is_some(), "a.pc2 --with-body writes a.body.pc2");
+        assert_eq!(refused("a.pc2", false), None);
+        assert_eq!(refused("other.glb", false), None);
     }
 }

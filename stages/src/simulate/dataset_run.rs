@@ -264,7 +264,9 @@ pub fn run_dataset(
             threads: item_threads,
             preview: None,
         })?;
-        graph.run_with(cancel, |_| {})?;
+        // Its own token: a failing item's graph cancels it to stop its stages, which must not read
+        // as the user cancelling the whole run (a full disk was reported as "cancelled").
+        graph.run_with(&cancel.child(), |_| {})?;
         let s = summary();
         let record = ItemRecord {
             id: id.clone(),
