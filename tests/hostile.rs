@@ -425,6 +425,30 @@ fn every_command_refuses_damaged_files_hostile_paths_and_bad_settings() {
         &["zero-quat.txt", "frame 3"],
         o,
     );
+    // A MAT-file whose endian indicator is damaged (it was called "big-endian").
+    let mut mat = inp.motions.iter().find(|(n, _)| *n == "info.mat").unwrap().1.clone();
+    mat[126..128].copy_from_slice(b"XX");
+    let f = write(&inp.dir.join("damaged/info.mat"), &mat);
+    let o = m.out();
+    let a = os(&[
+        &"--quiet",
+        &"run",
+        &"--baseline",
+        &"--garment",
+        &"shorts",
+        &"--motion",
+        &f,
+        &"--out",
+        &o.join("a.pc2"),
+    ]);
+    m.add(
+        "6 damaged files",
+        "run: a MAT-file's damaged header".into(),
+        a,
+        1,
+        &["info.mat", "damaged header"],
+        o,
+    );
 
     // Class 6b: the other formats cut short: registered garment (OBJ, mask), body file, job file,
     // graph file, checkpoint parts.

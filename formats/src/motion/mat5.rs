@@ -212,8 +212,16 @@ pub fn parse(bytes: &[u8]) -> R<BTreeMap<String, MatValue>> {
     if !bytes[..116].starts_with(b"MATLAB 5.0 MAT-file") {
         return Err("not a MATLAB 5 MAT-file (v7.3 HDF5 files are not supported)".into());
     }
-    if &bytes[126..128] != b"IM" {
-        return Err("big-endian MAT-files are not supported".into());
+    // The endian indicator: "IM" little-endian, "MI" big-endian; anything else is damage.
+    match &bytes[126..128] {
+        b"IM" => {}
+        b"MI" => return Err("big-endian MAT-files are not supported".into()),
+        other => {
+            return Err(format!(
+                "damaged header: endian indicator {:?} at byte 126 is neither `IM` nor `MI`",
+                String::from_utf8_lossy(other)
+            ));
+        }
     }
     let mut out = BTreeMap::new();
     let mut c = Cursor { b: bytes, i: 128 };
@@ -348,5 +356,22 @@ mod tests {
                 assert!(parse(&f[..cut]).is_err(), "cut at {cut} parsed");
             }
         }
+    }
+
+    /// A damaged endian indicator is damage, not "big-endian" (what it was called); a real "MI" is.
+    #[test]
+    fn the_endian_indicator_tells_damage_from_big_endian() {
+        let f = write::mat_file("info", &[("g", write::double("g", &[1, 1], &[1.0]))], false);
+        let with = |ind: &[u8; 2]| {
+            let mut b = f.clone();
+            b[126..128].copy_from_slice(ind);
+            parse(&b).unwrap_err()
+        };
+        assert!(with(b"MI").contains("big-endian"));
+        let e = with(b"XX");
+        assert!(
+            e.contains("damaged header") && e.contains("XX") && !e.contains("big-endian"),
+            "{e}"
+        );
     }
 }
