@@ -26,24 +26,42 @@ struct Case {
     class: &'static str,
     name: String,
     args: Vec<OsString>,
-    /// Exit status: 1 an error, 2 a usage error (clap).
-    code: i32,
-    /// Every one must be in the message.
+    /// Every one must be in the message (the exit status is 1).
     says: Vec<String>,
-    /// The folder the case writes in: empty afterwards.
+    /// The folder the case writes in (`$O/out`): empty afterwards.
     out: PathBuf,
     /// Files that must be as they were (inputs an output would have replaced).
     keep: Vec<(PathBuf, Vec<u8>)>,
 }
 
-/// Where each case writes, and the arguments built from strings and paths.
+/// The cases, each with a folder of its own: `$O` in a command line; the case writes under `$O/out`
+/// and may keep its inputs beside it.
 struct Matrix {
     root: PathBuf,
     cases: Vec<Case>,
 }
 
-fn os(a: &[&dyn AsRef<std::ffi::OsStr>]) -> Vec<OsString> {
-    a.iter().map(|s| s.as_ref().to_os_string()).collect()
+/// A command line from a template: whitespace-separated words, where `$NAME` or `$NAME/rest` is the
+/// path `vars` names (joined with the rest), so paths with spaces stay one argument.
+fn line(template: &str, vars: &[(&str, &Path)]) -> Vec<OsString> {
+    template
+        .split_whitespace()
+        .map(|w| match w.strip_prefix('$') {
+            Some(v) => {
+                let (name, rest) = v.split_once('/').unwrap_or((v, ""));
+                let (_, p) = vars
+                    .iter()
+                    .find(|(n, _)| *n == name)
+                    .unwrap_or_else(|| panic!("no ${name}"));
+                if rest.is_empty() {
+                    p.as_os_str().to_os_string()
+                } else {
+                    p.join(rest).into_os_string()
+                }
+            }
+            None => w.into(),
+        })
+        .collect()
 }
 
 impl Matrix {
@@ -54,21 +72,35 @@ impl Matrix {
         }
     }
 
-    /// A fresh output folder for the next case.
-    fn out(&self) -> PathBuf {
+    /// The next case's folder (`$O`).
+    fn dir(&self) -> PathBuf {
         let d = self.root.join(format!("{:03}", self.cases.len()));
         std::fs::create_dir_all(&d).unwrap();
         d
     }
 
-    fn add(&mut self, class: &'static str, name: String, args: Vec<OsString>, code: i32, says: &[&str], out: PathBuf) {
+    /// A case: `drape --quiet` + the template, with `$O` its folder and `$W` the sample walk besides
+    /// `vars`; it must fail (status 1) with every one of `says` in the message.
+    fn add(
+        &mut self,
+        class: &'static str,
+        name: impl Into<String>,
+        template: &str,
+        vars: &[(&str, &Path)],
+        says: &[&str],
+    ) {
+        let o = self.dir();
+        let walk = motion("walk");
+        let mut all: Vec<(&str, &Path)> = vec![("O", &o), ("W", &walk)];
+        all.extend_from_slice(vars);
+        let mut args: Vec<OsString> = vec!["--quiet".into()];
+        args.extend(line(template, &all));
         self.cases.push(Case {
             class,
-            name,
+            name: name.into(),
             args,
-            code,
             says: says.iter().map(|s| s.to_string()).collect(),
-            out,
+            out: o.join("out"),
             keep: Vec::new(),
         });
     }
@@ -133,6 +165,38 @@ fn listing(dir: &Path) -> Vec<String> {
     v
 }
 
+/// Cases per class and how many behaved: printed as a table, then the test fails listing the others.
+#[derive(Default)]
+struct Tally {
+    table: BTreeMap<String, (usize, usize)>,
+    bad: Vec<String>,
+}
+
+impl Tally {
+    fn record(&mut self, class: &str, case: &str, verdict: Result<(), String>) {
+        let e = self.table.entry(class.to_string()).or_default();
+        e.0 += 1;
+        match verdict {
+            Ok(()) => e.1 += 1,
+            Err(why) => self.bad.push(format!("[{class}] {case}: {why}")),
+        }
+    }
+
+    fn finish(self, title: &str) {
+        println!("{title}\n| class | cases | as expected |\n|---|---|---|");
+        for (class, (n, good)) in &self.table {
+            println!("| {class} | {n} | {good} |");
+        }
+        let n: usize = self.table.values().map(|(n, _)| n).sum();
+        assert!(
+            self.bad.is_empty(),
+            "{} of {n} cases misbehaved:\n{}",
+            self.bad.len(),
+            self.bad.join("\n")
+        );
+    }
+}
+
 /// Runs every case (two at a time), prints the table per class and panics listing the cases that
 /// did not behave.
 fn check(matrix: Matrix, title: &str) {
@@ -145,27 +209,11 @@ fn check(matrix: Matrix, title: &str) {
             .collect();
         handles.into_iter().flat_map(|h| h.join().unwrap()).collect()
     });
-    let mut table: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
-    let mut bad = Vec::new();
-    for (c, r) in cases.iter().zip(&results) {
-        let e = table.entry(c.class).or_default();
-        e.0 += 1;
-        match r {
-            Ok(()) => e.1 += 1,
-            Err(why) => bad.push(format!("[{}] {}: {why}", c.class, c.name)),
-        }
+    let mut tally = Tally::default();
+    for (c, r) in cases.iter().zip(results) {
+        tally.record(c.class, &c.name, r);
     }
-    println!("{title}\n| class | cases | as expected |\n|---|---|---|");
-    for (class, (n, good)) in &table {
-        println!("| {class} | {n} | {good} |");
-    }
-    assert!(
-        bad.is_empty(),
-        "{} of {} cases misbehaved:\n{}",
-        bad.len(),
-        cases.len(),
-        bad.join("\n")
-    );
+    tally.finish(title);
 }
 
 fn run_case(c: &Case) -> Result<(), String> {
@@ -179,8 +227,8 @@ fn run_case(c: &Case) -> Result<(), String> {
     if stderr.contains("panicked") {
         return Err(format!("panicked: {stderr}"));
     }
-    if code != Some(c.code) {
-        return Err(format!("exit {code:?}, expected {}: {first}", c.code));
+    if code != Some(1) {
+        return Err(format!("exit {code:?}, expected 1: {first}"));
     }
     if let Some(missing) = c.says.iter().find(|s| !stderr.contains(s.as_str())) {
         return Err(format!("message lacks `{missing}`: {stderr}"));
@@ -283,171 +331,77 @@ fn every_command_refuses_damaged_files_hostile_paths_and_bad_settings() {
     let d = tmp.path();
     let inp = inputs(d);
     let mut m = Matrix::new(d);
-    let walk = motion("walk");
     let garments = repo().join("samples/garments");
+    let damaged = "6 damaged files";
 
     // Class 6a: every motion format cut short, through every command that reads a motion.
     for (name, bytes) in &inp.motions {
         for pct in CUTS {
             let f = write(&inp.dir.join(format!("cut{pct}")).join(name), &cut(bytes, pct));
-            let fname = f.file_name().unwrap().to_string_lossy().into_owned();
-            let o = m.out();
-            let a = os(&[
-                &"--quiet",
-                &"run",
-                &"--baseline",
-                &"--garment",
-                &"shorts",
-                &"--motion",
-                &f,
-                &"--out",
-                &o.join("a.pc2"),
-            ]);
+            let v = [("F", f.as_path())];
+            let says = [*name];
+            let what = |cmd: &str| format!("{cmd}: {name} cut to {pct} %");
             m.add(
-                "6 damaged files",
-                format!("run: {name} cut to {pct} %"),
-                a,
-                1,
-                &[&fname],
-                o,
+                damaged,
+                what("run"),
+                "run --baseline --garment shorts --motion $F --out $O/out/a.pc2",
+                &v,
+                &says,
             );
-            let o = m.out();
-            let a = os(&[
-                &"--quiet",
-                &"body",
-                &"pose",
-                &"--motion",
-                &f,
-                &"--out",
-                &o.join("a.pc2"),
-            ]);
             m.add(
-                "6 damaged files",
-                format!("body pose: {name} cut to {pct} %"),
-                a,
-                1,
-                &[&fname],
-                o,
+                damaged,
+                what("body pose"),
+                "body pose --motion $F --out $O/out/a.pc2",
+                &v,
+                &says,
             );
-            let o = m.out();
-            let a = os(&[
-                &"--quiet",
-                &"simulate",
-                &"--garment",
-                &"shorts",
-                &"--frames",
-                &"0..2",
-                &"--motion",
-                &f,
-                &"--out",
-                &o.join("a.pc2"),
-            ]);
+            let sim = "simulate --garment shorts --frames 0..2 --motion $F --out $O/out/a.pc2";
+            m.add(damaged, what("simulate"), sim, &v, &says);
             m.add(
-                "6 damaged files",
-                format!("simulate: {name} cut to {pct} %"),
-                a,
-                1,
-                &[&fname],
-                o,
-            );
-            let o = m.out();
-            let a = os(&[
-                &"--quiet",
-                &"preview",
-                &"--count",
-                &"2",
-                &"--motion",
-                &f,
-                &"--out",
-                &o.join("a.png"),
-            ]);
-            m.add(
-                "6 damaged files",
-                format!("preview: {name} cut to {pct} %"),
-                a,
-                1,
-                &[&fname],
-                o,
+                damaged,
+                what("preview"),
+                "preview --count 2 --motion $F --out $O/out/a.png",
+                &v,
+                &says,
             );
         }
     }
-    // Poisoned values in a whole file: a NaN and a 10^30 m root key in the GLB's translation, a
-    // zero quaternion in the DeepMimic clip.
+    // Poisoned values in a whole file: a NaN and a 10^30 m root key in the GLB's translation, a zero
+    // quaternion in the DeepMimic clip, a MAT-file's damaged endian indicator (called "big-endian").
+    let run_f = "run --baseline --garment shorts --motion $F --out $O/out/a.pc2";
     let glb = std::fs::read(&inp.glb).unwrap();
     for (what, value, says) in [("NaN", f32::NAN, "not finite"), ("1e30", 1e30, "from the origin")] {
-        let f = write(
-            &inp.dir.join(format!("poison-{what}.glb")),
-            &poison_glb_translation(&glb, value),
-        );
-        let o = m.out();
-        let a = os(&[
-            &"--quiet",
-            &"run",
-            &"--baseline",
-            &"--garment",
-            &"shorts",
-            &"--motion",
-            &f,
-            &"--out",
-            &o.join("a.pc2"),
-        ]);
+        let name = format!("poison-{what}.glb");
+        let f = write(&inp.dir.join(&name), &poison_glb_translation(&glb, value));
         m.add(
-            "6 damaged files",
+            damaged,
             format!("run: GLB root key {what}"),
-            a,
-            1,
-            &[&format!("poison-{what}.glb"), "frame 4", says],
-            o,
+            run_f,
+            &[("F", &f)],
+            &[&name, "frame 4", says],
         );
     }
-    let mut clip: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&walk).unwrap()).unwrap();
+    let mut clip: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(motion("walk")).unwrap()).unwrap();
     for k in 4..8 {
         clip["Frames"][3][k] = 0.0.into(); // the root's rotation quaternion of frame 3
     }
     let f = write(&inp.dir.join("zero-quat.txt"), clip.to_string().as_bytes());
-    let o = m.out();
-    let a = os(&[
-        &"--quiet",
-        &"run",
-        &"--baseline",
-        &"--garment",
-        &"shorts",
-        &"--motion",
-        &f,
-        &"--out",
-        &o.join("a.pc2"),
-    ]);
     m.add(
-        "6 damaged files",
-        "run: a zero root quaternion".into(),
-        a,
-        1,
+        damaged,
+        "run: a zero root quaternion",
+        run_f,
+        &[("F", &f)],
         &["zero-quat.txt", "frame 3"],
-        o,
     );
-    // A MAT-file whose endian indicator is damaged (it was called "big-endian").
     let mut mat = inp.motions.iter().find(|(n, _)| *n == "info.mat").unwrap().1.clone();
     mat[126..128].copy_from_slice(b"XX");
     let f = write(&inp.dir.join("damaged/info.mat"), &mat);
-    let o = m.out();
-    let a = os(&[
-        &"--quiet",
-        &"run",
-        &"--baseline",
-        &"--garment",
-        &"shorts",
-        &"--motion",
-        &f,
-        &"--out",
-        &o.join("a.pc2"),
-    ]);
     m.add(
-        "6 damaged files",
-        "run: a MAT-file's damaged header".into(),
-        a,
-        1,
+        damaged,
+        "run: a MAT-file's damaged header",
+        run_f,
+        &[("F", &f)],
         &["info.mat", "damaged header"],
-        o,
     );
 
     // Class 6b: the other formats cut short: registered garment (OBJ, mask), body file, job file,
@@ -458,8 +412,10 @@ fn every_command_refuses_damaged_files_hostile_paths_and_bad_settings() {
     let graph = std::fs::read(repo().join("samples/graphs/drape.toml")).unwrap();
     let job = format!(
         "out = \"out\"\nformats = [\"pc2\"]\ngarments = [\"shorts\"]\nbaseline = true\n\n[[motions]]\npath = {:?}\nframes = \"0..3\"\n",
-        walk.display().to_string()
+        motion("walk").display().to_string()
     );
+    // A prefix of a text file can itself be valid (a job without its last line, a graph without its
+    // last comment): the job is cut inside its values instead, the graph short of its tail.
     let inside = |token: &str, k: usize| job.find(token).unwrap() + k;
     let job_cuts = [
         0,
@@ -469,552 +425,249 @@ fn every_command_refuses_damaged_files_hostile_paths_and_bad_settings() {
         inside("path = ", 12),
         inside("\"0..3", 3),
     ];
-    for pct in CUTS {
-        let g = inp.dir.join(format!("obj{pct}"));
-        let f = write(&g.join("shorts.obj"), &cut(&obj, pct));
-        write(&g.join("shorts.garment.json"), &mask);
-        let o = m.out();
-        let a = os(&[
-            &"--quiet",
-            &"run",
-            &"--baseline",
-            &"--garment",
-            &f,
-            &"--motion",
-            &walk,
-            &"--frames",
-            &"0..3",
-            &"--out",
-            &o.join("a.pc2"),
-        ]);
+    let run_g = "run --baseline --garment $G --motion $W --frames 0..3 --out $O/out/a.pc2";
+    for (i, pct) in CUTS.into_iter().enumerate() {
+        let g = write(&inp.dir.join(format!("obj{pct}/shorts.obj")), &cut(&obj, pct));
+        write(&g.with_extension("garment.json"), &mask);
         m.add(
-            "6 damaged files",
+            damaged,
             format!("run: garment OBJ cut to {pct} %"),
-            a,
-            1,
+            run_g,
+            &[("G", &g)],
             &["shorts.obj"],
-            o,
         );
-
-        let g = inp.dir.join(format!("mask{pct}"));
-        let f = write(&g.join("shorts.obj"), &obj);
-        write(&g.join("shorts.garment.json"), &cut(&mask, pct));
-        let o = m.out();
-        let a = os(&[
-            &"--quiet",
-            &"run",
-            &"--baseline",
-            &"--garment",
-            &f,
-            &"--motion",
-            &walk,
-            &"--frames",
-            &"0..3",
-            &"--out",
-            &o.join("a.pc2"),
-        ]);
+        let g = write(&inp.dir.join(format!("mask{pct}/shorts.obj")), &obj);
+        write(&g.with_extension("garment.json"), &cut(&mask, pct));
         m.add(
-            "6 damaged files",
+            damaged,
             format!("run: garment mask cut to {pct} %"),
-            a,
-            1,
+            run_g,
+            &[("G", &g)],
             &["shorts.garment.json"],
-            o,
         );
 
-        let f = write(&inp.dir.join(format!("body{pct}/b.dbody")), &cut(&dbody, pct));
-        let o = m.out();
-        let a = os(&[
-            &"--quiet",
-            &"run",
-            &"--baseline",
-            &"--garment",
-            &"shorts",
-            &"--body",
-            &f,
-            &"--motion",
-            &walk,
-            &"--out",
-            &o.join("a.pc2"),
-        ]);
+        let b = write(&inp.dir.join(format!("body{pct}/b.dbody")), &cut(&dbody, pct));
+        let v = [("B", b.as_path())];
+        let what = format!("body file cut to {pct} %");
+        let run_b = "run --baseline --garment shorts --body $B --motion $W --out $O/out/a.pc2";
+        m.add(damaged, format!("run: {what}"), run_b, &v, &["b.dbody"]);
         m.add(
-            "6 damaged files",
-            format!("run: body file cut to {pct} %"),
-            a,
-            1,
+            damaged,
+            format!("body pose: {what}"),
+            "body pose --body $B --motion $W --out $O/out/a.pc2",
+            &v,
             &["b.dbody"],
-            o,
-        );
-        let o = m.out();
-        let a = os(&[
-            &"--quiet",
-            &"body",
-            &"pose",
-            &"--body",
-            &f,
-            &"--motion",
-            &walk,
-            &"--out",
-            &o.join("a.pc2"),
-        ]);
-        m.add(
-            "6 damaged files",
-            format!("body pose: body file cut to {pct} %"),
-            a,
-            1,
-            &["b.dbody"],
-            o,
         );
 
-        // A prefix of a text file can itself be valid (a job without its last line, a graph without
-        // its last comment): the job is cut inside its values instead, the graph short of its tail.
-        let o = m.out();
-        let f = write(
-            &o.join("job.toml"),
-            &job.as_bytes()[..job_cuts[CUTS.iter().position(|&c| c == pct).unwrap()]],
-        );
-        let a = os(&[&"--quiet", &"batch", &f]);
+        let f = write(&m.dir().join("job.toml"), &job.as_bytes()[..job_cuts[i]]);
         m.add(
-            "6 damaged files",
-            format!(
-                "batch: job file cut inside value {}",
-                CUTS.iter().position(|&c| c == pct).unwrap()
-            ),
-            a,
-            1,
+            damaged,
+            format!("batch: job file cut inside value {i}"),
+            "batch $F",
+            &[("F", &f)],
             &["job.toml"],
-            o.clone(),
         );
-        // The job file itself is the one thing allowed in its folder.
-        m.cases.last_mut().unwrap().out = o.join("out");
 
         let f = write(&inp.dir.join(format!("graph{pct}/g.toml")), &cut(&graph, pct.min(90)));
-        let a = os(&[&"--quiet", &"graph", &"check", &f]);
-        let o = m.out();
+        let what = format!("graph file cut to {pct} %");
         m.add(
-            "6 damaged files",
-            format!("graph check: graph file cut to {pct} %"),
-            a,
-            1,
+            damaged,
+            format!("graph check: {what}"),
+            "graph check $F",
+            &[("F", &f)],
             &["g.toml"],
-            o,
         );
-        let o = m.out();
-        let a = os(&[
-            &"--quiet",
-            &"run",
-            &"--garment",
-            &"shorts",
-            &"--config",
-            &f,
-            &"--motion",
-            &walk,
-            &"--out",
-            &o.join("a.pc2"),
-        ]);
-        m.add(
-            "6 damaged files",
-            format!("run: graph file cut to {pct} %"),
-            a,
-            1,
-            &["g.toml"],
-            o,
-        );
+        let run_c = "run --garment shorts --config $F --motion $W --out $O/out/a.pc2";
+        m.add(damaged, format!("run: {what}"), run_c, &[("F", &f)], &["g.toml"]);
 
         for part in ["config.json", "levels.0.bpk", "motion.json"] {
             let model = inp.dir.join(format!("model-{part}-{pct}"));
             copy_dir(&repo().join("samples/models/trained/body"), &model);
             let bytes = std::fs::read(model.join(part)).unwrap();
             write(&model.join(part), &cut(&bytes, pct));
-            let o = m.out();
-            let a = os(&[
-                &"--quiet",
-                &"run",
-                &"--garment",
-                &"trousers",
-                &"--model",
-                &model,
-                &"--motion",
-                &walk,
-                &"--out",
-                &o.join("a.pc2"),
-            ]);
+            let run_m = "run --garment trousers --model $M --motion $W --out $O/out/a.pc2";
             m.add(
-                "6 damaged files",
+                damaged,
                 format!("run: checkpoint {part} cut to {pct} %"),
-                a,
-                1,
+                run_m,
+                &[("M", &model)],
                 &[part],
-                o,
             );
         }
     }
 
     // Class 6c: missing inputs and folders where files belong, each naming the path and the reason.
-    let nothing = d.join("nothing");
+    let missing = "6 missing inputs";
     let folder = inp.dir.join("a-folder.txt");
     std::fs::create_dir_all(&folder).unwrap();
-    for (what, path, reason) in [("missing", &nothing, "No such file"), ("a folder", &folder, "folder")] {
-        let o = m.out();
-        let a = os(&[
-            &"--quiet",
-            &"run",
-            &"--baseline",
-            &"--garment",
-            &"shorts",
-            &"--motion",
-            path,
-            &"--out",
-            &o.join("a.pc2"),
-        ]);
-        m.add(
-            "6 missing inputs",
-            format!("run --motion {what}"),
-            a,
-            1,
-            &[&path.display().to_string(), reason],
-            o,
-        );
-    }
-    let missing: [(&str, Vec<&dyn AsRef<std::ffi::OsStr>>); 8] = [
+    let run_f = "run --baseline --garment shorts --motion $F --out $O/out/a.pc2";
+    let nothing = d.join("nothing");
+    m.add(
+        missing,
+        "run --motion missing",
+        run_f,
+        &[("F", &nothing)],
+        &[&nothing.display().to_string(), "No such file"],
+    );
+    m.add(
+        missing,
+        "run --motion a folder",
+        run_f,
+        &[("F", &folder)],
+        &[&folder.display().to_string(), "folder"],
+    );
+    for (what, template) in [
         (
             "run --garment",
-            vec![
-                &"run",
-                &"--baseline",
-                &"--motion",
-                &walk,
-                &"--garment",
-                &"nothing/x.obj",
-            ],
+            "run --baseline --motion $W --garment nothing/x.obj --out $O/out/a.pc2",
         ),
         (
             "run --body",
-            vec![
-                &"run",
-                &"--baseline",
-                &"--motion",
-                &walk,
-                &"--garment",
-                &"shorts",
-                &"--body",
-                &"nothing/b.dbody",
-            ],
+            "run --baseline --motion $W --garment shorts --body nothing/b.dbody --out $O/out/a.pc2",
         ),
         (
             "run --model",
-            vec![
-                &"run",
-                &"--motion",
-                &walk,
-                &"--garment",
-                &"shorts",
-                &"--model",
-                &"nothing/model",
-            ],
+            "run --motion $W --garment shorts --model nothing/model --out $O/out/a.pc2",
         ),
         (
             "run --config",
-            vec![
-                &"run",
-                &"--motion",
-                &walk,
-                &"--garment",
-                &"shorts",
-                &"--config",
-                &"nothing/g.toml",
-            ],
+            "run --motion $W --garment shorts --config nothing/g.toml --out $O/out/a.pc2",
         ),
-        ("batch", vec![&"batch", &"nothing/job.toml"]),
-        ("graph check", vec![&"graph", &"check", &"nothing/g.toml"]),
+        ("batch", "batch nothing/job.toml"),
+        ("graph check", "graph check nothing/g.toml"),
         (
             "dataset build --sim",
-            vec![&"dataset", &"build", &"--sim", &"nothing/sim"],
+            "dataset build --sim nothing/sim --out $O/out/data",
         ),
-        ("eval --data", vec![&"eval", &"--baseline", &"--data", &"nothing/data"]),
-    ];
-    for (what, args) in missing {
-        let o = m.out();
-        let mut a = os(&args);
-        a.insert(0, "--quiet".into());
-        let out_flag = match what {
-            "batch" | "graph check" | "eval --data" => vec![],
-            "dataset build --sim" => os(&[&"--out", &o.join("data")]),
-            _ => os(&[&"--out", &o.join("a.pc2")]),
-        };
-        a.extend(out_flag);
-        m.add("6 missing inputs", what.into(), a, 1, &["nothing/"], o);
+        ("eval --data", "eval --baseline --data nothing/data"),
+    ] {
+        m.add(missing, what, template, &[], &["nothing/"]);
     }
 
-    // Class 3: hostile names and outputs that would replace inputs or each other.
+    // Class 3: hostile names, and outputs that would replace inputs or each other.
+    let paths = "3 paths";
     for (what, name) in [
         ("parent", "../../escape"),
         ("absolute", "/tmp/escape"),
         ("sub-folder", "a/b"),
         ("control character", "a\u{7}b"),
     ] {
-        let o = m.out();
         // TOML's escapes, not Rust's.
         let quoted = name.replace('\u{7}', "\\u0007");
-        let f = write(&o.join("job.toml"), format!("{job}name = \"{quoted}\"\n").as_bytes());
-        let a = os(&[&"--quiet", &"batch", &f]);
-        m.add(
-            "3 paths",
-            format!("batch: item named by a {what}"),
-            a,
-            1,
-            &["job.toml", "cannot name a file"],
-            o.clone(),
+        let f = write(
+            &m.dir().join("job.toml"),
+            format!("{job}name = \"{quoted}\"\n").as_bytes(),
         );
-        m.cases.last_mut().unwrap().out = o.join("out");
-        let o = m.out();
-        let a = os(&[
-            &"--quiet",
-            &"garment",
-            &"register",
-            &"--obj",
-            &garments.join("shorts.obj"),
-            &"--name",
-            &name,
-            &"--out",
-            &o,
-        ]);
         m.add(
-            "3 paths",
+            paths,
+            format!("batch: item named by a {what}"),
+            "batch $F",
+            &[("F", &f)],
+            &["job.toml", "cannot name a file"],
+        );
+        // (No name here has whitespace: each stays one word of the template.)
+        let reg = format!("garment register --obj $G --out $O/out --name {name}");
+        let v = [("G", garments.join("shorts.obj"))];
+        let v: Vec<(&str, &Path)> = v.iter().map(|(n, p)| (*n, p.as_path())).collect();
+        m.add(
+            paths,
             format!("garment register --name: a {what}"),
-            a,
-            1,
+            &reg,
+            &v,
             &["garment name", "cannot name a file"],
-            o,
         );
     }
     // Each case its own copy of the motion, so one that overwrites it does not fail the next.
-    let o = m.out();
-    let f = write(&o.join("in/walk.glb"), &glb);
-    let a = os(&[
-        &"--quiet",
-        &"run",
-        &"--baseline",
-        &"--garment",
-        &"shorts",
-        &"--motion",
-        &f,
-        &"--out",
-        &f,
-    ]);
+    for (what, template) in [
+        ("run", "run --baseline --garment shorts --motion $F --out $F"),
+        ("body pose", "body pose --motion $F --out $O/in/./walk.glb"),
+        ("simulate", "simulate --garment shorts --motion $F --out $F"),
+    ] {
+        let f = write(&m.dir().join("in/walk.glb"), &glb);
+        m.add(
+            paths,
+            format!("{what}: --out is the --motion"),
+            template,
+            &[("F", &f)],
+            &["would overwrite the input"],
+        );
+        m.keeping(&[&f]);
+    }
+    let g = write(&m.dir().join("g/shorts.obj"), &obj);
+    let gm = write(&g.with_extension("garment.json"), &mask);
+    let run_g = "run --baseline --garment $G --motion $W --out $O/g.obj";
     m.add(
-        "3 paths",
-        "run: --out is the --motion".into(),
-        a,
-        1,
+        paths,
+        "run: an OBJ sequence over the garment's folder",
+        run_g,
+        &[("G", &g)],
         &["would overwrite the input"],
-        o.join("out"),
     );
-    m.keeping(&[&f]);
-    let o = m.out();
-    let f = write(&o.join("in/walk.glb"), &glb);
-    let a = os(&[
-        &"--quiet",
-        &"body",
-        &"pose",
-        &"--motion",
-        &f,
-        &"--out",
-        &o.join("in/./walk.glb"),
-    ]);
+    m.keeping(&[&g, &gm]);
+    let notes = write(&m.dir().join("shot/notes.txt"), b"mine");
+    let run_shot = "run --baseline --garment shorts --motion $W --out $O/shot.obj";
     m.add(
-        "3 paths",
-        "body pose: --out is the --motion".into(),
-        a,
-        1,
-        &["would overwrite the input"],
-        o.join("out"),
-    );
-    m.keeping(&[&f]);
-    let o = m.out();
-    let f = write(&o.join("in/walk.glb"), &glb);
-    let a = os(&[
-        &"--quiet",
-        &"simulate",
-        &"--garment",
-        &"shorts",
-        &"--motion",
-        &f,
-        &"--out",
-        &f,
-    ]);
-    m.add(
-        "3 paths",
-        "simulate: --out is the --motion".into(),
-        a,
-        1,
-        &["would overwrite the input"],
-        o.join("out"),
-    );
-    m.keeping(&[&f]);
-    let o = m.out();
-    let g = o.join("g");
-    write(&g.join("shorts.obj"), &obj);
-    write(&g.join("shorts.garment.json"), &mask);
-    let a = os(&[
-        &"--quiet",
-        &"run",
-        &"--baseline",
-        &"--garment",
-        &g.join("shorts.obj"),
-        &"--motion",
-        &walk,
-        &"--out",
-        &o.join("g.obj"),
-    ]);
-    m.add(
-        "3 paths",
-        "run: an OBJ sequence over the garment's folder".into(),
-        a,
-        1,
-        &["would overwrite the input"],
-        o.join("out"),
-    );
-    m.keeping(&[&g.join("shorts.obj"), &g.join("shorts.garment.json")]);
-    let o = m.out();
-    write(&o.join("shot/notes.txt"), b"mine");
-    let a = os(&[
-        &"--quiet",
-        &"run",
-        &"--baseline",
-        &"--garment",
-        &"shorts",
-        &"--motion",
-        &walk,
-        &"--out",
-        &o.join("shot.obj"),
-    ]);
-    m.add(
-        "3 paths",
-        "run: an OBJ sequence over a folder of the user's files".into(),
-        a,
-        1,
+        paths,
+        "run: an OBJ sequence over a folder of the user's files",
+        run_shot,
+        &[],
         &["notes.txt", "replaces its folder whole"],
-        o.join("out"),
     );
-    m.keeping(&[&o.join("shot/notes.txt")]);
-    for (what, outs, body, says) in [
-        ("one output twice", ["a.pc2", "a.pc2"], false, "given twice"),
+    m.keeping(&[&notes]);
+    for (what, outs, says) in [
+        (
+            "one output twice",
+            "--out $O/out/a.pc2 --out $O/out/a.pc2",
+            "given twice",
+        ),
         (
             "a PC2 and its own body cache",
-            ["a.pc2", "a.body.pc2"],
-            true,
+            "--with-body --out $O/out/a.pc2 --out $O/out/a.body.pc2",
             "both write",
         ),
         (
             "one output by two spellings",
-            ["a.usdc", "./a.usdc"],
-            false,
+            "--out $O/out/a.usdc --out $O/out/./a.usdc",
             "given twice",
         ),
     ] {
-        let o = m.out();
-        let mut a = os(&[
-            &"--quiet",
-            &"run",
-            &"--baseline",
-            &"--garment",
-            &"shorts",
-            &"--motion",
-            &walk,
-        ]);
-        for p in outs {
-            a.extend(os(&[&"--out", &o.join(p)]));
-        }
-        if body {
-            a.push("--with-body".into());
-        }
-        m.add("3 paths", format!("run: {what}"), a, 1, &[says], o);
+        let t = format!("run --baseline --garment shorts --motion $W {outs}");
+        m.add(paths, format!("run: {what}"), &t, &[], &[says]);
     }
 
     // Class 4: settings out of range, from flags and from job files alike.
-    let flags: [(&str, &[&str], &str); 15] = [
-        (
-            "push-out of a kilometre",
-            &["--push-out-mm", "1000000"],
-            "--push-out-mm",
-        ),
-        ("negative push-out", &["--push-out-mm=-1"], "--push-out-mm"),
-        ("NaN push-out", &["--push-out-mm", "NaN"], "--push-out-mm"),
-        ("no samples", &["--samples", "0"], "--samples"),
-        ("a million samples", &["--samples", "1000000"], "--samples"),
-        ("no levels", &["--levels", "0"], "--levels"),
-        ("no preview frames", &["--preview-frames", "0"], "--preview-frames"),
-        ("65 preview frames", &["--preview-frames", "65"], "--preview-frames"),
-        ("no clip frames", &["--clip-frames", "0"], "--clip-frames"),
-        ("betas far out", &["--betas", "50"], "--betas"),
-        ("NaN betas", &["--betas", "NaN"], "--betas"),
-        ("frames backwards", &["--frames", "9..3"], "frames 9..3"),
-        ("frames past the end", &["--frames", "500..600"], "frames 500..600"),
-        ("frames not numbers", &["--frames", "a..b"], "frames"),
-        ("an unknown device", &["--device", "tpu"], "tpu"),
-    ];
-    for (what, extra, says) in flags {
-        let o = m.out();
-        let mut a = os(&[
-            &"--quiet",
-            &"run",
-            &"--baseline",
-            &"--garment",
-            &"shorts",
-            &"--motion",
-            &walk,
-            &"--out",
-            &o.join("a.usdc"),
-        ]);
-        a.extend(extra.iter().map(OsString::from));
-        m.add("4 bounds", format!("run: {what}"), a, 1, &[says], o);
-    }
-    let o = m.out();
+    let bounds = "4 bounds";
     let many = vec!["0"; 41].join(",");
-    let a = os(&[
-        &"--quiet",
-        &"run",
-        &"--baseline",
-        &"--garment",
-        &"shorts",
-        &"--betas",
-        &many,
-        &"--motion",
-        &walk,
-        &"--out",
-        &o.join("a.pc2"),
-    ]);
+    for (what, extra, says) in [
+        ("push-out of a kilometre", "--push-out-mm 1000000", "--push-out-mm"),
+        ("negative push-out", "--push-out-mm=-1", "--push-out-mm"),
+        ("NaN push-out", "--push-out-mm NaN", "--push-out-mm"),
+        ("no samples", "--samples 0", "--samples"),
+        ("a million samples", "--samples 1000000", "--samples"),
+        ("no levels", "--levels 0", "--levels"),
+        ("no preview frames", "--preview-frames 0", "--preview-frames"),
+        ("65 preview frames", "--preview-frames 65", "--preview-frames"),
+        ("no clip frames", "--clip-frames 0", "--clip-frames"),
+        ("betas far out", "--betas 50", "--betas"),
+        ("NaN betas", "--betas NaN", "--betas"),
+        ("more betas than the body has", &format!("--betas {many}"), "--betas"),
+        ("frames backwards", "--frames 9..3", "frames 9..3"),
+        ("frames past the end", "--frames 500..600", "frames 500..600"),
+        ("frames not numbers", "--frames a..b", "frames"),
+        ("an unknown device", "--device tpu", "tpu"),
+    ] {
+        let t = format!("run --baseline --garment shorts --motion $W --out $O/out/a.usdc {extra}");
+        m.add(bounds, format!("run: {what}"), &t, &[], &[says]);
+    }
+    let run_l = "run --garment trousers --levels 3 --motion $W --out $O/out/a.pc2";
     m.add(
-        "4 bounds",
-        "run: more betas than the body has".into(),
-        a,
-        1,
-        &["--betas"],
-        o,
-    );
-    let o = m.out();
-    let a = os(&[
-        &"--quiet",
-        &"run",
-        &"--garment",
-        &"trousers",
-        &"--levels",
-        &"3",
-        &"--motion",
-        &walk,
-        &"--out",
-        &o.join("a.pc2"),
-    ]);
-    m.add(
-        "4 bounds",
-        "run: more levels than the model has".into(),
-        a,
-        1,
+        bounds,
+        "run: more levels than the model has",
+        run_l,
+        &[],
         &["levels: 3", "has 1"],
-        o,
     );
-    for (what, line, says) in [
+    for (what, setting, says) in [
         ("push-out of a kilometre", "push_out_mm = 1e6", "push_out_mm"),
         ("no levels", "levels = 0", "levels"),
         ("no samples", "samples = 0", "samples"),
@@ -1022,69 +675,50 @@ fn every_command_refuses_damaged_files_hostile_paths_and_bad_settings() {
         ("no clip frames", "clip_frames = 0", "clip_frames"),
         ("an unknown key", "frobnicate = 3", "frobnicate"),
     ] {
-        let o = m.out();
-        let f = write(
-            &o.join("job.toml"),
-            job.replacen("baseline = true", &format!("baseline = true\n{line}"), 1)
-                .as_bytes(),
-        );
-        let a = os(&[&"--quiet", &"batch", &f]);
+        let text = job.replacen("baseline = true", &format!("baseline = true\n{setting}"), 1);
+        let f = write(&m.dir().join("job.toml"), text.as_bytes());
         m.add(
-            "4 bounds",
+            bounds,
             format!("batch: {what}"),
-            a,
-            1,
+            "batch $F",
+            &[("F", &f)],
             &["job.toml", says],
-            o.clone(),
         );
-        m.cases.last_mut().unwrap().out = o.join("out");
     }
-    for (what, args, says) in [
+    for (what, template, says) in [
         (
             "simulate: an unknown fabric",
-            vec!["simulate", "--garment", "shorts", "--fabric", "wool"],
+            "simulate --garment shorts --fabric wool --motion $W --out $O/out/a.pc2",
             "wool",
         ),
         (
             "simulate: frames backwards",
-            vec!["simulate", "--garment", "shorts", "--frames", "5..2"],
+            "simulate --garment shorts --frames 5..2 --motion $W --out $O/out/a.pc2",
             "5..2",
         ),
-        ("preview: no frames", vec!["preview", "--count", "0"], "--count"),
+        (
+            "preview: no frames",
+            "preview --count 0 --motion $W --out $O/out/a.png",
+            "--count",
+        ),
         (
             "body pose: NaN betas",
-            vec!["body", "pose", "--betas", "1,NaN"],
+            "body pose --betas 1,NaN --motion $W --out $O/out/a.pc2",
             "--betas",
         ),
         (
             "body pose: frames past the end",
-            vec!["body", "pose", "--frames", "100..200"],
+            "body pose --frames 100..200 --motion $W --out $O/out/a.pc2",
             "100..200",
         ),
+        (
+            "dataset simulate: no jobs",
+            "dataset simulate --garments shorts --jobs 0 --motions $W --out $O/out/sim",
+            "--jobs",
+        ),
     ] {
-        let o = m.out();
-        let ext = if what.starts_with("preview") { "a.png" } else { "a.pc2" };
-        let mut a: Vec<OsString> = std::iter::once("--quiet".into())
-            .chain(args.iter().map(OsString::from))
-            .collect();
-        a.extend(os(&[&"--motion", &walk, &"--out", &o.join(ext)]));
-        m.add("4 bounds", what.into(), a, 1, &[says], o);
+        m.add(bounds, what, template, &[], &[says]);
     }
-    let o = m.out();
-    let a = os(&[
-        &"--quiet",
-        &"dataset",
-        &"simulate",
-        &"--garments",
-        &"shorts",
-        &"--jobs",
-        &"0",
-        &"--motions",
-        &walk,
-        &"--out",
-        &o.join("sim"),
-    ]);
-    m.add("4 bounds", "dataset simulate: no jobs".into(), a, 1, &["--jobs"], o);
     check(m, "Hostile inputs: damaged files, paths, bounds, missing inputs");
 }
 
@@ -1290,8 +924,7 @@ fn a_full_disk_fails_every_writer_cleanly() {
         ));
     }
     // The batch's job names its out folder under the tmpfs: DISK is the folder `disk` beside it.
-    let mut table: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
-    let mut bad = Vec::new();
+    let mut tally = Tally::default();
     for (i, (name, size, args, allowed)) in cases.iter().enumerate() {
         let mount = if name == "batch" {
             d.join("disk")
@@ -1334,30 +967,14 @@ fn a_full_disk_fails_every_writer_cleanly() {
         } else {
             Ok(())
         };
-        let e = table
-            .entry(if *size == "16k" {
-                "2 full disk (16 kB)"
-            } else {
-                "2 full disk (256 kB)"
-            })
-            .or_default();
-        e.0 += 1;
-        match verdict {
-            Ok(()) => e.1 += 1,
-            Err(why) => bad.push(format!("{name} on {size}: {why}")),
-        }
+        let class = if *size == "16k" {
+            "2 full disk (16 kB)"
+        } else {
+            "2 full disk (256 kB)"
+        };
+        tally.record(class, &format!("{name} on {size}"), verdict);
     }
-    println!("Full disk\n| class | cases | as expected |\n|---|---|---|");
-    for (class, (n, good)) in &table {
-        println!("| {class} | {n} | {good} |");
-    }
-    assert!(
-        bad.is_empty(),
-        "{} of {} cases misbehaved:\n{}",
-        bad.len(),
-        cases.len(),
-        bad.join("\n")
-    );
+    tally.finish("Full disk");
 }
 
 /// Whether `path` is allowed by `pattern`: a literal, `DIR/*.EXT` (any file of that extension in
@@ -1486,8 +1103,7 @@ fn signals_at_random_moments_cancel_cleanly() {
         seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         50 + (seed >> 33) % 1950
     };
-    let mut table: BTreeMap<String, (usize, usize)> = BTreeMap::new();
-    let mut bad = Vec::new();
+    let mut tally = Tally::default();
     let mut n = 0;
     for (name, args, allowed) in &commands {
         for signal in ["INT", "TERM"] {
@@ -1552,23 +1168,9 @@ fn signals_at_random_moments_cancel_cleanly() {
                     Some(0) if finished_first && unfinished(&left).is_empty() => Ok(()),
                     Some(c) => Err(format!("exit {c} after SIG{signal} at {delay:?}: {stderr}")),
                 };
-                let e = table.entry(format!("1 SIG{signal}")).or_default();
-                e.0 += 1;
-                match verdict {
-                    Ok(()) => e.1 += 1,
-                    Err(why) => bad.push(format!("{name}, SIG{signal} at {delay:?}: {why}")),
-                }
+                tally.record(&format!("1 SIG{signal}"), &format!("{name} at {delay:?}"), verdict);
             }
         }
     }
-    println!("Signals\n| class | cases | as expected |\n|---|---|---|");
-    for (class, (n, good)) in &table {
-        println!("| {class} | {n} | {good} |");
-    }
-    assert!(
-        bad.is_empty(),
-        "{} of {n} cases misbehaved:\n{}",
-        bad.len(),
-        bad.join("\n")
-    );
+    tally.finish("Signals");
 }

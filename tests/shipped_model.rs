@@ -20,20 +20,22 @@ const INSIDE_BAR_PCT: f64 = 1.5;
 /// (punch trousers) and 0.64 × (walk shorts) when it shipped.
 const V2V_BAR: f64 = 0.8;
 
-/// Validation motions of the shipped model (its card.json names them) × garments: each one the
-/// card lists must beat the template live; each one it does not list must drape the baseline, saying
-/// why (the shipped model is validated for its card's garments only).
-const CASES: [(&str, &str); 4] = [
-    ("walk", "t-shirt"),
-    ("punch", "trousers"),
-    ("walk", "shorts"),
-    ("punch", "long-sleeve"),
+/// Validation motions of the shipped models (their card.json names them) × garments, with the
+/// model folder of the garment's topology: each one its card lists must beat the template live; each
+/// one it does not list must drape the baseline, saying why (a shipped model is validated for its
+/// card's garments only).
+const CASES: [(&str, &str, &str); 6] = [
+    ("walk", "t-shirt", "body"),
+    ("punch", "trousers", "body"),
+    ("walk", "shorts", "body"),
+    ("punch", "long-sleeve", "body"),
+    ("walk", "skirt", "skirt"),
+    ("punch", "dress", "skirt"),
 ];
 
 #[test]
 fn the_shipped_model_beats_the_skinned_template_on_validation_motions() {
     let dir = tempfile::tempdir().unwrap();
-    let card_path = repo().join("samples/models/trained/body/card.json");
     if !repo().join("samples/models/trained").exists() {
         // Nothing ships yet (notes/training.md): the main command must say so and drape the baseline,
         // never pass off an untrained or worse network as the method.
@@ -51,15 +53,21 @@ fn the_shipped_model_beats_the_skinned_template_on_validation_motions() {
         assert!(stdout.contains("draped with the baseline"), "{stdout}");
         return;
     }
-    let card: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&card_path).expect("the shipped card")).unwrap();
-    let listed = |g: &str| card["garments"].as_array().unwrap().iter().any(|v| v == g);
-    assert!(
-        CASES.iter().any(|(_, g)| listed(g)),
-        "the card lists none of {CASES:?}: {card}"
-    );
-    for (m, g) in CASES {
-        if !listed(g) {
+    let card = |topology: &str| -> serde_json::Value {
+        let path = repo().join(format!("samples/models/trained/{topology}/card.json"));
+        serde_json::from_str(&std::fs::read_to_string(&path).expect("the shipped card")).unwrap()
+    };
+    let listed = |g: &str, topology: &str| card(topology)["garments"].as_array().unwrap().iter().any(|v| v == g);
+    for topology in ["body", "skirt"] {
+        assert!(
+            CASES.iter().any(|(_, g, t)| *t == topology && listed(g, t)),
+            "the {topology} card lists none of {CASES:?}: {}",
+            card(topology)
+        );
+    }
+    for (m, g, topology) in CASES {
+        let card = card(topology);
+        if !listed(g, topology) {
             let out = dir.path().join(format!("{m}_{g}_gate.pc2"));
             let run = ok(drape()
                 .args(["run", "--garment", g, "--frames", "0..2", "--motion"])
@@ -96,7 +104,7 @@ fn the_shipped_model_beats_the_skinned_template_on_validation_motions() {
             .arg(&model));
         let stdout = String::from_utf8_lossy(&run.stdout);
         assert!(
-            stdout.contains("draped with the model samples/models/trained/body"),
+            stdout.contains(&format!("draped with the model samples/models/trained/{topology}")),
             "{stdout}"
         );
         let base = dir.path().join(format!("{m}_{g}_base.pc2"));

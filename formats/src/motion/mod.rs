@@ -575,8 +575,42 @@ mod tests {
             e.contains("x.bvh") && e.contains("frame 1") && e.contains("root translation"),
             "{e}"
         );
-        let m0 = Motion { fps: 0.0, ..m };
+        let m0 = Motion { fps: 0.0, ..m.clone() };
         assert!(m0.validate().unwrap_err().to_string().contains("frame rate"));
+    }
+
+    /// Positions beyond what a body can be: a root past 10 km (f32 loses millimetres beyond ~16 km),
+    /// a joint offset past 100 m; within them the motion is sound.
+    #[test]
+    fn validate_bounds_root_and_joint_translations() {
+        let at = |root: Vec3, joint: Vec3| Motion {
+            source: "x.glb".into(),
+            fps: 30.0,
+            skeleton: two_joint(),
+            root_translation: vec![Vec3::ZERO, root],
+            rotations: vec![Quat::IDENTITY; 4],
+            translations: Some(vec![Vec3::ZERO, joint, Vec3::ZERO, joint]),
+            betas: None,
+            gender: None,
+        };
+        let ok = Vec3::new(0.0, 0.1, 0.0);
+        assert!(at(Vec3::new(-9_999.0, 1.0, 9_999.0), ok).validate().is_ok());
+        for root in [Vec3::new(10_001.0, 0.0, 0.0), Vec3::new(0.0, 0.0, -1e30)] {
+            let e = at(root, ok).validate().unwrap_err().to_string();
+            assert!(
+                e.contains("frame 1") && e.contains("root translation") && e.contains("from the origin"),
+                "{e}"
+            );
+        }
+        assert!(at(Vec3::ZERO, Vec3::new(0.0, 99.0, 0.0)).validate().is_ok());
+        let e = at(Vec3::ZERO, Vec3::new(0.0, -101.0, 0.0))
+            .validate()
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("frame 0") && e.contains("translation of joint") && e.contains("within 100 m"),
+            "{e}"
+        );
     }
 
     #[test]
