@@ -53,21 +53,25 @@ fn the_shipped_model_beats_the_skinned_template_on_validation_motions() {
         assert!(stdout.contains("draped with the baseline"), "{stdout}");
         return;
     }
-    let card = |topology: &str| -> serde_json::Value {
+    // A topology with no model shipped drapes the baseline and says so; one with a model must list
+    // one of its cases on its card.
+    let card = |topology: &str| -> Option<serde_json::Value> {
         let path = repo().join(format!("samples/models/trained/{topology}/card.json"));
-        serde_json::from_str(&std::fs::read_to_string(&path).expect("the shipped card")).unwrap()
+        let text = std::fs::read_to_string(&path).ok()?;
+        Some(serde_json::from_str(&text).unwrap())
     };
-    let listed = |g: &str, topology: &str| card(topology)["garments"].as_array().unwrap().iter().any(|v| v == g);
+    let listed = |g: &str, c: &serde_json::Value| c["garments"].as_array().unwrap().iter().any(|v| v == g);
+    assert!(card("body").is_some(), "the body model ships with its card");
     for topology in ["body", "skirt"] {
-        assert!(
-            CASES.iter().any(|(_, g, t)| *t == topology && listed(g, t)),
-            "the {topology} card lists none of {CASES:?}: {}",
-            card(topology)
-        );
+        if let Some(c) = card(topology) {
+            assert!(
+                CASES.iter().any(|(_, g, t)| *t == topology && listed(g, &c)),
+                "the {topology} card lists none of {CASES:?}: {c}"
+            );
+        }
     }
     for (m, g, topology) in CASES {
-        let card = card(topology);
-        if !listed(g, topology) {
+        let Some(card) = card(topology).filter(|c| listed(g, c)) else {
             let out = dir.path().join(format!("{m}_{g}_gate.pc2"));
             let run = ok(drape()
                 .args(["run", "--garment", g, "--frames", "0..2", "--motion"])
@@ -75,12 +79,17 @@ fn the_shipped_model_beats_the_skinned_template_on_validation_motions() {
                 .arg("--out")
                 .arg(&out));
             let stdout = String::from_utf8_lossy(&run.stdout);
+            let why = if card(topology).is_some() {
+                "validated for"
+            } else {
+                "no skirt model"
+            };
             assert!(
-                stdout.contains("draped with the baseline") && stdout.contains("validated for"),
-                "{g} is not on the card, so it must drape the baseline and say why: {stdout}"
+                stdout.contains("draped with the baseline") && stdout.contains(why),
+                "{g} has no shipped model that lists it, so it must drape the baseline and say why ({why}): {stdout}"
             );
             continue;
-        }
+        };
         let stem = format!("humanoid3d_{m}");
         assert!(
             card["val_motions"]
