@@ -199,6 +199,26 @@ fn build_train_resume_and_evaluate_on_tiny_data() {
     let set = TrainingSet::open(&data, Split::Train).unwrap();
     assert!(set.has_cues);
     assert_eq!(set.batch(&[0, 1]).motion.len(), 2 * n);
+    // Cues of another definition (the index records its version) are none, and a build remakes
+    // them even where their size is right: here every file of the right size holds garbage and the
+    // index says version 0.
+    let index_path = data.join("index.json");
+    let mut index: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&index_path).unwrap()).unwrap();
+    assert_eq!(index["cues_version"], drape_stages::body::motion_cues::CUES_VERSION);
+    index["cues_version"] = 0.into();
+    std::fs::write(&index_path, index.to_string()).unwrap();
+    std::fs::write(data.join(format!("items/{walk_id}.cues")), vec![0x7f; cues.len()]).unwrap();
+    assert!(
+        !TrainingSet::open(&data, Split::Train).unwrap().has_cues,
+        "version 0 cues were read"
+    );
+    ok(drape()
+        .args(["--quiet", "dataset", "build", "--val", "run5", "--sim"])
+        .arg(&sim)
+        .arg("--out")
+        .arg(&data));
+    assert_eq!(cues_of(&walk_id), cues, "the cues of another version were kept");
+    assert!(TrainingSet::open(&data, Split::Train).unwrap().has_cues);
 
     // Four steps straight, and two + a resume to four: the same weights.
     let train = |out: &Path, steps: &str, resume: bool| {
@@ -336,6 +356,31 @@ fn build_train_resume_and_evaluate_on_tiny_data() {
     assert_eq!(cfg["motion"]["cues"], n, "{cfg}");
     let pq = drape_with(&cued.join("best"), &d.join("cued.pc2"));
     assert!(pq != pc && pq != baseline, "two steps with cues changed nothing");
+    // It records the cues' definition; one of another version is refused, saying so.
+    assert_eq!(
+        cfg["motion"]["version"],
+        drape_stages::body::motion_cues::CUES_VERSION,
+        "{cfg}"
+    );
+    // (Its motion part records its config too: both say 99, as a model trained so would.)
+    let part_path = cued.join("best/motion.json");
+    let part: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&part_path).unwrap()).unwrap();
+    let mut other = cfg.clone();
+    other["motion"]["version"] = 99.into();
+    std::fs::write(cued.join("best/config.json"), other.to_string()).unwrap();
+    std::fs::write(&part_path, other["motion"].to_string()).unwrap();
+    let refused_run = drape()
+        .args(["--quiet", "run", "--garment", "t-shirt", "--frames", "0..3", "--model"])
+        .arg(cued.join("best"))
+        .arg("--motion")
+        .arg(motions.join("run5.txt"))
+        .arg("--out")
+        .arg(d.join("other-cues.pc2"))
+        .output()
+        .unwrap();
+    refused(&refused_run, &["definition version 99", "cued/best"]);
+    std::fs::write(cued.join("best/config.json"), cfg.to_string()).unwrap();
+    std::fs::write(&part_path, part.to_string()).unwrap();
     // Shipped weights drape only the garments their card lists: a working directory whose
     // samples/models/trained/body/ is this checkpoint, with a card for trousers only, drapes the
     // t-shirt as the baseline and says why; with a card for the t-shirt, with the model.

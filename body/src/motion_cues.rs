@@ -26,6 +26,11 @@ pub const LAGS_S: [f64; 5] = [0.0, 0.1, 0.25, 0.5, 0.75];
 const _: () = assert!(LAGS_S[0] == 0.0, "the velocity cue is taken at the first lag");
 /// Numbers per frame: 6 per lag and the velocity.
 pub const CUES: usize = 6 * LAGS_S.len() + 3;
+/// The definition's version: raised whenever what the numbers mean changes (lags, step, scaling),
+/// since a change that keeps [`CUES`] would otherwise pass unseen. Training sets record it (their
+/// cues are remade when it differs) and models trained on them too (one of another version is
+/// refused: it would read numbers that mean something else).
+pub const CUES_VERSION: u32 = 1;
 /// Finite-difference step, seconds (4 frames at 60 fps, 2 at 30): one frame of motion capture makes
 /// accelerations noisy, and the cloth responds to forces over tens of milliseconds anyway.
 const STEP_S: f64 = 1.0 / 15.0;

@@ -142,6 +142,14 @@ pub struct MotionConfig {
     /// Numbers per frame (`drape_body::motion_cues::CUES`).
     pub cues: usize,
     pub hidden: usize,
+    /// The cues' definition (`drape_body::motion_cues::CUES_VERSION`) the model was trained on; 1
+    /// for models saved before it was recorded (the first definition).
+    #[serde(default = "first_cues_version")]
+    pub version: u32,
+}
+
+fn first_cues_version() -> u32 {
+    1
 }
 
 /// The whole generative pyramid.

@@ -374,7 +374,11 @@ fn motion_cues_start_as_nothing_and_tell_apart_what_the_images_cannot() {
     let mut plain = tiny();
     plain.levels.truncate(1);
     let mut cued = plain.clone();
-    cued.motion = Some(MotionConfig { cues: 2, hidden: 8 });
+    cued.motion = Some(MotionConfig {
+        cues: 2,
+        hidden: 8,
+        version: 1,
+    });
     // One frame's images twice; the target and the cues flip sign between them.
     let one = batch(&plain, 1, 21, &device);
     let two = |t: &Tensor<4>| Tensor::cat(vec![t.clone(), t.clone()], 0);

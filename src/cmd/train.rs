@@ -148,6 +148,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         pyramid.motion = Some(drape_stages::model::config::MotionConfig {
             cues: drape_stages::body::motion_cues::CUES,
             hidden: 64,
+            version: drape_stages::body::motion_cues::CUES_VERSION,
         });
         pyramid.name = format!("{}-motion", pyramid.name);
     }

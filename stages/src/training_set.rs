@@ -33,7 +33,7 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use drape_body::garment::mesh::vertex_normals;
-use drape_body::motion_cues::{CUES, motion_cues};
+use drape_body::motion_cues::{CUES, CUES_VERSION, motion_cues};
 use drape_body::retarget::Retargeter;
 use drape_body::unpose::GarmentFrame;
 use drape_body::uv::RasterPlan;
@@ -175,6 +175,10 @@ pub struct TrainingIndex {
     pub val_motions: Vec<String>,
     pub garments: Vec<GarmentEntry>,
     pub items: Vec<TrainingItem>,
+    /// `drape_body::motion_cues::CUES_VERSION` of the items' cues; none in a set built before the
+    /// version was recorded (its cues are remade by the next build).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cues_version: Option<u32>,
 }
 
 impl TrainingIndex {
@@ -416,6 +420,9 @@ pub fn build(
     on_item: impl Fn(&BuildOutcome, usize) + Sync,
 ) -> Result<TrainingIndex, TrainingSetError> {
     let src_index_path = job.sim.join(dataset::INDEX_FILE);
+    // Whether the cues already there are of this build's definition (the index of the last build says).
+    let cues_current = dataset::read_json::<TrainingIndex>(&job.out.join(INDEX_FILE))
+        .is_ok_and(|i| i.cues_version == Some(CUES_VERSION));
     let src: DatasetIndex = dataset::read_json(&src_index_path)?;
     if src.items.is_empty() {
         return Err(invalid(&src_index_path, "the simulated data set has no complete item"));
@@ -504,8 +511,10 @@ pub fn build(
             && item.split == split
             && std::fs::metadata(&path).is_ok_and(|m| m.len() as usize == rec.frames * frame_bytes(h * w))
         {
-            // A set built before the cues: only they are made (a fraction of a second an item).
-            if !std::fs::metadata(&cues_path).is_ok_and(|m| m.len() as usize == rec.frames * CUES * 4) {
+            // A set built before the cues, or with cues of another definition: only they are made (a
+            // fraction of a second an item).
+            if !cues_current || !std::fs::metadata(&cues_path).is_ok_and(|m| m.len() as usize == rec.frames * CUES * 4)
+            {
                 let (m, retarget) = read()?;
                 write_cues(&m, &retarget)?;
             }
@@ -609,6 +618,7 @@ pub fn build(
         val_motions: job.val_motions.clone(),
         garments,
         items,
+        cues_version: Some(CUES_VERSION),
     };
     dataset::write_json_atomic(&job.out.join(INDEX_FILE), &index)?;
     Ok(index)
@@ -717,7 +727,9 @@ impl TrainingSet {
         }
         let mut frames = Vec::new();
         let items: Vec<&TrainingItem> = index.items.iter().filter(|i| i.split == split).collect();
-        let has_cues = items.iter().all(|i| dir.join(cues_file(&i.id)).exists());
+        // Cues of another definition are none (the build remakes them).
+        let has_cues =
+            index.cues_version == Some(CUES_VERSION) && items.iter().all(|i| dir.join(cues_file(&i.id)).exists());
         for item in items {
             let cues = if has_cues {
                 let path = dir.join(cues_file(&item.id));

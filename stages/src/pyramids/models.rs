@@ -83,11 +83,12 @@ pub enum ModelSetError {
     #[error("model {}: no checkpoint (expected config.json there, or body/ and skirt/ checkpoints)", dir.display())]
     NoCheckpoint { dir: PathBuf },
     #[error(
-        "model {}: it reads {found} motion cues per frame, this build makes {}",
+        "model {}: it reads {found} motion cues per frame of definition version {version}, this build makes {} of version {}",
         dir.display(),
-        drape_body::motion_cues::CUES
+        drape_body::motion_cues::CUES,
+        drape_body::motion_cues::CUES_VERSION
     )]
-    MotionCues { dir: PathBuf, found: usize },
+    MotionCues { dir: PathBuf, found: usize, version: u32 },
 }
 
 impl ModelSet {
@@ -98,10 +99,16 @@ impl ModelSet {
         let open = |d: &Path| -> Result<_, ModelSetError> {
             let (pyramid, config) = checkpoint::open_pyramid(d, &device)?;
             match config.motion {
-                Some(m) if m.cues != drape_body::motion_cues::CUES => Err(ModelSetError::MotionCues {
-                    dir: d.into(),
-                    found: m.cues,
-                }),
+                Some(m)
+                    if m.cues != drape_body::motion_cues::CUES
+                        || m.version != drape_body::motion_cues::CUES_VERSION =>
+                {
+                    Err(ModelSetError::MotionCues {
+                        dir: d.into(),
+                        found: m.cues,
+                        version: m.version,
+                    })
+                }
                 _ => Ok((pyramid, config)),
             }
         };
