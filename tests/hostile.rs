@@ -1174,3 +1174,94 @@ fn signals_at_random_moments_cancel_cleanly() {
     }
     tally.finish("Signals");
 }
+
+/// Class 1 for training: SIGINT or SIGTERM at seeded random moments into `drape train` on tiny data:
+/// status 130, the checkpoint saved (nothing is lost), no temporaries, and `--resume` goes on from it
+/// to the end.
+#[test]
+fn training_stopped_by_a_signal_keeps_its_checkpoint_and_resumes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let motions = d.join("motions");
+    for (clip, frames) in [("walk", 6), ("run", 5)] {
+        let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(motion(clip)).unwrap()).unwrap();
+        let short = serde_json::json!({"Loop": "none", "Frames": v["Frames"].as_array().unwrap()[..frames]});
+        write(
+            &motions.join(format!("{clip}{frames}.txt")),
+            short.to_string().as_bytes(),
+        );
+    }
+    let vars = [("M", motions.as_path()), ("D", d)];
+    ok(drape().args(line(
+        "--quiet dataset simulate --garments shorts --motions $M --out $D/sim",
+        &vars,
+    )));
+    ok(drape().args(line(
+        "--quiet dataset build --val run5 --sim $D/sim --out $D/data",
+        &vars,
+    )));
+    let train =
+        "--quiet train --config small --levels 1 --batch 2 --steps 20 --val-frames 2 --data $D/data --out $D/run";
+    let mut tally = Tally::default();
+    for (i, (signal, delay_ms)) in [("INT", 1200), ("TERM", 2000), ("INT", 2800)].into_iter().enumerate() {
+        let vars = [("D", d.join(format!("case{i}")))];
+        let vars: Vec<(&str, &Path)> = vec![("D", vars[0].1.as_path())];
+        std::fs::create_dir_all(vars[0].1).unwrap();
+        std::os::unix::fs::symlink(d.join("data"), vars[0].1.join("data")).unwrap();
+        let mut child = drape()
+            .args(line(train, &vars))
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(delay_ms));
+        let verdict = if child.try_wait().unwrap().is_some() {
+            Err(format!(
+                "training ended before SIG{signal} at {delay_ms} ms: make the run longer"
+            ))
+        } else {
+            Command::new("kill")
+                .args([format!("-{signal}"), child.id().to_string()])
+                .status()
+                .unwrap();
+            let status = child.wait().unwrap();
+            let mut stderr = String::new();
+            child.stderr.take().unwrap().read_to_string(&mut stderr).ok();
+            let run = vars[0].1.join("run");
+            let left = listing(&run);
+            if status.code() != Some(130) || !stderr.contains("cancelled") {
+                Err(format!("{status:?}: {stderr}"))
+            } else if !unfinished(&left).is_empty() {
+                Err(format!("left behind: {left:?}"))
+            } else if !run.join("checkpoint/trainer.json").is_file() {
+                Err(format!("no checkpoint saved: {left:?}"))
+            } else {
+                let resumed = drape()
+                    .args(line(&format!("{train} --resume"), &vars))
+                    .output()
+                    .unwrap();
+                let steps = std::fs::read_to_string(run.join("log.jsonl"))
+                    .unwrap_or_default()
+                    .lines()
+                    .filter(|l| l.contains("\"kind\":\"step\""))
+                    .count();
+                if !resumed.status.success() {
+                    Err(format!(
+                        "the resume failed: {}",
+                        String::from_utf8_lossy(&resumed.stderr)
+                    ))
+                } else if steps != 20 {
+                    Err(format!("{steps} steps logged after the resume, expected 20"))
+                } else {
+                    Ok(())
+                }
+            }
+        };
+        tally.record(
+            &format!("1 SIG{signal} into train"),
+            &format!("at {delay_ms} ms"),
+            verdict,
+        );
+    }
+    tally.finish("Training and signals");
+}
