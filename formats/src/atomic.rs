@@ -397,7 +397,10 @@ mod tests {
         let before = names(d.path());
         assert_eq!(before.len(), 3, "{before:?}");
         // (Other tests of this binary hold temporaries of their own at the same time.)
+        let tracked = || live().iter().filter(|p| p.starts_with(d.path())).count();
+        assert_eq!(tracked(), 2, "the committed and the dropped are no longer tracked");
         assert_eq!(remove_live_where(|p| p.starts_with(d.path())), 2);
+        assert_eq!(tracked(), 0);
         assert_eq!(names(d.path()), ["done.pc2"]);
         drop((open, dir)); // their drops find nothing left to remove
         assert_eq!(names(d.path()), ["done.pc2"]);
