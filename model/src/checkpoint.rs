@@ -87,7 +87,7 @@ pub fn load_part<M: Module, C: Serialize + DeserializeOwned>(
 ) -> Result<M, ModelError> {
     let path = config_path(base);
     let text = std::fs::read_to_string(&path).map_err(io(&path))?;
-    let found: Value = serde_json::from_str(&text).map_err(|e| ckpt_err(&path, format!("config: {e}")))?;
+    let found = typed::<C>(&text).map_err(|e| ckpt_err(&path, format!("config: {e}")))?;
     let want = serde_json::to_value(expected).expect("configs serialise");
     if let Some((field, f, e)) = first_difference(&found, &want, String::new()) {
         return Err(ModelError::ConfigMismatch {
@@ -119,6 +119,41 @@ pub fn load_part<M: Module, C: Serialize + DeserializeOwned>(
         ));
     }
     Ok(module)
+}
+
+/// A stored config as its type reads it, back to JSON: fields saved before they existed take their
+/// serde defaults (a model saved before its motion config recorded the cues' version is version 1),
+/// so only what the type means is compared, not how old the file is.
+/// A key the type does not know (a config from a newer build) stays an error, named by its path.
+fn typed<C: Serialize + DeserializeOwned>(text: &str) -> Result<Value, String> {
+    let raw: Value = serde_json::from_str(text).map_err(|e| e.to_string())?;
+    let read = serde_json::from_value::<C>(raw.clone()).map_err(|e| e.to_string())?;
+    let read = serde_json::to_value(read).map_err(|e| e.to_string())?;
+    match first_unknown(&raw, &read, String::new()) {
+        Some(path) => Err(format!(
+            "`{path}` is not a field this build knows (a checkpoint of a newer drape?)"
+        )),
+        None => Ok(read),
+    }
+}
+
+/// The first key of `raw` (at any depth) that `read` does not have.
+fn first_unknown(raw: &Value, read: &Value, at: String) -> Option<String> {
+    match (raw, read) {
+        (Value::Object(a), Value::Object(b)) => a.iter().find_map(|(k, x)| {
+            let p = if at.is_empty() { k.clone() } else { format!("{at}.{k}") };
+            match b.get(k) {
+                Some(y) => first_unknown(x, y, p),
+                None => Some(p),
+            }
+        }),
+        (Value::Array(a), Value::Array(b)) => a
+            .iter()
+            .zip(b)
+            .enumerate()
+            .find_map(|(i, (x, y))| first_unknown(x, y, format!("{at}[{i}]"))),
+        _ => None,
+    }
 }
 
 /// The first path where two JSON values differ, with both sides.
@@ -189,7 +224,7 @@ pub fn save_pyramid(model: &Pyramid, config: &PyramidConfig, dir: &Path) -> Resu
 pub fn load_pyramid(dir: &Path, expected: &PyramidConfig, device: &Device) -> Result<Pyramid, ModelError> {
     let path = dir.join("config.json");
     let text = std::fs::read_to_string(&path).map_err(io(&path))?;
-    let found: Value = serde_json::from_str(&text).map_err(|e| ckpt_err(&path, format!("config: {e}")))?;
+    let found = typed::<PyramidConfig>(&text).map_err(|e| ckpt_err(&path, format!("config: {e}")))?;
     let want = serde_json::to_value(expected).expect("configs serialise");
     if let Some((field, f, e)) = first_difference(&found, &want, String::new()) {
         return Err(ModelError::ConfigMismatch {
@@ -237,4 +272,31 @@ pub fn open_pyramid(dir: &Path, device: &Device) -> Result<(Pyramid, PyramidConf
     let config = PyramidConfig::from_json(&text, &path.display().to_string())?;
     let model = load_pyramid(dir, &config, device)?;
     Ok((model, config))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::MotionConfig;
+
+    /// A config saved before a field existed reads with the field's default (the shipped model's
+    /// motion config has no `version`: it is version 1); a key the type does not know is refused,
+    /// named by its path, at any depth.
+    #[test]
+    fn stored_configs_compare_as_their_type_reads_them() {
+        let old = typed::<MotionConfig>(r#"{"cues": 33, "hidden": 64}"#).unwrap();
+        assert_eq!(old, serde_json::json!({"cues": 33, "hidden": 64, "version": 1}));
+        let want = serde_json::to_value(MotionConfig {
+            cues: 33,
+            hidden: 64,
+            version: 1,
+        })
+        .unwrap();
+        assert_eq!(first_difference(&old, &want, String::new()), None);
+        let e = typed::<MotionConfig>(r#"{"cues": 33, "hidden": 64, "lags": 5}"#).unwrap_err();
+        assert!(e.contains("`lags`"), "{e}");
+        let nested = r#"{"a": {"cues": 1, "hidden": 2, "extra": {"b": 1}}}"#;
+        let e = typed::<std::collections::BTreeMap<String, MotionConfig>>(nested).unwrap_err();
+        assert!(e.contains("`a.extra`"), "{e}");
+    }
 }
