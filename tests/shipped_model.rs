@@ -10,15 +10,21 @@ use drape_stages::body::default_body::default_body;
 use drape_stages::post::inside_vertices;
 use glam::Vec3;
 
-/// The largest share of garment vertices inside the body before the push-out (%, mean over the
-/// frames) a shipped model may leave on a validation motion: above the 0.50-0.64 % measured when it
-/// shipped (notes/training.md), below the 3.1-5.4 % of the same model trained without the collision
-/// term (and the skinned template's 1.0 % on these motions overall).
-const INSIDE_BAR_PCT: f64 = 1.5;
-
-/// The largest V2V a shipped model may have, as a share of the skinned template's: measured 0.58 ×
-/// (punch trousers) and 0.64 × (walk shorts) when it shipped.
-const V2V_BAR: f64 = 0.8;
+/// The bars a shipped model must clear on a validation motion, per topology (the model folder):
+/// the largest V2V as a share of the skinned template's, and the largest share of garment vertices
+/// inside the body before the push-out (%, mean over the frames). Each sits above what was measured
+/// live when the model shipped and below what a broken model gives (notes/training.md).
+fn bars(topology: &str) -> (f64, f64) {
+    match topology {
+        // Body: measured 0.58 × (punch trousers) and 0.64 × (walk shorts), inside 0.87 / 0.23 %;
+        // the same model trained without the collision term leaves 3.1-5.4 % inside.
+        "body" => (0.8, 1.5),
+        // Skirt: measured 0.78 × (walk skirt) and 0.80 × (punch dress), inside 1.04 / 1.54 %; the
+        // same run with a 3 × collision weight gave 0.86 × at 0.7 % inside (notes/training.md).
+        "skirt" => (0.9, 2.5),
+        other => panic!("no bars for the {other} topology"),
+    }
+}
 
 /// Validation motions of the shipped models (their card.json names them) × garments, with the
 /// model folder of the garment's topology: each one its card lists must beat the template live; each
@@ -137,9 +143,10 @@ fn the_shipped_model_beats_the_skinned_template_on_validation_motions() {
             vm / vb
         );
         assert!(vb > 5.0, "{m} {g}: the simulation is the template ({vb:.2} mm)");
+        let (v2v_bar, inside_bar) = bars(topology);
         assert!(
-            vm < V2V_BAR * vb,
-            "{m} {g}: the shipped model's V2V {vm:.2} mm is not below {V2V_BAR} × the skinned template's {vb:.2} mm"
+            vm < v2v_bar * vb,
+            "{m} {g}: the shipped model's V2V {vm:.2} mm is not below {v2v_bar} × the skinned template's {vb:.2} mm"
         );
         // Trained with the collision term, the model leaves few vertices inside the posed body before
         // the push-out (the body's faces and the `--with-body` cache: the body as it was draped on).
@@ -157,8 +164,8 @@ fn the_shipped_model_beats_the_skinned_template_on_validation_motions() {
             * 100.0;
         eprintln!("{m} {g}: {inside:.2} % of the model's vertices inside the body before the push-out");
         assert!(
-            inside < INSIDE_BAR_PCT,
-            "{m} {g}: {inside:.2} % of the vertices inside the body (bar {INSIDE_BAR_PCT} %)"
+            inside < inside_bar,
+            "{m} {g}: {inside:.2} % of the vertices inside the body (bar {inside_bar} %)"
         );
     }
 }
