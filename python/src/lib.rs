@@ -94,11 +94,19 @@ impl Running {
         if cancel {
             self.cancel.cancel();
         }
-        // Frames still queued would hold the graph's sink: let them go.
-        while self.frames.try_recv().is_ok() {}
-        self.thread
-            .take()
-            .map(|t| t.join().unwrap_or(Err(PipelineError::Cancelled)))
+        let thread = self.thread.take()?;
+        // Frames still queued would hold the graph's sink: let them go, until the graph is done. One
+        // drain is not enough: a sink that had a frame in hand when the cancel came sends it after the
+        // drain and blocks on the full channel (capacity 4), and the join then never returned (seen:
+        // a Ctrl-C'd Python process hung at exit).
+        loop {
+            match self.frames.recv_timeout(Duration::from_millis(20)) {
+                Ok(_) => {}
+                Err(RecvTimeoutError::Timeout) if !thread.is_finished() => {}
+                Err(_) => break, // the graph's sender is gone, or its thread has ended
+            }
+        }
+        Some(thread.join().unwrap_or(Err(PipelineError::Cancelled)))
     }
 }
 

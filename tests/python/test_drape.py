@@ -5,12 +5,12 @@ drape.DrapeError naming the file, and Ctrl-C or closing early leaves no partial 
 
 Run by scripts/test.sh after `pip install .` into the test venv:  .venv/bin/pytest tests/python
 """
-import _thread
 import os
 import pathlib
 import struct
+import signal
 import subprocess
-import threading
+import sys
 
 import numpy as np
 import pytest
@@ -84,12 +84,34 @@ def test_closing_early_or_ctrl_c_leaves_no_partial_output(tmp_path):
         for _, f in zip(range(2), s):
             assert f.garment.shape[1] == 3
     assert list(tmp_path.iterdir()) == [], list(tmp_path.iterdir())
-    # Ctrl-C while iterating: KeyboardInterrupt, the graph cancelled, nothing left.
-    threading.Timer(0.3, _thread.interrupt_main).start()
-    with pytest.raises(KeyboardInterrupt):
-        for f in drape.drape(str(WALK), "shorts", baseline=True, fps=1000, out=[str(out)]):
-            pass
+    # Ctrl-C while iterating, as a user presses it: a real SIGINT into a Python process that streams a
+    # long resampled walk (1,267 frames, about 4 s), sent once its first frame is out. The stream
+    # raises KeyboardInterrupt, the graph is cancelled, nothing is left. (An in-process
+    # `_thread.interrupt_main` from a timer thread needs the GIL to fire and once came too late on a
+    # loaded CI machine: the whole walk was draped first.)
+    child = subprocess.Popen(
+        [sys.executable, "-c", CTRL_C_CHILD, str(WALK), str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert child.stdout.readline().strip() == "first frame", child.communicate()
+    child.send_signal(signal.SIGINT)
+    stdout, stderr = child.communicate(timeout=60)
+    assert child.returncode == 130 and "KeyboardInterrupt" in stdout, (child.returncode, stdout, stderr)
     assert list(tmp_path.iterdir()) == [], list(tmp_path.iterdir())
+
+
+# The Ctrl-C case's child: streams WALK at 1,000 fps into OUT, says when the first frame is out, and
+# reports how the stream ended (130 for KeyboardInterrupt, as a shell would).
+CTRL_C_CHILD = """
+import sys, drape
+try:
+    for i, f in enumerate(drape.drape(sys.argv[1], "shorts", baseline=True, fps=1000, out=[sys.argv[2]])):
+        if i == 0:
+            print("first frame", flush=True)
+except KeyboardInterrupt as e:
+    print("KeyboardInterrupt", e, flush=True)
+    sys.exit(130)
+print("finished: the interrupt came after the last frame", flush=True)
+"""
 
 
 def test_a_job_runs_and_resumes_as_drape_batch(tmp_path):
