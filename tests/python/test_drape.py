@@ -102,7 +102,11 @@ def test_closing_early_or_ctrl_c_leaves_no_partial_output(tmp_path):
 # The Ctrl-C case's child: streams WALK at 1,000 fps into OUT, says when the first frame is out, and
 # reports how the stream ended (130 for KeyboardInterrupt, as a shell would).
 CTRL_C_CHILD = """
-import sys, drape
+import signal, sys, drape
+# Python installs its Ctrl-C handler only where SIGINT is not ignored at start, and a test run
+# launched in the background (`cmd &` in a script) ignores it: take it back, as an interactive
+# session has it (this is why the in-process version of this test once did not raise on CI).
+signal.signal(signal.SIGINT, signal.default_int_handler)
 try:
     for i, f in enumerate(drape.drape(sys.argv[1], "shorts", baseline=True, fps=1000, out=[sys.argv[2]])):
         if i == 0:
