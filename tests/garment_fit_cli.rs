@@ -81,6 +81,55 @@ fn a_mesh_no_unit_makes_a_garment_is_refused_in_under_a_second() {
 }
 
 #[test]
+fn avatar_heights_that_cannot_be_are_refused_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let (v, f) = tube([0.0, 80.0, 0.0], 15.0, 60.0);
+    obj(&dir.path().join("cm.obj"), &v, &f);
+    let fit = |h: &str| {
+        let t = Instant::now();
+        let out = drape()
+            .args(["garment", "fit", "cm.obj", "--out", "fitted.obj", "--avatar-height", h])
+            .current_dir(dir.path())
+            .output()
+            .unwrap();
+        (out, t.elapsed())
+    };
+    // A bare 186 is not 186 m: the unit is asked for (a usage error, before anything is read).
+    let (out, _) = fit("186");
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{e}");
+    assert!(e.contains("give its unit (e.g. 186cm)"), "{e}");
+    // A child's avatar: a scale no fit accepts, named with both heights, in milliseconds.
+    let (out, took) = fit("110cm");
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{e}");
+    assert!(
+        e.contains("an avatar 1.100 m tall would scale the garment by") && e.contains("only 0.80-1.25"),
+        "{e}"
+    );
+    assert!(took < Duration::from_secs(2), "refused after {took:?}");
+    // The size given and the size fitted exclude each other.
+    let out = drape()
+        .args([
+            "garment",
+            "fit",
+            "cm.obj",
+            "--out",
+            "f.obj",
+            "--avatar-height",
+            "1.9",
+            "--allow-scale",
+        ])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{e}");
+    assert!(e.contains("cannot be used with"), "{e}");
+    assert!(!dir.path().join("fitted.obj").exists() && !dir.path().join("fitted.fit.json").exists());
+}
+
+#[test]
 fn drape_run_on_an_unfitted_mesh_points_at_garment_fit_at_once() {
     let dir = tempfile::tempdir().unwrap();
     // A skirt-sized tube in centimetres, where the body's hips are.

@@ -2,7 +2,9 @@
 //! (centimetres, Z up, facing −Z, tops in a T-pose, 6 % larger) and fitted back with the scale allowed,
 //! with the mean distance (both ways) to the garment made directly on the body and the vertices left
 //! inside it. `cargo bench -p drape-sim --bench fit`; `DRAPE_BENCH_GARMENTS=dress,long-sleeve` picks
-//! rows, `DRAPE_BENCH_THREADS` the solver threads (default: all cores).
+//! rows, `DRAPE_BENCH_THREADS` the solver threads (default: all cores), `DRAPE_BENCH_SIZE` the avatar's
+//! size (default 1.06), `DRAPE_BENCH_SCALE=given` gives the fit the avatar's height instead of fitting
+//! the size.
 
 use std::time::Instant;
 
@@ -35,6 +37,13 @@ fn main() {
         .split(',')
         .map(|s| GarmentKind::parse(s.trim()).unwrap_or_else(|| panic!("unknown garment `{s}`")))
         .collect();
+    // How much larger the avatar the garments are made for is (the 6 %); `DRAPE_BENCH_SIZE`.
+    let size: f32 = std::env::var("DRAPE_BENCH_SIZE")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1.06);
+    // `DRAPE_BENCH_SCALE=given`: the avatar's height given (`avatar_height`) instead of the size fitted.
+    let given = std::env::var("DRAPE_BENCH_SCALE").is_ok_and(|s| s == "given");
     let model = default_body().unwrap();
     let l = Landmarks::new(&model, &model.joints(&[])).unwrap();
     let mut t_pose = BodyPose::rest(model.num_joints());
@@ -65,7 +74,7 @@ fn main() {
         let moved: Vec<Vec3> = posed
             .iter()
             .map(|&p| {
-                let p = Quat::from_rotation_y(std::f32::consts::PI) * p * 1.06;
+                let p = Quat::from_rotation_y(std::f32::consts::PI) * p * size;
                 Vec3::new(p.x, -p.z, p.y) * 100.0
             })
             .collect();
@@ -73,7 +82,8 @@ fn main() {
         drape_body::obj::write_obj(&path, &moved, &g.faces, "bench").unwrap();
         let mesh = foreign::read::read(&path).unwrap();
         let opts = FitOptions {
-            allow_scale: true,
+            allow_scale: !given,
+            avatar_height: given.then(|| drape_sim::fit::body_height(&model) * size),
             pose: PoseChoice::Auto,
             threads,
             ..FitOptions::default()
@@ -98,7 +108,7 @@ fn main() {
             rep.seconds.simulate,
             rep.sim_steps,
             rep.scale,
-            1.0 / 1.06,
+            1.0 / size,
             rep.pose,
             d * 1e3
         );

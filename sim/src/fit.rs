@@ -4,7 +4,10 @@
 //!    before anything else: a mesh no unit makes garment-sized is refused here.
 //! 2. Placement on the rest body: up axis, facing, height (`foreign::place`).
 //! 3. The pose it was made in, from its sleeves (`foreign::pose`); the body posed to match, the
-//!    placement refined on the posed body, and with `allow_scale` its size fitted there.
+//!    placement refined on the posed body, and with `allow_scale` its size fitted there. A size the
+//!    user knows (`avatar_height`, the height of the avatar it was made on) is applied before all of
+//!    this instead: the fitted size assumes the garment rests on the body somewhere (shoulders or a
+//!    waistband), which a strapless dress does not (see `foreign::place`).
 //! 4. The simulator settles the cloth on the posed body: collision, no gravity, a gentle pull toward the
 //!    body (an acceleration along the body's inward normal wherever the gap exceeds the garment's
 //!    median gap, [`FitOptions::pull_ramp`]), damping high, for [`FitOptions::steps`] steps or until it stops moving.
@@ -74,6 +77,39 @@ pub enum FitError {
     },
     #[error(transparent)]
     Joint(#[from] MissingJoint),
+    #[error(
+        "an avatar {avatar_m:.3} m tall would scale the garment by {scale:.3} onto the {body_m:.3} m default body; \
+         only {lo:.2}-{hi:.2} is fitted by scale (a garment made for a body that different needs remaking)",
+        lo = place::SCALE_RANGE.0, hi = place::SCALE_RANGE.1
+    )]
+    AvatarHeight { avatar_m: f32, body_m: f32, scale: f32 },
+    #[error("the avatar's height and a fitted size exclude each other (one says what size it is)")]
+    AvatarAndScale,
+}
+
+/// The height of `model`'s rest body (soles to the top of the head), metres.
+pub fn body_height(model: &BodyModel) -> f32 {
+    let (lo, hi) = model
+        .template
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), p| (l.min(p.y), h.max(p.y)));
+    hi - lo
+}
+
+/// The scale that brings a garment made on an avatar `avatar_m` tall onto `model` (checked against
+/// the range a fit accepts; milliseconds, so it is checked before any heavy work).
+pub fn avatar_scale(model: &BodyModel, avatar_m: f32) -> Result<f32, FitError> {
+    let body_m = body_height(model);
+    let scale = body_m / avatar_m;
+    let (lo, hi) = place::SCALE_RANGE;
+    if !(lo..=hi).contains(&scale) {
+        return Err(FitError::AvatarHeight {
+            avatar_m,
+            body_m,
+            scale,
+        });
+    }
+    Ok(scale)
 }
 
 /// How a garment is fitted.
@@ -86,6 +122,9 @@ pub struct FitOptions {
     pub pose: PoseChoice,
     /// Fit the garment's size (uniform scale) too; off by default, as garments are made for a size.
     pub allow_scale: bool,
+    /// The height of the avatar the garment was made on, metres: its size is then known (our body's
+    /// height over this) and applied as exactly as the units are; excludes `allow_scale`.
+    pub avatar_height: Option<f32>,
     /// Most simulation steps of 1/30 s.
     pub steps: usize,
     /// The pull toward the body, m/s².
@@ -106,6 +145,7 @@ impl Default for FitOptions {
             up: None,
             pose: PoseChoice::Auto,
             allow_scale: false,
+            avatar_height: None,
             steps: 45,
             pull: 1.0,
             pull_ramp: 0.01,
@@ -147,8 +187,11 @@ pub struct FitReport {
     pub front_in_file: String,
     /// How much better (mm of trimmed mean distance) the facing chosen fits than the best other one.
     pub facing_margin_mm: f32,
+    /// The scale applied: the given avatar's, or the fitted one, or 1.
     pub scale: f32,
     pub scale_allowed: bool,
+    /// The avatar's height given, metres (`scale` is then our body's height over it).
+    pub avatar_height_m: Option<f32>,
     pub pose: &'static str,
     pub pose_choice: PoseChoice,
     /// Each sleeve's direction (left, right), degrees below horizontal; `None`: no sleeve.
@@ -240,7 +283,20 @@ pub fn fit(
     let t0 = Instant::now();
     let path = mesh.path.clone();
     let units = check_units(mesh, opts.units)?;
-    let verts_m: Vec<Vec3> = mesh.vertices.iter().map(|p| *p * units.metres()).collect();
+    if opts.allow_scale && opts.avatar_height.is_some() {
+        return Err(FitError::AvatarAndScale);
+    }
+    let given_scale = opts
+        .avatar_height
+        .map(|h| avatar_scale(model, h))
+        .transpose()?
+        .unwrap_or(1.0);
+    // The given size is applied with the units, about the file's origin: placement centres it anyway.
+    let verts_m: Vec<Vec3> = mesh
+        .vertices
+        .iter()
+        .map(|p| *p * (units.metres() * given_scale))
+        .collect();
     let l = Landmarks::new(model, &model.joints(&[]))?;
     progress(FitProgress::Phase("placing on the body"));
     // The arms raised 0, ½ and all the way to horizontal (only the pose asked for, when one is).
@@ -340,8 +396,9 @@ pub fn fit(
         up_given: opts.up.is_some(),
         front_in_file: placement.front_name(),
         facing_margin_mm: (placement.runner_up - placement.score) * 1e3,
-        scale: placement.scale,
+        scale: placement.scale * given_scale,
         scale_allowed: opts.allow_scale,
+        avatar_height_m: opts.avatar_height,
         pose: arms.name(),
         pose_choice: opts.pose,
         sleeve_deg: arms.sleeve_deg,

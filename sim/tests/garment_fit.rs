@@ -76,7 +76,16 @@ struct Outcome {
     report: String,
 }
 
-fn fit_back(kind: GarmentKind, scale: f32) -> Outcome {
+/// How the fit learns the garment's size.
+#[derive(Clone, Copy, PartialEq)]
+enum Size {
+    /// `allow_scale` (unless the garment is at our size, when the size is left alone).
+    Fitted,
+    /// `avatar_height`: our body's height times the garment's scale.
+    Given,
+}
+
+fn fit_back(kind: GarmentKind, scale: f32, size: Size) -> Outcome {
     let model = default_body().unwrap();
     let topo = topology(&model, kind);
     let g = template::make(&model, &topo, kind, &GarmentParams::default_for(kind), &[]).unwrap();
@@ -85,7 +94,8 @@ fn fit_back(kind: GarmentKind, scale: f32) -> Outcome {
     write_obj(&path, &transformed(&model, &topo, &g, scale), &g.faces);
     let mesh = foreign::read::read(&path).unwrap();
     let opts = FitOptions {
-        allow_scale: scale != 1.0,
+        allow_scale: size == Size::Fitted && scale != 1.0,
+        avatar_height: (size == Size::Given).then(|| drape_sim::fit::body_height(&model) * scale),
         pose: PoseChoice::Auto,
         ..FitOptions::default()
     };
@@ -108,7 +118,7 @@ fn fit_back(kind: GarmentKind, scale: f32) -> Outcome {
 
 #[test]
 fn a_t_shirt_in_centimetres_z_up_facing_back_in_t_pose_comes_back() {
-    let o = fit_back(GarmentKind::TShirt, SCALE);
+    let o = fit_back(GarmentKind::TShirt, SCALE, Size::Fitted);
     eprintln!("{}\nchamfer {:.2} mm, inside {}", o.report, o.chamfer_mm, o.inside);
     assert!(
         (o.scale * SCALE - 1.0).abs() < 0.02,
@@ -125,7 +135,7 @@ fn a_t_shirt_in_centimetres_z_up_facing_back_in_t_pose_comes_back() {
 
 #[test]
 fn trousers_come_back() {
-    let o = fit_back(GarmentKind::Trousers, SCALE);
+    let o = fit_back(GarmentKind::Trousers, SCALE, Size::Fitted);
     eprintln!("{}\nchamfer {:.2} mm, inside {}", o.report, o.chamfer_mm, o.inside);
     assert!(
         (o.scale * SCALE - 1.0).abs() < 0.02,
@@ -141,12 +151,17 @@ fn trousers_come_back() {
 }
 
 #[test]
-fn a_dress_at_its_size_comes_back_on_the_skirt_topology() {
-    // At its own size: the scale search's contact rule does not hold for a dress (module doc of
-    // `foreign::place`: it rests at its chest ease, not at 7 mm), so this one checks the rest.
-    let o = fit_back(GarmentKind::Dress, 1.0);
+fn a_dress_made_on_a_taller_avatar_comes_back_on_the_skirt_topology() {
+    // Its size from the avatar's height: the fitted size's contact rule does not hold for a strapless
+    // dress (module doc of `foreign::place`: it rests at its chest ease, not at 7 mm; fitted, it comes
+    // out 0.878 for 0.943 and 10.5 mm off), so the user says what it was made for.
+    let o = fit_back(GarmentKind::Dress, SCALE, Size::Given);
     eprintln!("{}\nchamfer {:.2} mm, inside {}", o.report, o.chamfer_mm, o.inside);
-    assert_eq!(o.scale, 1.0);
+    assert!(
+        (o.scale * SCALE - 1.0).abs() < 1e-4,
+        "scale {} for an avatar {SCALE}× taller",
+        o.scale
+    );
     assert!(o.report.contains(r#""topology": "skirt""#), "{}", o.report);
     assert!(
         o.chamfer_mm < 5.0,

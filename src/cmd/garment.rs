@@ -51,9 +51,15 @@ pub struct FitArgs {
     /// The arms' pose it was made in: a (our rest A-pose), t (T-pose), or auto (from the sleeves).
     #[arg(long, default_value = "auto", value_parser = parse_pose)]
     pub pose: PoseChoice,
-    /// Fit its size too (a uniform scale): garments are made for a size, so off unless asked.
-    #[arg(long)]
+    /// Fit its size too (a uniform scale): garments are made for a size, so off unless asked. The fitted
+    /// size assumes the garment rests on the shoulders or a waistband; for one that rests on neither
+    /// (a strapless dress) give --avatar-height instead.
+    #[arg(long, conflicts_with = "avatar_height")]
     pub allow_scale: bool,
+    /// The height of the avatar it was made on (1.86, 1.86m, 186cm, 1860mm): the garment is scaled by
+    /// the default body's height over it, exactly, before it is placed.
+    #[arg(long, value_parser = parse_height)]
+    pub avatar_height: Option<f32>,
     #[arg(long)]
     pub body: Option<PathBuf>,
 }
@@ -115,6 +121,7 @@ pub fn run(args: Args, ctx: &Ctx) -> anyhow::Result<()> {
                 up: parse_up(&a.up).map_err(anyhow::Error::msg).context("--up")?,
                 pose: a.pose,
                 allow_scale: a.allow_scale,
+                avatar_height: a.avatar_height,
                 threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
                 ..FitOptions::default()
             };
@@ -122,6 +129,35 @@ pub fn run(args: Args, ctx: &Ctx) -> anyhow::Result<()> {
             fit_cmd(&a.input, &a.out, &model, &opts, ctx).map(|_| ())
         }
     }
+}
+
+/// A body height, metres: a number with `m`, `cm` or `mm`, or a bare number of metres (0.5-3: a bare
+/// 186 is refused rather than read as 186 m).
+fn parse_height(s: &str) -> Result<f32, String> {
+    let t = s.trim();
+    let (num, unit) = match t.find(|c: char| c.is_ascii_alphabetic()) {
+        Some(i) => t.split_at(i),
+        None => (t, ""),
+    };
+    let scale = match unit.trim() {
+        "" | "m" => 1.0,
+        "cm" => 0.01,
+        "mm" => 0.001,
+        u => return Err(format!("unknown unit `{u}` in `{s}` (m, cm, mm)")),
+    };
+    let v: f32 = num
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a height (e.g. 1.86, 186cm)"))?;
+    let m = v * scale;
+    if !m.is_finite() || !(0.5..=3.0).contains(&m) {
+        return Err(if unit.is_empty() {
+            format!("{s} m is no avatar's height: give its unit (e.g. {s}cm)")
+        } else {
+            format!("{s} is no avatar's height (0.5-3 m)")
+        });
+    }
+    Ok(m)
 }
 
 fn parse_units(s: &str) -> Result<Option<Units>, String> {
@@ -256,10 +292,10 @@ fn print_fit(r: &FitReport) {
         r.front_in_file,
         r.facing_margin_mm,
         r.scale,
-        if r.scale_allowed {
-            ""
-        } else {
-            " (not allowed: --allow-scale)"
+        match (r.avatar_height_m, r.scale_allowed) {
+            (Some(h), _) => format!(" (from the avatar's height, {h:.3} m)"),
+            (None, true) => " (fitted)".to_string(),
+            (None, false) => " (not fitted: --allow-scale or --avatar-height)".to_string(),
         }
     );
     let deg = |d: Option<f32>| d.map_or("none".to_string(), |d| format!("{d:.0}°"));
