@@ -243,6 +243,23 @@ fn main() {
     // As the `drape` binary runs the model (src/main.rs).
     drape_model::backend::keep_large_buffers();
     let o = parse();
+    let avx512 = cfg!(target_arch = "x86_64") && {
+        #[cfg(target_arch = "x86_64")]
+        let has = std::is_x86_feature_detected!("avx512f");
+        #[cfg(not(target_arch = "x86_64"))]
+        let has = false;
+        has
+    };
+    println!(
+        "kernels: {}",
+        if drape_model::backend::burn_ops_forced() {
+            "burn's ops only (DRAPE_KERNELS=burn)"
+        } else if avx512 {
+            "the model's own (AVX-512 paths; training GELU vectorised)"
+        } else {
+            "the model's own where portable (no AVX-512: conv and fused block are burn's; training GELU scalar)"
+        }
+    );
     println!(
         "pyramid sampling path, forward ms per frame (rayon threads {}, torch threads {}, {} timed runs after a warm-up)",
         std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "default".into()),

@@ -7,22 +7,84 @@
 //! Here both are branch-free polynomials in AVX-512 intrinsics where the CPU has it (the compiler's
 //! own vectorisation of the scalar forms came out partly scalar), on rayon's threads: the erf by
 //! Abramowitz & Stegun 7.1.26 (|error| ≤ 1.5e-7) with an exp by range reduction, the tanh a rational
-//! minimax form in x². The flex device without autodiff, f32, takes them; everything else (training,
-//! ndarray, wgpu) keeps burn's.
+//! minimax form in x². The flex device without autodiff, f32, takes them; ndarray and wgpu keep
+//! burn's.
+//!
+//! Training (flex autodiff) takes the GELU too: burn's autodiff GELU evaluates libm's scalar erf in
+//! the forward pass and erf and exp again in the backward, 27 % of a `small` training step (perf on
+//! `drape train`, session 19). [`gelu`] there computes, outside the graph and in one vector pass,
+//! `g = Φ(x) + x·φ(x)` (the derivative) and `c = x²·φ(x)`, and records only `x ⊙ g − c`: its value
+//! is `x·Φ(x)` and its gradient `g`, exactly GELU's, for one multiply in the backward.
 
 use burn::prelude::*;
 use burn::tensor::activation;
 use rayon::prelude::*;
 
-use crate::backend::flex_inference;
+use crate::backend::{flex_inference, flex_training};
 
 /// `gelu(x) = x/2 · (1 + erf(x/√2))`, elementwise, any shape.
 pub fn gelu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
-    if !flex_inference(&x) {
-        return activation::gelu(x);
+    if flex_inference(&x) {
+        return map_in_place(x, gelu_slice);
     }
-    map_in_place(x, gelu_slice)
+    if flex_training(&x) {
+        return gelu_tracked(x);
+    }
+    activation::gelu(x)
 }
+
+/// GELU on the autodiff device as `x ⊙ g − c` with `g`, `c` constants (module doc).
+fn gelu_tracked<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    let device = x.device();
+    let shape = x.shape();
+    let v = x
+        .clone()
+        .detach()
+        .into_data()
+        .try_into_vec::<f32>()
+        .expect("checked f32 by the caller");
+    let mut g = v;
+    let mut c = vec![0.0f32; g.len()];
+    g.par_chunks_mut(1 << 14)
+        .zip(c.par_chunks_mut(1 << 14))
+        .for_each(|(g, c)| gelu_parts_slice(g, c));
+    let g = Tensor::<D>::from_data(TensorData::new(g, shape.clone()), &device);
+    let c = Tensor::<D>::from_data(TensorData::new(c, shape), &device);
+    x * g - c
+}
+
+/// In place over `v` (x in, `g` out) and into `c`: [`gelu_parts`] of each value, 16 lanes at a time
+/// where the CPU has AVX-512.
+pub fn gelu_parts_slice(v: &mut [f32], c: &mut [f32]) {
+    assert_eq!(v.len(), c.len());
+    #[cfg(target_arch = "x86_64")]
+    if is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU has avx512f (checked above).
+        unsafe { avx512::gelu_parts_slice(v, c) };
+        return;
+    }
+    for (x, c) in v.iter_mut().zip(c) {
+        (*x, *c) = gelu_parts(*x);
+    }
+}
+
+/// `(g, c)` of one value: `g = Φ(x) + x·φ(x)` = GELU′(x) and `c = x²·φ(x)`, so that `x·g − c` =
+/// GELU(x). Beyond |x| = 10 the density terms are taken as 0 (φ(10) ≈ 8e−23; and ∞·0 would be NaN):
+/// g is then 1 or 0, c 0. NaN gives NaN.
+#[inline]
+pub fn gelu_parts(x: f32) -> (f32, f32) {
+    let z = x * std::f32::consts::FRAC_1_SQRT_2;
+    let cdf = 0.5 * (1.0 + erf(z));
+    if x.abs() > 10.0 {
+        return (if x > 0.0 { 1.0 } else { 0.0 }, 0.0);
+    }
+    let pdf = exp_neg(-z * z) * INV_SQRT_2PI;
+    let xp = x * pdf;
+    (cdf + xp, x * xp)
+}
+
+/// 1/√(2π).
+const INV_SQRT_2PI: f32 = 0.398_942_3;
 
 /// `tanh(x)`, elementwise, any shape.
 pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
@@ -179,6 +241,82 @@ pub mod avx512 {
         }
     }
 
+    /// [`super::gelu_parts`] of 16 values: `(g, c)`.
+    ///
+    /// # Safety
+    /// The CPU must have avx512f.
+    #[target_feature(enable = "avx512f")]
+    pub fn gelu_parts16(x: __m512) -> (__m512, __m512) {
+        let z = _mm512_mul_ps(x, _mm512_set1_ps(std::f32::consts::FRAC_1_SQRT_2));
+        let a = _mm512_min_ps(_mm512_abs_ps(z), _mm512_set1_ps(10.0));
+        let one = _mm512_set1_ps(1.0);
+        let t = _mm512_div_ps(one, _mm512_fmadd_ps(_mm512_set1_ps(super::P), a, one));
+        let mut poly = _mm512_set1_ps(super::A[4]);
+        for &c in super::A[..4].iter().rev() {
+            poly = _mm512_fmadd_ps(poly, t, _mm512_set1_ps(c));
+        }
+        poly = _mm512_mul_ps(poly, t);
+        // e^(−a²) as in `gelu16`: it is also √(2π)·φ(x) for |x| ≤ 10√2.
+        let v = _mm512_max_ps(
+            _mm512_mul_ps(_mm512_sub_ps(_mm512_setzero_ps(), a), a),
+            _mm512_set1_ps(-87.0),
+        );
+        let k = _mm512_roundscale_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(_mm512_mul_ps(
+            v,
+            _mm512_set1_ps(std::f32::consts::LOG2_E),
+        ));
+        let r = _mm512_fnmadd_ps(k, _mm512_set1_ps(super::LN2_HI), v);
+        let r = _mm512_fnmadd_ps(k, _mm512_set1_ps(super::LN2_LO), r);
+        let mut e = _mm512_set1_ps(1.0 / 720.0);
+        for c in [1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0] {
+            e = _mm512_fmadd_ps(e, r, _mm512_set1_ps(c));
+        }
+        let ez = _mm512_scalef_ps(e, k); // e^(−a²)
+        let pe = _mm512_mul_ps(poly, ez); // 1 − erf(|z|)
+        let nonneg = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(x, _mm512_setzero_ps());
+        let q = _mm512_mask_blend_ps(nonneg, pe, _mm512_sub_ps(_mm512_set1_ps(2.0), pe));
+        let cdf = _mm512_mul_ps(_mm512_set1_ps(0.5), q);
+        let xp = _mm512_mul_ps(x, _mm512_mul_ps(ez, _mm512_set1_ps(super::INV_SQRT_2PI)));
+        let g = _mm512_add_ps(cdf, xp);
+        let c = _mm512_mul_ps(x, xp);
+        // |x| > 10: g is 1 or 0 (the cdf's own value there), c is 0; NaN compares "not greater" and
+        // keeps the NaN it carries.
+        let far = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(_mm512_abs_ps(x), _mm512_set1_ps(10.0));
+        let gfar = _mm512_mask_blend_ps(nonneg, _mm512_setzero_ps(), one);
+        (
+            _mm512_mask_blend_ps(far, g, gfar),
+            _mm512_mask_blend_ps(far, c, _mm512_setzero_ps()),
+        )
+    }
+
+    /// [`gelu_parts16`] over `v` (x in, g out) and into `c`, the tail masked.
+    ///
+    /// # Safety
+    /// The CPU must have avx512f; `v` and `c` have the same length.
+    #[target_feature(enable = "avx512f")]
+    pub fn gelu_parts_slice(v: &mut [f32], c: &mut [f32]) {
+        let mut i = 0;
+        while i + 16 <= v.len() {
+            // SAFETY: 16 floats of each slice from i.
+            unsafe {
+                let (g, cc) = gelu_parts16(_mm512_loadu_ps(v.as_ptr().add(i)));
+                _mm512_storeu_ps(v.as_mut_ptr().add(i), g);
+                _mm512_storeu_ps(c.as_mut_ptr().add(i), cc);
+            }
+            i += 16;
+        }
+        let n = v.len() - i;
+        if n > 0 {
+            let m: __mmask16 = (1u32 << n) as u16 - 1;
+            // SAFETY: the mask covers the n floats left of each slice.
+            unsafe {
+                let (g, cc) = gelu_parts16(_mm512_maskz_loadu_ps(m, v.as_ptr().add(i)));
+                _mm512_mask_storeu_ps(v.as_mut_ptr().add(i), m, g);
+                _mm512_mask_storeu_ps(c.as_mut_ptr().add(i), m, cc);
+            }
+        }
+    }
+
     /// tanh of 16 values; as [`super::tanh_f32`].
     ///
     /// # Safety
@@ -312,6 +450,80 @@ mod tests {
             let ok = g == w || (g.is_nan() && w.is_nan()) || (g - w).abs() <= 2e-7 * (1.0 + w.abs());
             assert!(ok, "gelu({x}): vector {g}, scalar {w}");
         }
+    }
+
+    #[test]
+    fn gelu_parts_match_an_f64_reference_and_recompose_gelu() {
+        let inv_sqrt_2pi = 1.0 / (2.0 * std::f64::consts::PI).sqrt();
+        let (mut worst_g, mut worst_c, mut worst_y) = (0.0f64, 0.0f64, 0.0f64);
+        for i in -150_000..=150_000 {
+            let x = i as f32 * 1e-4; // −15 … 15
+            let xf = x as f64;
+            let cdf = 0.5 * (1.0 + erf_ref(xf / std::f64::consts::SQRT_2));
+            let pdf = (-0.5 * xf * xf).exp() * inv_sqrt_2pi;
+            let (g, c) = gelu_parts(x);
+            worst_g = worst_g.max((g as f64 - (cdf + xf * pdf)).abs());
+            worst_c = worst_c.max((c as f64 - xf * xf * pdf).abs());
+            let y = x as f64 * g as f64 - c as f64;
+            worst_y = worst_y.max((y - xf * cdf).abs() / (1.0 + (xf * cdf).abs()));
+        }
+        assert!(
+            worst_g < 1e-6 && worst_c < 1e-6 && worst_y < 1e-6,
+            "g {worst_g}, c {worst_c}, x·g − c {worst_y}"
+        );
+        assert_eq!(gelu_parts(f32::INFINITY), (1.0, 0.0));
+        assert_eq!(gelu_parts(f32::NEG_INFINITY), (0.0, 0.0));
+        let (g, c) = gelu_parts(f32::NAN);
+        assert!(g.is_nan() && c.is_nan());
+    }
+
+    #[test]
+    #[cfg_attr(
+        not(host_avx512),
+        ignore = "needs AVX-512F: elsewhere the vector path is the scalar one"
+    )]
+    fn the_vector_gelu_parts_match_the_scalar_ones() {
+        let mut v: Vec<f32> = (-150_000..=150_001).map(|i| i as f32 * 1e-4).collect();
+        v.extend([
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+            0.0,
+            -0.0,
+            10.0,
+            -10.0,
+            10.5,
+            -10.5,
+        ]);
+        let mut g = v.clone();
+        let mut c = vec![0.0; v.len()];
+        gelu_parts_slice(&mut g, &mut c);
+        for (i, &x) in v.iter().enumerate() {
+            let (wg, wc) = gelu_parts(x);
+            for (name, got, want) in [("g", g[i], wg), ("c", c[i], wc)] {
+                let ok =
+                    got == want || (got.is_nan() && want.is_nan()) || (got - want).abs() <= 3e-7 * (1.0 + want.abs());
+                assert!(ok, "{name}({x}): vector {got}, scalar {want}");
+            }
+        }
+    }
+
+    #[test]
+    fn training_gelu_has_burns_value_and_gradient() {
+        let dev = device().autodiff();
+        let x = (rand_tensor([2, 3, 17, 9], 21, &dev) * 7.0).require_grad();
+        assert!(flex_training(&x), "the test must run the training path, not burn's");
+        let r = rand_tensor([2, 3, 17, 9], 22, &dev);
+        let run = |f: fn(Tensor<4>) -> Tensor<4>| {
+            let y = f(x.clone());
+            let grads = (y.clone() * r.clone()).sum().backward();
+            (to_vec(y.detach()), to_vec(x.grad(&grads).expect("input grad")))
+        };
+        let (y, gx) = run(gelu);
+        let (want_y, want_gx) = run(activation::gelu);
+        let worst = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+        assert!(worst(&y, &want_y) < 3e-6, "value: {}", worst(&y, &want_y));
+        assert!(worst(&gx, &want_gx) < 3e-6, "gradient: {}", worst(&gx, &want_gx));
     }
 
     #[test]

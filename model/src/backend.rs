@@ -100,10 +100,23 @@ impl FromStr for BackendKind {
 }
 
 /// Whether `x` is on the flex device without autodiff, in f32: the inference path where the model's own
-/// CPU kernels (`dense_conv`, `gelu`) replace burn's ops.
+/// CPU kernels (`dense_conv`, `gelu`) replace burn's ops (unless [`burn_ops_forced`]).
 pub(crate) fn flex_inference<const D: usize>(x: &burn::tensor::Tensor<D>) -> bool {
     let device = x.device();
-    device == Device::flex() && !device.is_autodiff() && x.dtype() == burn::tensor::DType::F32
+    device == Device::flex() && !device.is_autodiff() && x.dtype() == burn::tensor::DType::F32 && !burn_ops_forced()
+}
+
+/// Whether `x` is on the flex autodiff device in f32: training, where the GELU is the model's own
+/// (`activation::gelu`; unless [`burn_ops_forced`]).
+pub(crate) fn flex_training<const D: usize>(x: &burn::tensor::Tensor<D>) -> bool {
+    x.device() == Device::flex().autodiff() && x.dtype() == burn::tensor::DType::F32 && !burn_ops_forced()
+}
+
+/// `DRAPE_KERNELS=burn`: every op as burn has it, none of the model's own CPU kernels (to measure
+/// what they buy, and to check a result against burn's). Read once per process.
+pub fn burn_ops_forced() -> bool {
+    static FORCED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *FORCED.get_or_init(|| std::env::var("DRAPE_KERNELS").is_ok_and(|v| v == "burn"))
 }
 
 /// Keep large freed buffers in the process for reuse (glibc only; elsewhere a no-op). Call it first

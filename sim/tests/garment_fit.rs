@@ -85,6 +85,12 @@ enum Size {
     Given,
 }
 
+/// The rest body's height, soles to crown, metres (computed here, not by the code under test).
+fn height(model: &BodyModel) -> f32 {
+    let ys: Vec<f32> = model.template.iter().map(|p| p.y).collect();
+    ys.iter().copied().fold(f32::MIN, f32::max) - ys.iter().copied().fold(f32::MAX, f32::min)
+}
+
 fn fit_back(kind: GarmentKind, scale: f32, size: Size) -> Outcome {
     let model = default_body().unwrap();
     let topo = topology(&model, kind);
@@ -95,7 +101,7 @@ fn fit_back(kind: GarmentKind, scale: f32, size: Size) -> Outcome {
     let mesh = foreign::read::read(&path).unwrap();
     let opts = FitOptions {
         allow_scale: size == Size::Fitted && scale != 1.0,
-        avatar_height: (size == Size::Given).then(|| drape_sim::fit::body_height(&model) * scale),
+        avatar_height: (size == Size::Given).then(|| height(&model) * scale),
         pose: PoseChoice::Auto,
         ..FitOptions::default()
     };
@@ -108,6 +114,10 @@ fn fit_back(kind: GarmentKind, scale: f32, size: Size) -> Outcome {
         .iter()
         .filter(|p| body.closest(**p).is_some_and(|h| h.distance < 0.0))
         .count();
+    // How clearly the facing was chosen (the best other facing's gap unevenness less the chosen one's):
+    // 12.6-20.9 mm for these garments; a margin near 0 or in metres is a broken report.
+    let m = out.report.facing_margin_mm;
+    assert!((5.0..40.0).contains(&m), "facing margin {m} mm");
     Outcome {
         chamfer_mm: chamfer * 1e3,
         inside,
@@ -169,4 +179,15 @@ fn a_dress_made_on_a_taller_avatar_comes_back_on_the_skirt_topology() {
         o.chamfer_mm
     );
     assert_eq!(o.inside, 0);
+}
+
+#[test]
+fn the_body_height_is_soles_to_crown_wherever_the_body_stands() {
+    // The default body stands on y = 0; a user's body (--body) need not.
+    let mut model = default_body().unwrap();
+    let h = height(&model);
+    assert!((1.5..1.9).contains(&h), "default body {h} m tall");
+    assert!((drape_sim::fit::body_height(&model) - h).abs() < 1e-6);
+    model.template.iter_mut().for_each(|p| p.y += 0.5);
+    assert!((drape_sim::fit::body_height(&model) - h).abs() < 1e-5);
 }

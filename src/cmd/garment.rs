@@ -441,3 +441,32 @@ fn register_cmd(a: RegisterArgs, ctx: &Ctx) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::parse_height;
+
+    #[test]
+    fn heights_read_in_each_unit_and_bare_metres_only_where_plausible() {
+        for (s, m) in [
+            ("1.86", 1.86),
+            ("1.86m", 1.86),
+            ("186cm", 1.86),
+            ("186 cm", 1.86),
+            ("1860mm", 1.86),
+        ] {
+            let got = parse_height(s).unwrap_or_else(|e| panic!("{s}: {e}"));
+            assert!((got - m).abs() < 1e-5, "{s}: {got}");
+        }
+        // The bounds are inclusive: 0.5 m and 3 m are heights, just beyond them are not.
+        assert_eq!(parse_height("0.5").unwrap(), 0.5);
+        assert_eq!(parse_height("300cm").unwrap(), 3.0);
+        for s in ["0.49", "3.01m", "186", "-1.8", "NaNm", "infcm"] {
+            assert!(parse_height(s).is_err(), "{s} read as a height");
+        }
+        assert!(parse_height("186").unwrap_err().contains("give its unit (e.g. 186cm)"));
+        assert!(parse_height("6ft").unwrap_err().contains("unknown unit `ft`"));
+        assert!(parse_height("tall").unwrap_err().contains("unknown unit `tall`"));
+        assert!(parse_height("1.8.6m").unwrap_err().contains("is not a height"));
+    }
+}
