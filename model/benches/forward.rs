@@ -243,21 +243,13 @@ fn main() {
     // As the `drape` binary runs the model (src/main.rs).
     drape_model::backend::keep_large_buffers();
     let o = parse();
-    let avx512 = cfg!(target_arch = "x86_64") && {
-        #[cfg(target_arch = "x86_64")]
-        let has = std::is_x86_feature_detected!("avx512f");
-        #[cfg(not(target_arch = "x86_64"))]
-        let has = false;
-        has
-    };
     println!(
-        "kernels: {}",
-        if drape_model::backend::burn_ops_forced() {
-            "burn's ops only (DRAPE_KERNELS=burn)"
-        } else if avx512 {
-            "the model's own (AVX-512 paths; training GELU vectorised)"
-        } else {
-            "the model's own where portable (no AVX-512: conv and fused block are burn's; training GELU scalar)"
+        "kernels: {} ({})",
+        drape_model::backend::kernel_path().name(),
+        match drape_model::backend::kernel_path() {
+            drape_model::backend::KernelPath::Burn => "burn's ops only, DRAPE_KERNELS=burn",
+            drape_model::backend::KernelPath::Portable => "scalar GELU and tanh; convolutions and blocks burn's",
+            drape_model::backend::KernelPath::Avx512 => "AVX-512 convolution, fused block, GELU and tanh",
         }
     );
     println!(

@@ -58,9 +58,15 @@ fn gelu_tracked<const D: usize>(x: Tensor<D>) -> Tensor<D> {
 pub fn gelu_parts_slice(v: &mut [f32], c: &mut [f32]) {
     assert_eq!(v.len(), c.len());
     #[cfg(target_arch = "x86_64")]
-    if is_x86_feature_detected!("avx512f") {
-        // SAFETY: the CPU has avx512f (checked above).
+    if crate::backend::avx512_allowed() {
+        // SAFETY: avx512_allowed() holds only where the CPU has avx512f.
         unsafe { avx512::gelu_parts_slice(v, c) };
+        return;
+    }
+    #[cfg(target_arch = "x86_64")]
+    if crate::backend::avx2_allowed() {
+        // SAFETY: avx2_allowed() holds only where the CPU has avx2 and fma.
+        unsafe { avx2::gelu_parts_slice(v, c) };
         return;
     }
     for (x, c) in v.iter_mut().zip(c) {
@@ -123,9 +129,15 @@ pub fn gelu_slice(v: &mut [f32]) {
 
 fn map_slice(v: &mut [f32], kind: Kind) {
     #[cfg(target_arch = "x86_64")]
-    if is_x86_feature_detected!("avx512f") {
-        // SAFETY: the CPU has avx512f (checked above).
+    if crate::backend::avx512_allowed() {
+        // SAFETY: avx512_allowed() holds only where the CPU has avx512f.
         unsafe { avx512::map_slice(v, kind) };
+        return;
+    }
+    #[cfg(target_arch = "x86_64")]
+    if crate::backend::avx2_allowed() {
+        // SAFETY: avx2_allowed() holds only where the CPU has avx2 and fma.
+        unsafe { avx2::map_slice(v, kind) };
         return;
     }
     let f = if kind == Kind::Tanh { tanh_f32 } else { gelu_f32 };
@@ -342,6 +354,164 @@ pub mod avx512 {
     }
 }
 
+/// The same three functions 8 lanes at a time in AVX2 + FMA, for CPUs without AVX-512 (most desktop
+/// and laptop parts, AMD before Zen 4). AVX2 has no scalef, roundscale or mask registers: 2^k is
+/// built in the exponent bits, the selects are blends on compare masks, and a tail shorter than 8
+/// runs through a padded copy so that every value takes the same arithmetic.
+#[cfg(target_arch = "x86_64")]
+pub mod avx2 {
+    use std::arch::x86_64::*;
+
+    use super::Kind;
+
+    /// `(1 − erf(a), e^(−a²))` for `a` in [0, 10] (A&S 7.1.26 and the range-reduced exp, as the
+    /// scalar forms).
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    fn erfc_and_gauss(a: __m256) -> (__m256, __m256) {
+        let one = _mm256_set1_ps(1.0);
+        let t = _mm256_div_ps(one, _mm256_fmadd_ps(_mm256_set1_ps(super::P), a, one));
+        let mut poly = _mm256_set1_ps(super::A[4]);
+        for &c in super::A[..4].iter().rev() {
+            poly = _mm256_fmadd_ps(poly, t, _mm256_set1_ps(c));
+        }
+        poly = _mm256_mul_ps(poly, t);
+        let v = _mm256_max_ps(
+            _mm256_mul_ps(_mm256_sub_ps(_mm256_setzero_ps(), a), a),
+            _mm256_set1_ps(-87.0),
+        );
+        let k = _mm256_round_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(_mm256_mul_ps(
+            v,
+            _mm256_set1_ps(std::f32::consts::LOG2_E),
+        ));
+        let r = _mm256_fnmadd_ps(k, _mm256_set1_ps(super::LN2_HI), v);
+        let r = _mm256_fnmadd_ps(k, _mm256_set1_ps(super::LN2_LO), r);
+        let mut e = _mm256_set1_ps(1.0 / 720.0);
+        for c in [1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0] {
+            e = _mm256_fmadd_ps(e, r, _mm256_set1_ps(c));
+        }
+        // 2^k for k in [−126, 0]: (k + 127) << 23 is its bit pattern.
+        let bits = _mm256_slli_epi32::<23>(_mm256_add_epi32(_mm256_cvtps_epi32(k), _mm256_set1_epi32(127)));
+        let ez = _mm256_mul_ps(e, _mm256_castsi256_ps(bits));
+        (_mm256_mul_ps(poly, ez), ez)
+    }
+
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    fn abs(x: __m256) -> __m256 {
+        _mm256_and_ps(x, _mm256_castsi256_ps(_mm256_set1_epi32(0x7fff_ffff)))
+    }
+
+    /// `1 + erf(x/√2)` (NaN lanes: finite; `x` carries the NaN) and `e^(−x²/2)`.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    fn two_cdf_and_gauss(x: __m256) -> (__m256, __m256) {
+        let z = _mm256_mul_ps(x, _mm256_set1_ps(std::f32::consts::FRAC_1_SQRT_2));
+        // min returns its second operand for a NaN first, so `a` is finite.
+        let a = _mm256_min_ps(abs(z), _mm256_set1_ps(10.0));
+        let (pe, ez) = erfc_and_gauss(a);
+        let nonneg = _mm256_cmp_ps::<_CMP_GE_OQ>(x, _mm256_setzero_ps());
+        (_mm256_blendv_ps(pe, _mm256_sub_ps(_mm256_set1_ps(2.0), pe), nonneg), ez)
+    }
+
+    /// GELU of 8 values; as [`super::gelu_f32`].
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    pub fn gelu8(x: __m256) -> __m256 {
+        let (q, _) = two_cdf_and_gauss(x);
+        let y = _mm256_mul_ps(_mm256_mul_ps(_mm256_set1_ps(0.5), x), q);
+        // Below −10 the value is 0; NaN compares "not less" and stays.
+        _mm256_and_ps(y, _mm256_cmp_ps::<_CMP_NLT_UQ>(x, _mm256_set1_ps(-10.0)))
+    }
+
+    /// tanh of 8 values; as [`super::tanh_f32`].
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    pub fn tanh8(x: __m256) -> __m256 {
+        let lim = _mm256_set1_ps(super::TANH_CLAMP);
+        let c = _mm256_max_ps(_mm256_min_ps(x, lim), _mm256_sub_ps(_mm256_setzero_ps(), lim));
+        let x2 = _mm256_mul_ps(c, c);
+        let mut p = _mm256_set1_ps(super::TANH_P[0]);
+        for &k in &super::TANH_P[1..] {
+            p = _mm256_fmadd_ps(p, x2, _mm256_set1_ps(k));
+        }
+        let mut q = _mm256_set1_ps(super::TANH_Q[0]);
+        for &k in &super::TANH_Q[1..] {
+            q = _mm256_fmadd_ps(q, x2, _mm256_set1_ps(k));
+        }
+        let y = _mm256_div_ps(_mm256_mul_ps(c, p), q);
+        let pass = _mm256_cmp_ps::<_CMP_NGE_UQ>(abs(x), _mm256_set1_ps(super::TANH_TINY));
+        _mm256_blendv_ps(y, x, pass)
+    }
+
+    /// [`super::gelu_parts`] of 8 values: `(g, c)`.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    pub fn gelu_parts8(x: __m256) -> (__m256, __m256) {
+        let (q, ez) = two_cdf_and_gauss(x);
+        let cdf = _mm256_mul_ps(_mm256_set1_ps(0.5), q);
+        let xp = _mm256_mul_ps(x, _mm256_mul_ps(ez, _mm256_set1_ps(super::INV_SQRT_2PI)));
+        let g = _mm256_add_ps(cdf, xp);
+        let c = _mm256_mul_ps(x, xp);
+        let far = _mm256_cmp_ps::<_CMP_GT_OQ>(abs(x), _mm256_set1_ps(10.0));
+        let nonneg = _mm256_cmp_ps::<_CMP_GE_OQ>(x, _mm256_setzero_ps());
+        let gfar = _mm256_and_ps(nonneg, _mm256_set1_ps(1.0));
+        (_mm256_blendv_ps(g, gfar, far), _mm256_andnot_ps(far, c))
+    }
+
+    /// `kind` over a slice in place.
+    ///
+    /// # Safety
+    /// The CPU must have avx2 and fma.
+    #[target_feature(enable = "avx2,fma")]
+    pub fn map_slice(v: &mut [f32], kind: Kind) {
+        let f = |x| if kind == Kind::Tanh { tanh8(x) } else { gelu8(x) };
+        let mut chunks = v.chunks_exact_mut(8);
+        for c in &mut chunks {
+            // SAFETY: `c` is 8 floats.
+            unsafe { _mm256_storeu_ps(c.as_mut_ptr(), f(_mm256_loadu_ps(c.as_ptr()))) };
+        }
+        let rest = chunks.into_remainder();
+        if !rest.is_empty() {
+            let mut pad = [0.0f32; 8];
+            pad[..rest.len()].copy_from_slice(rest);
+            // SAFETY: `pad` is 8 floats.
+            unsafe { _mm256_storeu_ps(pad.as_mut_ptr(), f(_mm256_loadu_ps(pad.as_ptr()))) };
+            rest.copy_from_slice(&pad[..rest.len()]);
+        }
+    }
+
+    /// [`gelu_parts8`] over `v` (x in, g out) and into `c`.
+    ///
+    /// # Safety
+    /// The CPU must have avx2 and fma; `v` and `c` have the same length.
+    #[target_feature(enable = "avx2,fma")]
+    pub fn gelu_parts_slice(v: &mut [f32], c: &mut [f32]) {
+        let n8 = v.len() / 8 * 8;
+        for i in (0..n8).step_by(8) {
+            // SAFETY: 8 floats of each slice from i.
+            unsafe {
+                let (g, cc) = gelu_parts8(_mm256_loadu_ps(v.as_ptr().add(i)));
+                _mm256_storeu_ps(v.as_mut_ptr().add(i), g);
+                _mm256_storeu_ps(c.as_mut_ptr().add(i), cc);
+            }
+        }
+        let n = v.len() - n8;
+        if n > 0 {
+            let (mut pg, mut pc) = ([0.0f32; 8], [0.0f32; 8]);
+            pg[..n].copy_from_slice(&v[n8..]);
+            // SAFETY: both pads are 8 floats.
+            unsafe {
+                let (g, cc) = gelu_parts8(_mm256_loadu_ps(pg.as_ptr()));
+                _mm256_storeu_ps(pg.as_mut_ptr(), g);
+                _mm256_storeu_ps(pc.as_mut_ptr(), cc);
+            }
+            v[n8..].copy_from_slice(&pg[..n]);
+            c[n8..].copy_from_slice(&pc[..n]);
+        }
+    }
+}
+
 /// One value; NaN stays NaN, ±∞ give +∞ and 0.
 #[inline]
 pub fn gelu_f32(x: f32) -> f32 {
@@ -505,6 +675,59 @@ mod tests {
                     got == want || (got.is_nan() && want.is_nan()) || (got - want).abs() <= 3e-7 * (1.0 + want.abs());
                 assert!(ok, "{name}({x}): vector {got}, scalar {want}");
             }
+        }
+    }
+
+    /// The AVX2 forms against the scalar ones, lane by lane, over the whole range and the special
+    /// values (on any x86-64 CPU with AVX2 + FMA, whichever path the process chose).
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn the_avx2_forms_match_the_scalar_ones() {
+        if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+            eprintln!("no AVX2 + FMA on this CPU: the AVX2 forms cannot run here");
+            return;
+        }
+        let mut v: Vec<f32> = (-200_000..=200_003).map(|i| i as f32 * 1e-4).collect();
+        v.extend([
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+            0.0,
+            -0.0,
+            10.0,
+            -10.0,
+            10.5,
+            -10.5,
+            1e-30,
+            -3e-4,
+            5e-4,
+            -1e6,
+        ]);
+        let close = |got: f32, want: f32, tol: f32| {
+            got == want || (got.is_nan() && want.is_nan()) || (got - want).abs() <= tol * (1.0 + want.abs())
+        };
+        for kind in [Kind::Gelu, Kind::Tanh] {
+            let mut got = v.clone();
+            // SAFETY: avx2 and fma checked above.
+            unsafe { avx2::map_slice(&mut got, kind) };
+            let name = if kind == Kind::Tanh { "tanh" } else { "gelu" };
+            for (&x, &g) in v.iter().zip(&got) {
+                let want = if kind == Kind::Tanh { tanh_f32(x) } else { gelu_f32(x) };
+                assert!(close(g, want, 3e-7), "{name}({x}): avx2 {g}, scalar {want}");
+            }
+        }
+        let mut g = v.clone();
+        let mut c = vec![0.0; v.len()];
+        // SAFETY: avx2 and fma checked above.
+        unsafe { avx2::gelu_parts_slice(&mut g, &mut c) };
+        for (i, &x) in v.iter().enumerate() {
+            let (wg, wc) = gelu_parts(x);
+            assert!(
+                close(g[i], wg, 3e-7) && close(c[i], wc, 3e-7),
+                "parts({x}): avx2 ({}, {}), scalar ({wg}, {wc})",
+                g[i],
+                c[i]
+            );
         }
     }
 

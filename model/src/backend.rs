@@ -112,11 +112,82 @@ pub(crate) fn flex_training<const D: usize>(x: &burn::tensor::Tensor<D>) -> bool
     x.device() == Device::flex().autodiff() && x.dtype() == burn::tensor::DType::F32 && !burn_ops_forced()
 }
 
-/// `DRAPE_KERNELS=burn`: every op as burn has it, none of the model's own CPU kernels (to measure
-/// what they buy, and to check a result against burn's). Read once per process.
+/// Which of the model's own CPU kernels run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum KernelPath {
+    /// None: every op as burn has it (`DRAPE_KERNELS=burn`).
+    Burn,
+    /// The portable forms only (`DRAPE_KERNELS=portable`): the scalar GELU and tanh, burn's ops where a
+    /// kernel has no portable form (the direct convolution, the fused block). What a CPU without
+    /// AVX2 runs.
+    Portable,
+    /// AVX2 + FMA (`DRAPE_KERNELS=avx2`; the default where the CPU has them and not AVX-512): the GELU,
+    /// the training GELU and tanh 8 lanes at a time; burn's convolution and block.
+    Avx2,
+    /// The AVX-512 kernels (the default where the CPU has avx512f).
+    Avx512,
+}
+
+impl KernelPath {
+    pub fn name(self) -> &'static str {
+        match self {
+            KernelPath::Burn => "burn",
+            KernelPath::Portable => "portable",
+            KernelPath::Avx2 => "avx2",
+            KernelPath::Avx512 => "avx512",
+        }
+    }
+}
+
+/// The kernels this process runs: the best the CPU has, or what `DRAPE_KERNELS` (burn, portable,
+/// avx2, auto) asks for, never more than the CPU has (to measure what the kernels buy, and to run a CPU's
+/// fallback on a machine that has more). Read once per process; an unknown value is named on stderr.
+pub fn kernel_path() -> KernelPath {
+    static PATH: std::sync::OnceLock<KernelPath> = std::sync::OnceLock::new();
+    *PATH.get_or_init(|| {
+        #[cfg(target_arch = "x86_64")]
+        let (avx512, avx2) = (
+            std::is_x86_feature_detected!("avx512f"),
+            std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma"),
+        );
+        #[cfg(not(target_arch = "x86_64"))]
+        let (avx512, avx2) = (false, false);
+        let best = if avx512 {
+            KernelPath::Avx512
+        } else if avx2 {
+            KernelPath::Avx2
+        } else {
+            KernelPath::Portable
+        };
+        match std::env::var("DRAPE_KERNELS").as_deref() {
+            Ok("burn") => KernelPath::Burn,
+            Ok("portable") => KernelPath::Portable,
+            Ok("avx2") if avx2 => KernelPath::Avx2,
+            Ok("auto") | Ok("") | Err(_) => best,
+            Ok(other) => {
+                eprintln!(
+                    "DRAPE_KERNELS={other}: unknown or not on this CPU (burn, portable, avx2, auto); running {}",
+                    best.name()
+                );
+                best
+            }
+        }
+    })
+}
+
+/// [`kernel_path`] is [`KernelPath::Burn`].
 pub fn burn_ops_forced() -> bool {
-    static FORCED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *FORCED.get_or_init(|| std::env::var("DRAPE_KERNELS").is_ok_and(|v| v == "burn"))
+    kernel_path() == KernelPath::Burn
+}
+
+/// The AVX-512 kernels may run: the CPU has them and [`kernel_path`] allows them.
+pub(crate) fn avx512_allowed() -> bool {
+    kernel_path() == KernelPath::Avx512
+}
+
+/// The AVX2 + FMA kernels run (the CPU has them, and [`kernel_path`] chose them over AVX-512's).
+pub(crate) fn avx2_allowed() -> bool {
+    kernel_path() == KernelPath::Avx2
 }
 
 /// Keep large freed buffers in the process for reuse (glibc only; elsewhere a no-op). Call it first

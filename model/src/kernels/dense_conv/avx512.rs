@@ -28,7 +28,7 @@ const CI_BLOCK: usize = 32;
 const ROWS: usize = 4;
 
 pub(crate) fn available() -> bool {
-    is_x86_feature_detected!("avx512f")
+    is_x86_feature_detected!("avx512f") && crate::backend::avx512_allowed()
 }
 
 /// A raw output pointer that threads write disjoint tiles through.
