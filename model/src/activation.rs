@@ -415,6 +415,9 @@ pub mod avx2 {
     }
 
     /// GELU of 8 values; as [`super::gelu_f32`].
+    ///
+    /// # Safety
+    /// The CPU must have avx2 and fma.
     #[inline]
     #[target_feature(enable = "avx2,fma")]
     pub fn gelu8(x: __m256) -> __m256 {
@@ -425,6 +428,9 @@ pub mod avx2 {
     }
 
     /// tanh of 8 values; as [`super::tanh_f32`].
+    ///
+    /// # Safety
+    /// The CPU must have avx2 and fma.
     #[inline]
     #[target_feature(enable = "avx2,fma")]
     pub fn tanh8(x: __m256) -> __m256 {
@@ -445,6 +451,9 @@ pub mod avx2 {
     }
 
     /// [`super::gelu_parts`] of 8 values: `(g, c)`.
+    ///
+    /// # Safety
+    /// The CPU must have avx2 and fma.
     #[inline]
     #[target_feature(enable = "avx2,fma")]
     pub fn gelu_parts8(x: __m256) -> (__m256, __m256) {
