@@ -73,7 +73,7 @@ pub(crate) fn applies(dwconv: &burn::nn::conv::Conv2d, x: &Tensor<4>) -> bool {
     let [c, _, kh, kw] = dwconv.weight.dims();
     let [_, _, h, w] = x.dims();
     let [t, b, l, r] = dense_conv::padding(&dwconv.padding, [kh, kw]);
-    dense_conv::available()
+    dense_conv::avx512_available()
         && flex_inference(x)
         && dwconv.groups == c
         && dwconv.stride == [1, 1]
@@ -96,7 +96,7 @@ pub(crate) fn forward(weights: &BlockWeights, x: Tensor<4>) -> Tensor<4> {
 
 /// Whether [`channel_norm`] runs for `x` (the CPU inference path with AVX-512).
 pub(crate) fn channel_norm_applies(x: &Tensor<4>) -> bool {
-    dense_conv::available() && flex_inference(x)
+    dense_conv::avx512_available() && flex_inference(x)
 }
 
 /// `LayerNorm` (epsilon `eps`) over the channels of a `[B, C, H, W]` image (LayerNorm2d) without
@@ -180,7 +180,7 @@ pub(crate) fn tile_pixels(c: usize) -> usize {
 }
 
 /// The block on plain slices: `x` `[B, C, H, W]`, returns the same shape. Panics unless
-/// [`dense_conv::available`].
+/// [`dense_conv::avx512_available`].
 pub(crate) fn forward_f32(wt: &BlockWeights, x: &[f32], dims: [usize; 4]) -> Vec<f32> {
     #[cfg(target_arch = "x86_64")]
     return avx512::forward(wt, x, dims, tile_pixels(wt.c));

@@ -2,11 +2,13 @@
 //!
 //! Why (notes/model-perf.md, "Where the upscaler's time goes"): the upscalers' dense k5/k3 convs are
 //! 87 % of a frame's FLOPs, and burn-flex's conv2d (im2col per 512-pixel tile, one single-threaded
-//! `gemm` call each) runs them at about half of PyTorch's speed. On CPUs with AVX-512 a direct
-//! convolution with our own microkernel ([`avx512`]) runs them at PyTorch's speed.
+//! `gemm` call each) runs them at about half of PyTorch's speed. A direct convolution ([`direct`])
+//! with our own microkernel runs them at PyTorch's speed on CPUs with AVX-512 ([`avx512`]), and at
+//! 2-3× burn's on CPUs with AVX2 + FMA ([`avx2`]; the small config's level-1 upscaler 5.8-10.3 against
+//! 17.2-22.9 ms, notes/model-perf.md).
 //!
 //! Only the plain case takes this path: the flex device without autodiff, f32, groups, stride and
-//! dilation 1, a CPU with AVX-512. Everything else (training, ndarray, wgpu, other CPUs) goes to
+//! dilation 1, a CPU with AVX-512 or AVX2 + FMA. Everything else (training, ndarray, wgpu, other CPUs) goes to
 //! burn's `conv2d`, so gradients and the GPU path are burn's own. (An im2col over bands of rows with
 //! one multi-threaded `gemm` call per band was tried for the other CPUs and lost to burn: 2.1 vs
 //! 1.9 s on the 256-level upscaler, notes/model-perf.md.)
@@ -18,7 +20,11 @@ use burn::prelude::*;
 use crate::backend::flex_inference;
 
 #[cfg(target_arch = "x86_64")]
+pub(crate) mod avx2;
+#[cfg(target_arch = "x86_64")]
 pub(crate) mod avx512;
+#[cfg(target_arch = "x86_64")]
+mod direct;
 
 /// The geometry of one convolution (NCHW input, OIHW weights).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -42,8 +48,16 @@ impl ConvShape {
     }
 }
 
-/// Whether this CPU runs the direct kernel.
+/// Whether this CPU runs the direct kernel (AVX-512, or AVX2 + FMA; `backend::kernel_path`).
 pub(crate) fn available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    return avx512::available() || avx2::available();
+    #[cfg(not(target_arch = "x86_64"))]
+    false
+}
+
+/// Whether the AVX-512 microkernel runs (what the fused block is built on).
+pub(crate) fn avx512_available() -> bool {
     #[cfg(target_arch = "x86_64")]
     return avx512::available();
     #[cfg(not(target_arch = "x86_64"))]
@@ -95,7 +109,11 @@ fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
 /// `[Cout]`; returns `[B, Cout, Ho, Wo]`. Panics unless [`available`].
 pub(crate) fn conv2d_f32(x: &[f32], weight: &[f32], bias: Option<&[f32]>, s: &ConvShape) -> Vec<f32> {
     #[cfg(target_arch = "x86_64")]
-    return avx512::conv2d(x, weight, bias, s);
+    return if avx512::available() {
+        avx512::conv2d(x, weight, bias, s)
+    } else {
+        avx2::conv2d(x, weight, bias, s)
+    };
     #[cfg(not(target_arch = "x86_64"))]
     panic!("no direct conv kernel for this CPU ({x:?}, {weight:?}, {bias:?}, {s:?})");
 }
@@ -117,7 +135,46 @@ mod tests {
         assert!(available(), "the kernel's path cannot run on this CPU");
         let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
         assert!(worst < 1e-5, "{cin}->{cout} k{k:?} {x:?}: max diff {worst}");
+        check_avx2(&conv, x, &want);
     }
+
+    /// The AVX2 microkernel on the same case, wherever the CPU has AVX2 + FMA (an AVX-512 machine
+    /// runs the AVX-512 one in `forward`, so this calls the AVX2 driver directly).
+    #[cfg(target_arch = "x86_64")]
+    fn check_avx2(conv: &Conv2d, x: [usize; 4], want: &[f32]) {
+        if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+            eprintln!("no AVX2 + FMA on this CPU: its kernel cannot run here");
+            return;
+        }
+        let dev = device();
+        let [cout, cin, kh, kw] = conv.weight.dims();
+        let s = ConvShape {
+            batch: x[0],
+            cin,
+            h: x[2],
+            w: x[3],
+            cout,
+            kh,
+            kw,
+            pad: padding(&conv.padding, [kh, kw]),
+        };
+        let input = floats(rand_tensor(x, 7, &dev));
+        let weight = floats(conv.weight.val());
+        let bias = conv.bias.as_ref().map(|b| floats(b.val()));
+        // SAFETY: avx2 and fma checked above; the kernel keeps the driver's contract.
+        let got =
+            unsafe { direct::conv2d::<{ avx2::MR }, { avx2::NR }>(&input, &weight, bias.as_deref(), &s, avx2::kernel) };
+        assert_eq!(got.len(), want.len());
+        let worst = got.iter().zip(want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+        assert!(
+            worst < 1e-5,
+            "avx2 {cin}->{cout} k{:?} {x:?}: max diff {worst}",
+            [kh, kw]
+        );
+    }
+
+    #[cfg(not(target_arch = "x86_64"))]
+    fn check_avx2(_: &Conv2d, _: [usize; 4], _: &[f32]) {}
 
     #[test]
     #[cfg_attr(
