@@ -19,8 +19,9 @@ fn bars(topology: &str) -> (f64, f64) {
         // Body: measured 0.58 × (punch trousers) and 0.64 × (walk shorts), inside 0.87 / 0.23 %;
         // the same model trained without the collision term leaves 3.1-5.4 % inside.
         "body" => (0.8, 1.5),
-        // Skirt: measured 0.72 × (walk skirt) and 0.75 × (punch dress), inside 1.14 / 1.62 %; a run
-        // with a 3 × collision weight gave 0.86 × at 0.7 % inside (notes/training.md).
+        // Skirt: measured 0.72 × (walk skirt) and 0.74 × (punch dress), inside 0.52 / 1.96 % (run Kj,
+        // session 19); a run with a 3 × collision weight gave 0.86 × at 0.7 % inside, the V2V-best run
+        // (Kg) 2.5 % inside over the validation frames (notes/training.md).
         "skirt" => (0.9, 2.5),
         other => panic!("no bars for the {other} topology"),
     }
