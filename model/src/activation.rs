@@ -188,12 +188,11 @@ pub mod avx512 {
 
     use super::Kind;
 
-    /// GELU of 16 values; as [`super::gelu_f32`] (NaN stays NaN, +∞ gives +∞, below −10 gives 0).
-    ///
-    /// # Safety
-    /// The CPU must have avx512f.
+    /// `(1 + erf(x/√2), e^(−x²/2))` of 16 values (A&S 7.1.26 and a range-reduced exp, as the scalar
+    /// forms); NaN lanes give finite values (`x` carries the NaN), beyond |x| = 10√2 the clamped ones.
+    #[inline]
     #[target_feature(enable = "avx512f")]
-    pub fn gelu16(x: __m512) -> __m512 {
+    fn two_cdf_and_gauss(x: __m512) -> (__m512, __m512) {
         let z = _mm512_mul_ps(x, _mm512_set1_ps(std::f32::consts::FRAC_1_SQRT_2));
         // min_ps returns its second operand for a NaN first, so `a` is finite and NaN rides on `x`.
         let a = _mm512_min_ps(_mm512_abs_ps(z), _mm512_set1_ps(10.0));
@@ -219,10 +218,23 @@ pub mod avx512 {
         for c in [1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0] {
             e = _mm512_fmadd_ps(e, r, _mm512_set1_ps(c));
         }
-        let pe = _mm512_mul_ps(poly, _mm512_scalef_ps(e, k)); // 1 − erf(|z|)
+        let ez = _mm512_scalef_ps(e, k); // e^(−a²)
+        let pe = _mm512_mul_ps(poly, ez); // 1 − erf(|z|)
         // 1 + erf(z): 2 − pe for z ≥ 0, pe below (NaN: either, x carries it).
         let nonneg = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(x, _mm512_setzero_ps());
-        let q = _mm512_mask_blend_ps(nonneg, pe, _mm512_sub_ps(_mm512_set1_ps(2.0), pe));
+        (
+            _mm512_mask_blend_ps(nonneg, pe, _mm512_sub_ps(_mm512_set1_ps(2.0), pe)),
+            ez,
+        )
+    }
+
+    /// GELU of 16 values; as [`super::gelu_f32`] (NaN stays NaN, +∞ gives +∞, below −10 gives 0).
+    ///
+    /// # Safety
+    /// The CPU must have avx512f.
+    #[target_feature(enable = "avx512f")]
+    pub fn gelu16(x: __m512) -> __m512 {
+        let (q, _) = two_cdf_and_gauss(x);
         let y = _mm512_mul_ps(_mm512_mul_ps(_mm512_set1_ps(0.5), x), q);
         // Below −10 the value is 0 (and −∞ · 0 would be NaN); NaN compares "not less" and stays.
         let keep = _mm512_cmp_ps_mask::<_CMP_NLT_UQ>(x, _mm512_set1_ps(-10.0));
@@ -259,34 +271,10 @@ pub mod avx512 {
     /// The CPU must have avx512f.
     #[target_feature(enable = "avx512f")]
     pub fn gelu_parts16(x: __m512) -> (__m512, __m512) {
-        let z = _mm512_mul_ps(x, _mm512_set1_ps(std::f32::consts::FRAC_1_SQRT_2));
-        let a = _mm512_min_ps(_mm512_abs_ps(z), _mm512_set1_ps(10.0));
+        // e^(−x²/2) is also √(2π)·φ(x) for |x| ≤ 10√2.
+        let (q, ez) = two_cdf_and_gauss(x);
         let one = _mm512_set1_ps(1.0);
-        let t = _mm512_div_ps(one, _mm512_fmadd_ps(_mm512_set1_ps(super::P), a, one));
-        let mut poly = _mm512_set1_ps(super::A[4]);
-        for &c in super::A[..4].iter().rev() {
-            poly = _mm512_fmadd_ps(poly, t, _mm512_set1_ps(c));
-        }
-        poly = _mm512_mul_ps(poly, t);
-        // e^(−a²) as in `gelu16`: it is also √(2π)·φ(x) for |x| ≤ 10√2.
-        let v = _mm512_max_ps(
-            _mm512_mul_ps(_mm512_sub_ps(_mm512_setzero_ps(), a), a),
-            _mm512_set1_ps(-87.0),
-        );
-        let k = _mm512_roundscale_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(_mm512_mul_ps(
-            v,
-            _mm512_set1_ps(std::f32::consts::LOG2_E),
-        ));
-        let r = _mm512_fnmadd_ps(k, _mm512_set1_ps(super::LN2_HI), v);
-        let r = _mm512_fnmadd_ps(k, _mm512_set1_ps(super::LN2_LO), r);
-        let mut e = _mm512_set1_ps(1.0 / 720.0);
-        for c in [1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0] {
-            e = _mm512_fmadd_ps(e, r, _mm512_set1_ps(c));
-        }
-        let ez = _mm512_scalef_ps(e, k); // e^(−a²)
-        let pe = _mm512_mul_ps(poly, ez); // 1 − erf(|z|)
         let nonneg = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(x, _mm512_setzero_ps());
-        let q = _mm512_mask_blend_ps(nonneg, pe, _mm512_sub_ps(_mm512_set1_ps(2.0), pe));
         let cdf = _mm512_mul_ps(_mm512_set1_ps(0.5), q);
         let xp = _mm512_mul_ps(x, _mm512_mul_ps(ez, _mm512_set1_ps(super::INV_SQRT_2PI)));
         let g = _mm512_add_ps(cdf, xp);
