@@ -100,9 +100,18 @@ fn avatar_heights_that_cannot_be_are_refused_at_once() {
     assert_eq!(out.status.code(), Some(2), "{e}");
     assert!(e.contains("give its unit (e.g. 186cm)"), "{e}");
     // A child's avatar: a scale no fit accepts, named with both heights, in milliseconds.
-    let (out, took) = fit("110cm");
-    let e = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "{e}");
+    let (e, took) = refused(
+        &[
+            "garment",
+            "fit",
+            "cm.obj",
+            "--out",
+            "fitted.obj",
+            "--avatar-height",
+            "110cm",
+        ],
+        dir.path(),
+    );
     assert!(
         e.contains("an avatar 1.100 m tall would scale the garment by") && e.contains("only 0.80-1.25"),
         "{e}"

@@ -79,11 +79,11 @@ pub fn gelu_parts_slice(v: &mut [f32], c: &mut [f32]) {
 /// g is then 1 or 0, c 0. NaN gives NaN.
 #[inline]
 pub fn gelu_parts(x: f32) -> (f32, f32) {
-    let z = x * std::f32::consts::FRAC_1_SQRT_2;
-    let cdf = 0.5 * (1.0 + erf(z));
     if x.abs() > 10.0 {
         return (if x > 0.0 { 1.0 } else { 0.0 }, 0.0);
     }
+    let z = x * std::f32::consts::FRAC_1_SQRT_2;
+    let cdf = 0.5 * (1.0 + erf(z));
     let pdf = exp_neg(-z * z) * INV_SQRT_2PI;
     let xp = x * pdf;
     (cdf + xp, x * xp)

@@ -139,11 +139,12 @@ fn parse_height(s: &str) -> Result<f32, String> {
         Some(i) => t.split_at(i),
         None => (t, ""),
     };
+    // The units `--units` reads, so that both flags take the same spellings.
     let scale = match unit.trim() {
-        "" | "m" => 1.0,
-        "cm" => 0.01,
-        "mm" => 0.001,
-        u => return Err(format!("unknown unit `{u}` in `{s}` (m, cm, mm)")),
+        "" => 1.0,
+        u => Units::parse(u)
+            .ok_or_else(|| format!("unknown unit `{u}` in `{s}` (m, cm, mm)"))?
+            .metres(),
     };
     let v: f32 = num
         .trim()

@@ -12,8 +12,10 @@ pub(crate) const MR: usize = 6;
 /// Output pixels per microkernel (two ymm of 8 floats).
 pub(crate) const NR: usize = 16;
 
+/// Whether it runs: `backend::kernel_path` chose AVX2, which it does only where the CPU has avx2 and
+/// fma.
 pub(crate) fn available() -> bool {
-    is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") && crate::backend::avx2_allowed()
+    crate::backend::avx2_allowed()
 }
 
 /// The convolution (same contract as `super::conv2d_f32`). Panics unless [`available`].

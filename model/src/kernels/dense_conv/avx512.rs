@@ -12,8 +12,9 @@ pub(crate) const MR: usize = 8;
 /// Output pixels per microkernel (two zmm of 16 floats).
 pub(crate) const NR: usize = 32;
 
+/// Whether it runs: `backend::kernel_path` chose AVX-512, which it does only where the CPU has avx512f.
 pub(crate) fn available() -> bool {
-    is_x86_feature_detected!("avx512f") && crate::backend::avx512_allowed()
+    crate::backend::avx512_allowed()
 }
 
 /// The convolution (same contract as `super::conv2d_f32`). Panics unless [`available`].

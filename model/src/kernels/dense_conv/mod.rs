@@ -130,23 +130,23 @@ mod tests {
         let conv = Conv2dConfig::new([cin, cout], k).with_padding(pad).init(&dev);
         let input = rand_tensor(x, 7, &dev);
         let want = to_vec(conv.forward(input.clone()));
-        let got = to_vec(forward(&conv, input));
+        let got = to_vec(forward(&conv, input.clone()));
         assert_eq!(got.len(), want.len());
         assert!(available(), "the kernel's path cannot run on this CPU");
         let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
         assert!(worst < 1e-5, "{cin}->{cout} k{k:?} {x:?}: max diff {worst}");
-        check_avx2(&conv, x, &want);
+        check_avx2(&conv, input, &want);
     }
 
     /// The AVX2 microkernel on the same case, wherever the CPU has AVX2 + FMA (an AVX-512 machine
     /// runs the AVX-512 one in `forward`, so this calls the AVX2 driver directly).
     #[cfg(target_arch = "x86_64")]
-    fn check_avx2(conv: &Conv2d, x: [usize; 4], want: &[f32]) {
+    fn check_avx2(conv: &Conv2d, input: Tensor<4>, want: &[f32]) {
         if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
             eprintln!("no AVX2 + FMA on this CPU: its kernel cannot run here");
             return;
         }
-        let dev = device();
+        let x = input.dims();
         let [cout, cin, kh, kw] = conv.weight.dims();
         let s = ConvShape {
             batch: x[0],
@@ -158,7 +158,7 @@ mod tests {
             kw,
             pad: padding(&conv.padding, [kh, kw]),
         };
-        let input = floats(rand_tensor(x, 7, &dev));
+        let input = floats(input);
         let weight = floats(conv.weight.val());
         let bias = conv.bias.as_ref().map(|b| floats(b.val()));
         // SAFETY: avx2 and fma checked above; the kernel keeps the driver's contract.
@@ -174,7 +174,7 @@ mod tests {
     }
 
     #[cfg(not(target_arch = "x86_64"))]
-    fn check_avx2(_: &Conv2d, _: [usize; 4], _: &[f32]) {}
+    fn check_avx2(_: &Conv2d, _: Tensor<4>, _: &[f32]) {}
 
     #[test]
     #[cfg_attr(
