@@ -571,6 +571,49 @@ fn metrics_count_frames_and_name_the_slowest_stage() {
     assert!(table.contains("bottleneck: 'heavy'"), "{table}");
 }
 
+/// `frames_done` mid-run is the slowest sink's count, not a source's or a transform's: a sink held
+/// at its sixth frame until the progress callback has seen it there (and the stages before it past
+/// it) makes the snapshot deterministic without timing.
+#[test]
+fn progress_mid_run_counts_the_frames_the_slowest_sink_has_written() {
+    const HELD: u64 = 5;
+    let release = Arc::new(AtomicBool::new(false));
+    let r2 = release.clone();
+    let held = sink_fn(move |_, x: &u64| {
+        if *x == HELD {
+            let deadline = Instant::now() + Duration::from_secs(10);
+            while !r2.load(Ordering::SeqCst) && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
+        Ok(())
+    });
+    let graph = Graph::source("read", counting_source(40, 1))
+        .transform(Spec::new("work").workers(2).capacity(4), |_| {
+            transform_fn(|_, x: u64| Ok(x))
+        })
+        .sink(
+            SinkSpec::new("fast").capacity(8).unordered(),
+            sink_fn(|_, _: &u64| Ok(())),
+        )
+        .sink(SinkSpec::new("held").capacity(2), held)
+        .build()
+        .unwrap()
+        .progress_interval(Duration::from_millis(2));
+    let mut seen = None;
+    let report = graph.run_with(&CancelToken::new(), |s| {
+        let out = |name: &str| s.stages.iter().find(|r| r.name == name).unwrap().frames_out;
+        let ahead = ["read", "work", "fast"].iter().all(|n| out(n) > HELD);
+        if seen.is_none() && out("held") == HELD && ahead {
+            seen = Some((s.frames_done, out("fast")));
+            release.store(true, Ordering::SeqCst);
+        }
+    });
+    report.unwrap();
+    let (done, fast) = seen.expect("no snapshot caught the held sink with the stages before it ahead");
+    assert_eq!(done, HELD, "frames done mid-run (the fast sink had written {fast})");
+}
+
 /// One random graph: a chain of transforms and a fan-out of sinks, with an optional injected error.
 #[derive(Debug, Clone)]
 struct Plan {
