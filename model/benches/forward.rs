@@ -249,7 +249,7 @@ fn main() {
         match drape_model::backend::kernel_path() {
             drape_model::backend::KernelPath::Burn => "burn's ops only, DRAPE_KERNELS=burn",
             drape_model::backend::KernelPath::Portable => "scalar GELU and tanh; convolutions and blocks burn's",
-            drape_model::backend::KernelPath::Avx2 => "AVX2 direct convolution, GELU and tanh; ConvNeXt blocks burn's",
+            drape_model::backend::KernelPath::Avx2 => "AVX2 direct convolution, fused block, GELU and tanh",
             drape_model::backend::KernelPath::Avx512 => "AVX-512 convolution, fused block, GELU and tanh",
         }
     );

@@ -122,8 +122,8 @@ pub enum KernelPath {
     /// AVX2 runs.
     Portable,
     /// AVX2 + FMA (`DRAPE_KERNELS=avx2`; the default where the CPU has them and not AVX-512): the
-    /// direct convolution (a 6 × 16 microkernel), the GELU, the training GELU and tanh 8 lanes at a
-    /// time; burn's ops for the ConvNeXt block (its fused kernel is AVX-512 only).
+    /// direct convolution (a 6 × 16 microkernel), the fused ConvNeXt block on it, the GELU, the
+    /// training GELU and tanh 8 lanes at a time.
     Avx2,
     /// The AVX-512 kernels (the default where the CPU has avx512f).
     Avx512,

@@ -107,31 +107,36 @@ impl ConvNextBlock {
     /// `[B, C, H, W]` → `[B, C, H, W]`; in one fused pass on the CPU inference path
     /// (the crate's fused kernel), else as burn's ops ([`Self::forward_ops`]).
     pub fn forward(&self, input: Tensor<4>) -> Tensor<4> {
-        if fused_block::applies(&self.dwconv, &input) {
-            return fused_block::forward(&self.fused_weights(), input);
+        if fused_block::applies(&self.dwconv, &input)
+            && let Some(isa) = fused_block::Isa::selected()
+        {
+            return fused_block::forward(isa, &self.fused_weights(isa.mr()), input);
         }
         self.forward_ops(input)
     }
 
-    /// The weights as the fused kernel takes them.
-    fn fused_weights(&self) -> BlockWeights {
+    /// The weights as the fused kernel takes them, packed for a microkernel of `mr` output rows.
+    fn fused_weights(&self, mr: usize) -> BlockWeights {
         let [c, _, k, _] = self.dwconv.weight.dims();
         let [t, _, l, _] = dense_conv::padding(&self.dwconv.padding, [k, k]);
-        BlockWeights::pack(BlockParams {
-            c,
-            k,
-            pad: [t, l],
-            dw: floats(self.dwconv.weight.val()),
-            dw_bias: floats_or_zeros(self.dwconv.bias.as_ref(), c),
-            gamma: floats(self.norm.gamma.val()),
-            beta: floats_or_zeros(self.norm.beta.as_ref(), c),
-            eps: LN_EPS as f32,
-            w1: floats(self.pwconv1.weight.val()),
-            b1: floats_or_zeros(self.pwconv1.bias.as_ref(), 4 * c),
-            w2: floats(self.pwconv2.weight.val()),
-            b2: floats_or_zeros(self.pwconv2.bias.as_ref(), c),
-            scale: floats(self.layer_scale.val()),
-        })
+        BlockWeights::pack(
+            BlockParams {
+                c,
+                k,
+                pad: [t, l],
+                dw: floats(self.dwconv.weight.val()),
+                dw_bias: floats_or_zeros(self.dwconv.bias.as_ref(), c),
+                gamma: floats(self.norm.gamma.val()),
+                beta: floats_or_zeros(self.norm.beta.as_ref(), c),
+                eps: LN_EPS as f32,
+                w1: floats(self.pwconv1.weight.val()),
+                b1: floats_or_zeros(self.pwconv1.bias.as_ref(), 4 * c),
+                w2: floats(self.pwconv2.weight.val()),
+                b2: floats_or_zeros(self.pwconv2.bias.as_ref(), c),
+                scale: floats(self.layer_scale.val()),
+            },
+            mr,
+        )
     }
 
     /// The block op by op on burn (training, the GPU, and the fused kernel's reference).
@@ -323,13 +328,29 @@ mod tests {
 
 #[cfg(test)]
 mod fused_tests {
-    //! The fused kernels against the layers' burn ops, an independent implementation.
+    //! The fused kernels, on every instruction set this CPU has, against the layers' burn ops, an
+    //! independent implementation.
     use super::*;
-    use crate::kernels::fused_block::{applies, channel_norm, channel_norm_applies};
+    use crate::kernels::fused_block::{
+        ColumnNorm, Isa, applies, channel_norm, channel_norm_applies, driver, tile_pixels,
+    };
     use crate::test_util::{device, rand_tensor, to_vec};
 
-    /// The fused kernel against the block's burn ops, an independent implementation.
-    fn check(c: usize, k: usize, dims: [usize; 4], tile: Option<usize>) {
+    /// The instruction sets of the fused kernels this CPU runs, by name.
+    fn isas() -> Vec<(&'static str, Isa)> {
+        #[allow(unused_mut)]
+        let mut v = Vec::new();
+        #[cfg(target_arch = "x86_64")]
+        {
+            v.extend(Isa::avx512().map(|i| ("avx512", i)));
+            v.extend(Isa::avx2().map(|i| ("avx2", i)));
+        }
+        v
+    }
+
+    /// The fused kernel against the block's burn ops on each of `isas`, with tasks of `tile` pixels
+    /// (the default where `None`). Returns how many sets ran.
+    fn check(isas: &[(&str, Isa)], c: usize, k: usize, dims: [usize; 4], tile: Option<usize>) -> usize {
         let dev = device();
         let mut block = ConvNextBlockConfig::new(c, k).with_layer_scale(0.7).init(&dev);
         // Non-trivial LayerNorm parameters, so that gamma and beta are exercised.
@@ -337,66 +358,82 @@ mod fused_tests {
         block.norm.beta = Some(burn::module::Param::from_tensor(rand_tensor([c], 12, &dev)));
         let x = rand_tensor(dims, 5, &dev) * 2.0 + 0.3;
         let want = to_vec(block.forward_ops(x.clone()));
-        if !applies(&block.dwconv, &x) {
-            // Only where the CPU lacks the kernel's path (the tests that need it are ignored there).
-            assert_eq!(
-                to_vec(block.forward(x)),
-                want,
-                "without the kernel, forward() is burn's ops"
-            );
-            return;
-        }
-        let got = match tile {
-            #[cfg(target_arch = "x86_64")]
-            Some(p) => fused_block::avx512::forward(&block.fused_weights(), &to_vec(x), dims, p),
-            _ => to_vec(block.forward(x)),
-        };
-        assert_eq!(got.len(), want.len());
         let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs()));
-        let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
-        assert!(
-            worst <= 1e-5 * scale.max(1.0),
-            "C{c} k{k} {dims:?} tile {tile:?}: max diff {worst}"
-        );
+        let input = to_vec(x);
+        for &(name, isa) in isas {
+            let weights = block.fused_weights(isa.mr());
+            let got = driver::forward(isa, &weights, &input, dims, tile.unwrap_or(tile_pixels(c)));
+            assert_eq!(got.len(), want.len());
+            let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            assert!(
+                worst <= 1e-5 * scale.max(1.0),
+                "{name} C{c} k{k} {dims:?} tile {tile:?}: max diff {worst}"
+            );
+        }
+        isas.len()
     }
 
     #[test]
     #[cfg_attr(
-        not(host_avx512),
-        ignore = "needs AVX-512F, the fused block's only path (issue 18 adds AVX2)"
+        not(any(host_avx512, host_avx2)),
+        ignore = "needs AVX-512F or AVX2 + FMA, the fused block's paths"
     )]
-    fn matches_burns_ops() {
-        check(8, 7, [1, 8, 16, 8], None);
-        check(32, 7, [2, 32, 12, 20], None); // batch 2, a tile shorter than the default
-        check(16, 3, [1, 16, 5, 9], None); // k3
+    fn matches_burns_ops_on_every_instruction_set() {
+        let isas = isas();
+        assert!(
+            !isas.is_empty(),
+            "the build machine had a fused path; this one has none"
+        );
+        check(&isas, 8, 7, [1, 8, 16, 8], None);
+        check(&isas, 32, 7, [2, 32, 12, 20], None); // batch 2, a tile shorter than the default
+        check(&isas, 16, 3, [1, 16, 5, 9], None); // k3
     }
 
     #[test]
     #[cfg_attr(
-        not(host_avx512),
-        ignore = "needs AVX-512F, the fused block's only path (issue 18 adds AVX2)"
+        not(any(host_avx512, host_avx2)),
+        ignore = "needs AVX-512F or AVX2 + FMA, the fused block's paths"
     )]
     fn covers_partial_panels_tiles_and_rows() {
-        // 12 channels: a partial last panel of the second layer (12 = 8 + 4); tiles of 32 and 64
-        // pixels that start mid-row and end in a partial 32-column block (7·13 = 91 pixels).
-        check(12, 7, [1, 12, 7, 13], Some(32));
-        check(12, 7, [2, 12, 7, 13], Some(64));
-        check(4, 7, [1, 4, 3, 2], Some(32)); // image smaller than the kernel: every tap clipped
+        let isas = isas();
+        assert!(
+            !isas.is_empty(),
+            "the build machine had a fused path; this one has none"
+        );
+        // 12 channels: a partial last panel of the second layer (12 = 8 + 4 and 6 + 6 + 0: AVX2's
+        // panels are full, so 10 channels too, 6 + 4); tiles of 32 and 64 pixels that start mid-row
+        // and end in a partial column block (7·13 = 91 pixels); rows of 70 pixels, wider than one
+        // run of depthwise taps (64).
+        check(&isas, 12, 7, [1, 12, 7, 13], Some(32));
+        check(&isas, 12, 7, [2, 12, 7, 13], Some(64));
+        check(&isas, 10, 5, [1, 10, 3, 70], Some(96));
+        check(&isas, 4, 7, [1, 4, 3, 2], Some(32)); // image smaller than the kernel: every tap clipped
     }
 
-    /// Where the fused block cannot run, `forward` is the block's burn ops, bit for bit.
+    /// `forward` takes the fused path exactly where `applies` says, and is burn's ops elsewhere.
     #[test]
-    #[cfg_attr(host_avx512, ignore = "this CPU has AVX-512F: forward() runs the fused block")]
-    fn without_the_kernel_forward_is_burns_ops() {
+    fn forward_is_the_fused_kernel_where_it_applies_and_burns_ops_elsewhere() {
         let dev = device();
         let block = ConvNextBlockConfig::new(8, 7).with_layer_scale(0.7).init(&dev);
         let x = rand_tensor([1, 8, 9, 6], 5, &dev);
-        assert!(!applies(&block.dwconv, &x));
-        assert_eq!(to_vec(block.forward(x.clone())), to_vec(block.forward_ops(x)));
+        let ops = to_vec(block.forward_ops(x.clone()));
+        let got = to_vec(block.forward(x.clone()));
+        match Isa::selected() {
+            Some(isa) => {
+                assert!(applies(&block.dwconv, &x));
+                let weights = block.fused_weights(isa.mr());
+                let fused = driver::forward(isa, &weights, &to_vec(x), [1, 8, 9, 6], tile_pixels(8));
+                assert_eq!(got, fused, "forward() is the selected set's fused kernel");
+            }
+            None => {
+                assert!(!applies(&block.dwconv, &x));
+                assert_eq!(got, ops, "without a kernel, forward() is burn's ops");
+            }
+        }
     }
 
     #[test]
-    fn channel_norm_matches_burns_layer_norm_2d() {
+    fn channel_norm_matches_burns_layer_norm_2d_on_every_instruction_set() {
         let dev = device();
         for dims in [[2, 12, 5, 9], [1, 3, 40, 17]] {
             let c = dims[1];
@@ -405,13 +442,34 @@ mod fused_tests {
             ln.norm.beta = Some(burn::module::Param::from_tensor(rand_tensor([c], 4, &dev)));
             let x = rand_tensor(dims, 8, &dev) * 3.0 + 1.0;
             let want = to_vec(ln.forward_ops(x.clone()));
+            let (gamma, beta) = (
+                to_vec(ln.norm.gamma.val()),
+                to_vec(ln.norm.beta.as_ref().unwrap().val()),
+            );
+            let cn = ColumnNorm {
+                gamma: &gamma,
+                beta: &beta,
+                eps: LN_EPS as f32,
+            };
+            let mut paths: Vec<(&str, Vec<f32>)> = isas()
+                .into_iter()
+                .map(|(name, isa)| {
+                    let mut v = to_vec(x.clone());
+                    driver::channel_norm(isa, &cn, &mut v, dims[0], dims[2] * dims[3]);
+                    (name, v)
+                })
+                .collect();
+            // What LayerNorm2d::forward runs on this machine: the selected set's kernel, or burn's.
+            let selected = to_vec(ln.forward(x.clone()));
             if !channel_norm_applies(&x) {
-                eprintln!("no avx512f on this CPU: the channel norm is not tested here");
-                return;
+                assert_eq!(selected, want, "without a kernel, forward() is burn's ops");
+            } else {
+                paths.push(("channel_norm", to_vec(channel_norm(&ln.norm, LN_EPS as f32, x))));
             }
-            let got = to_vec(channel_norm(&ln.norm, LN_EPS as f32, x));
-            let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
-            assert!(worst < 1e-5, "{dims:?}: max diff {worst}");
+            for (name, got) in paths {
+                let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+                assert!(worst < 1e-5, "{name} {dims:?}: max diff {worst}");
+            }
         }
     }
 

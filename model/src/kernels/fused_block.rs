@@ -10,9 +10,12 @@
 //! image is read once (plus the conv's halo) and the output written once; no permutes at all, since a
 //! 1×1 conv on `[C][P]` columns is the same GEMM as a Linear on channels-last rows.
 //!
-//! The pointwise layers run on [`dense_conv::avx512`]'s microkernel (an `MR × 32` output block over
-//! K taps at given offsets: here the rows of the `[C][P]` buffer). Only the flex device without
-//! autodiff, f32, a CPU with AVX-512, a depthwise conv with stride and dilation 1 that keeps the image
+//! One driver ([`driver`]) for every instruction set; what differs per set is an [`Isa`]: the direct
+//! convolution's microkernel for the pointwise layers (an `MR × NR` output block over K taps at given
+//! offsets: here the rows of the `[C][P]` buffer, [`dense_conv::avx512`] 8 × 32 or
+//! [`dense_conv::avx2`] 6 × 16), the depthwise taps in vector registers, and the column LayerNorm
+//! compiled for that set. Only the flex device without autodiff, f32, a CPU with AVX-512 or AVX2 + FMA
+//! (as `backend::kernel_path` chose), a depthwise conv with stride and dilation 1 that keeps the image
 //! size takes this path; everything else (training, ndarray, wgpu, other CPUs) keeps burn's ops, so
 //! gradients and the GPU path are burn's own.
 
@@ -21,7 +24,7 @@ use burn::prelude::*;
 use crate::backend::flex_inference;
 use crate::kernels::dense_conv;
 
-/// The block's weights as plain slices, packed for the microkernel.
+/// The block's weights as plain slices, packed for one instruction set's microkernel.
 pub(crate) struct BlockWeights {
     /// Channels `C`.
     pub(crate) c: usize,
@@ -36,6 +39,8 @@ pub(crate) struct BlockWeights {
     pub(crate) gamma: Vec<f32>,
     pub(crate) beta: Vec<f32>,
     pub(crate) eps: f32,
+    /// The microkernel's output rows the pointwise weights are packed for.
+    pub(crate) mr: usize,
     /// First pointwise layer C → 4C: weights packed `[panel][C][MR]`, bias `[4C]`.
     pub(crate) w1: Vec<f32>,
     pub(crate) b1: Vec<f32>,
@@ -68,12 +73,81 @@ pub(crate) struct BlockParams {
     pub(crate) scale: Vec<f32>,
 }
 
+/// Depthwise taps for at most [`TAPS_RUN`] output pixels: `out[i] = bias + Σ_{ky,kx} kern[ky·k + kx] ·
+/// taps[ky·pw + kx + i]`; `taps` must hold `(k − 1)·pw + k − 1 + TAPS_RUN` floats.
+type TapsFn = unsafe fn(kern: &[f32], k: usize, taps: &[f32], pw: usize, bias: f32, out: &mut [f32]);
+
+/// LayerNorm over the rows of a column block, as [`ColumnNorm::apply`] documents.
+type NormFn = unsafe fn(&ColumnNorm, *mut f32, usize, usize, &mut [f32], &mut [f32]);
+
+/// Output pixels one call of a [`TapsFn`] covers (64: four zmm or eight ymm accumulators).
+const TAPS_RUN: usize = 64;
+
+/// One instruction set's parts of the fused block. Made only by [`Isa::avx512`] and [`Isa::avx2`],
+/// which check the CPU: holding one is the promise its unsafe functions may run.
+#[derive(Clone, Copy)]
+pub(crate) struct Isa {
+    /// Output rows × columns of the pointwise microkernel.
+    mr: usize,
+    nr: usize,
+    kernel: dense_conv::Kernel,
+    taps: TapsFn,
+    norm: NormFn,
+}
+
+impl Isa {
+    /// AVX-512F, where the CPU has it.
+    #[cfg(target_arch = "x86_64")]
+    pub(crate) fn avx512() -> Option<Self> {
+        use dense_conv::avx512 as conv;
+        std::is_x86_feature_detected!("avx512f").then_some(Self {
+            mr: conv::MR,
+            nr: conv::NR,
+            kernel: conv::kernel,
+            taps: avx512::taps,
+            norm: avx512::norm,
+        })
+    }
+
+    /// AVX2 + FMA, where the CPU has both.
+    #[cfg(target_arch = "x86_64")]
+    pub(crate) fn avx2() -> Option<Self> {
+        use dense_conv::avx2 as conv;
+        (std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")).then_some(Self {
+            mr: conv::MR,
+            nr: conv::NR,
+            kernel: conv::kernel,
+            taps: avx2::taps,
+            norm: avx2::norm,
+        })
+    }
+
+    /// The set `backend::kernel_path` chose, if the block has a kernel for it.
+    pub(crate) fn selected() -> Option<Self> {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if crate::backend::avx512_allowed() {
+                return Self::avx512();
+            }
+            if crate::backend::avx2_allowed() {
+                return Self::avx2();
+            }
+        }
+        None
+    }
+
+    /// The microkernel's output rows (what [`BlockWeights::pack`] packs for).
+    pub(crate) fn mr(&self) -> usize {
+        self.mr
+    }
+}
+
 /// Whether a block with depthwise conv `dwconv` takes the fused path on `x`.
 pub(crate) fn applies(dwconv: &burn::nn::conv::Conv2d, x: &Tensor<4>) -> bool {
     let [c, _, kh, kw] = dwconv.weight.dims();
     let [_, _, h, w] = x.dims();
     let [t, b, l, r] = dense_conv::padding(&dwconv.padding, [kh, kw]);
-    dense_conv::avx512_available()
+    Isa::selected().is_some()
         && flex_inference(x)
         && dwconv.groups == c
         && dwconv.stride == [1, 1]
@@ -85,40 +159,35 @@ pub(crate) fn applies(dwconv: &burn::nn::conv::Conv2d, x: &Tensor<4>) -> bool {
         && w > 0
 }
 
-/// The block on the fused kernel. Call only where [`applies`].
-pub(crate) fn forward(weights: &BlockWeights, x: Tensor<4>) -> Tensor<4> {
+/// The block on the fused kernel of `isa`, with weights packed for it. Call only where [`applies`].
+pub(crate) fn forward(isa: Isa, weights: &BlockWeights, x: Tensor<4>) -> Tensor<4> {
     let device = x.device();
     let dims = x.dims();
     let x = floats(x); // [B, C, H, W]
-    let y = forward_f32(weights, &x, dims);
+    let y = driver::forward(isa, weights, &x, dims, tile_pixels(weights.c));
     Tensor::from_data(TensorData::new(y, dims), &device)
 }
 
-/// Whether [`channel_norm`] runs for `x` (the CPU inference path with AVX-512).
+/// Whether [`channel_norm`] runs for `x` (the CPU inference path with AVX-512 or AVX2).
 pub(crate) fn channel_norm_applies(x: &Tensor<4>) -> bool {
-    dense_conv::avx512_available() && flex_inference(x)
+    Isa::selected().is_some() && flex_inference(x)
 }
 
 /// `LayerNorm` (epsilon `eps`) over the channels of a `[B, C, H, W]` image (LayerNorm2d) without
 /// permutes. Call only where [`channel_norm_applies`].
 pub(crate) fn channel_norm(norm: &burn::nn::LayerNorm, eps: f32, x: Tensor<4>) -> Tensor<4> {
+    let isa = Isa::selected().expect("channel_norm where channel_norm_applies");
     let device = x.device();
     let dims @ [batch, c, h, w] = x.dims();
     let gamma = floats(norm.gamma.val());
     let beta = floats_or_zeros(norm.beta.as_ref(), c);
     let mut v = floats(x);
-    #[cfg(target_arch = "x86_64")]
-    {
-        let cn = avx512::ColumnNorm {
-            gamma: &gamma,
-            beta: &beta,
-            eps,
-        };
-        avx512::channel_norm(&cn, &mut v, batch, h * w);
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    panic!("no channel norm kernel for this CPU ({batch}, {gamma:?}, {beta:?}, {eps})");
-    #[allow(unreachable_code)]
+    let cn = ColumnNorm {
+        gamma: &gamma,
+        beta: &beta,
+        eps,
+    };
+    driver::channel_norm(isa, &cn, &mut v, batch, h * w);
     Tensor::from_data(TensorData::new(v, dims), &device)
 }
 
@@ -135,9 +204,9 @@ pub(crate) fn floats_or_zeros(p: Option<&burn::module::Param<Tensor<1>>>, n: usi
 }
 
 impl BlockWeights {
-    /// Packs `p` for the microkernel, the layer scale folded into the second layer.
-    pub(crate) fn pack(p: BlockParams) -> Self {
-        use dense_conv::avx512::MR;
+    /// Packs `p` for a microkernel of `mr` output rows ([`Isa::mr`]), the layer scale folded into
+    /// the second layer.
+    pub(crate) fn pack(p: BlockParams, mr: usize) -> Self {
         let c = p.c;
         let scale = p.scale;
         Self {
@@ -149,9 +218,10 @@ impl BlockWeights {
             gamma: p.gamma,
             beta: p.beta,
             eps: p.eps,
-            w1: pack(&p.w1, c, 4 * c, MR, |_| 1.0),
+            mr,
+            w1: pack(&p.w1, c, 4 * c, mr, |_| 1.0),
             b1: p.b1,
-            w2: pack(&p.w2, 4 * c, c, MR, |co| scale[co]),
+            w2: pack(&p.w2, 4 * c, c, mr, |co| scale[co]),
             b2: p.b2.iter().zip(&scale).map(|(b, s)| b * s).collect(),
         }
     }
@@ -174,37 +244,75 @@ fn pack(w: &[f32], d_in: usize, d_out: usize, mr: usize, scale: impl Fn(usize) -
 }
 
 /// Pixels per task for `c` channels: the `[4C][P]` buffer at about 256 KiB (in L2 with the rest),
-/// a multiple of the microkernel's 32 columns.
+/// a multiple of 32 (every microkernel's column count divides it).
 pub(crate) fn tile_pixels(c: usize) -> usize {
     ((65_536 / (4 * c)) / 32).max(1) * 32
 }
 
-/// The block on plain slices: `x` `[B, C, H, W]`, returns the same shape. Panics unless
-/// [`dense_conv::avx512_available`].
-pub(crate) fn forward_f32(wt: &BlockWeights, x: &[f32], dims: [usize; 4]) -> Vec<f32> {
-    #[cfg(target_arch = "x86_64")]
-    return avx512::forward(wt, x, dims, tile_pixels(wt.c));
-    #[cfg(not(target_arch = "x86_64"))]
-    panic!("no fused block kernel for this CPU ({dims:?}, {x:?}, {})", wt.c);
+/// LayerNorm over the channels (rows) of a `[C][stride]` buffer, column by column.
+pub(crate) struct ColumnNorm<'a> {
+    pub(crate) gamma: &'a [f32],
+    pub(crate) beta: &'a [f32],
+    pub(crate) eps: f32,
 }
 
-#[cfg(target_arch = "x86_64")]
-pub(crate) mod avx512 {
-    use std::arch::x86_64::*;
+impl ColumnNorm<'_> {
+    /// Normalises columns `0..n` of the C = `gamma.len()` rows at `base`, `stride` floats apart;
+    /// `mean` and `m2` are scratch of at least `n` floats. Two-pass variance (the columns are in
+    /// cache): no cancellation for large means. Plain loops, inlined into each instruction set's
+    /// [`NormFn`], which the compiler vectorises for that set.
+    ///
+    /// # Safety
+    /// `base` must be valid for reads and writes of C rows of `n` floats at that stride, which no
+    /// one else touches meanwhile.
+    #[inline(always)]
+    unsafe fn apply(&self, base: *mut f32, stride: usize, n: usize, mean: &mut [f32], m2: &mut [f32]) {
+        let c = self.gamma.len();
+        // SAFETY: as the caller promised.
+        let row = |ch: usize| unsafe { std::slice::from_raw_parts_mut(base.add(ch * stride), n) };
+        let (mean, m2) = (&mut mean[..n], &mut m2[..n]);
+        mean.fill(0.0);
+        for ch in 0..c {
+            mean.iter_mut().zip(&*row(ch)).for_each(|(m, v)| *m += v);
+        }
+        let inv_c = 1.0 / c as f32;
+        mean.iter_mut().for_each(|m| *m *= inv_c);
+        m2.fill(0.0);
+        for ch in 0..c {
+            m2.iter_mut()
+                .zip(&*row(ch))
+                .zip(&*mean)
+                .for_each(|((q, v), m)| *q += (v - m) * (v - m));
+        }
+        m2.iter_mut().for_each(|q| *q = 1.0 / (*q * inv_c + self.eps).sqrt());
+        for ch in 0..c {
+            let (g, bt) = (self.gamma[ch], self.beta[ch]);
+            row(ch)
+                .iter_mut()
+                .zip(&*mean)
+                .zip(&*m2)
+                .for_each(|((v, m), r)| *v = (*v - m) * r * g + bt);
+        }
+    }
+}
 
+/// The block and the channel norm on any [`Isa`]: tiles, scratch buffers, the depthwise padding
+/// and the pointwise loops; the arithmetic is the set's.
+pub(crate) mod driver {
     use rayon::prelude::*;
 
-    use super::BlockWeights;
+    use super::{BlockWeights, ColumnNorm, Isa, TAPS_RUN};
     use crate::activation::gelu_slice;
-    use crate::kernels::dense_conv::avx512::{MR, NR, Out, available, kernel};
+    use crate::kernels::dense_conv::Out;
 
-    /// The fused block with tasks of `p` pixels (a multiple of 32).
-    pub(crate) fn forward(wt: &BlockWeights, x: &[f32], [batch, c, h, w]: [usize; 4], p: usize) -> Vec<f32> {
-        assert!(available(), "the fused block needs avx512f");
-        assert!(p > 0 && p.is_multiple_of(NR), "tile of {p} pixels");
+    /// The fused block on `isa` with tasks of `p` pixels (a multiple of the microkernel's columns);
+    /// `wt` packed for `isa` ([`BlockWeights::pack`] with [`Isa::mr`]).
+    pub(crate) fn forward(isa: Isa, wt: &BlockWeights, x: &[f32], [batch, c, h, w]: [usize; 4], p: usize) -> Vec<f32> {
+        assert_eq!(wt.mr, isa.mr, "weights packed for another microkernel");
+        assert!(p > 0 && p.is_multiple_of(isa.nr), "tile of {p} pixels");
         assert_eq!(c, wt.c, "channels");
         assert_eq!(x.len(), batch * c * h * w, "input size");
-        assert!(4 * c * p + NR < u32::MAX as usize, "tile too large for u32 offsets");
+        assert!(4 * c * p + isa.nr < u32::MAX as usize, "tile too large for u32 offsets");
         let hw = h * w;
         let mut out = vec![0.0f32; x.len()];
         if out.is_empty() {
@@ -229,17 +337,17 @@ pub(crate) mod avx512 {
                     n,
                     p,
                 };
-                // SAFETY: avx512f checked above; the task writes only pixels p0..p0+n of image b in
-                // every channel of `out`, which no other task writes.
-                unsafe { tile_forward(wt, &run, &offsets, s, Out(base.at(b * c * hw))) };
+                // SAFETY: the task writes only pixels p0..p0+n of image b in every channel of `out`,
+                // which no other task writes.
+                unsafe { tile_forward(isa, wt, &run, &offsets, s, Out(base.at(b * c * hw))) };
             },
         );
         out
     }
 
     /// Per-thread buffers: the normalised conv output `[C][P]`, the hidden layer `[4C][P]`, column
-    /// statistics `[P]`. (The microkernel loads whole 32-column tiles; P is a multiple of 32, so a
-    /// tile never passes the end of its row.)
+    /// statistics `[P]`. (The microkernel loads whole column tiles; P is a multiple of its columns,
+    /// so a tile never passes the end of its row.)
     struct Scratch {
         d: Vec<f32>,
         hid: Vec<f32>,
@@ -272,17 +380,37 @@ pub(crate) mod avx512 {
     }
 
     /// One task: the block at `run`'s pixels, written into `out` (that image's `[C][H·W]` output).
-    #[target_feature(enable = "avx512f,fma")]
-    unsafe fn tile_forward(wt: &BlockWeights, run: &Run, offsets: &[u32], s: &mut Scratch, out: Out) {
+    ///
+    /// # Safety
+    /// `out` must be writable at pixels `p0..p0+n` of every channel by this caller alone.
+    unsafe fn tile_forward(isa: Isa, wt: &BlockWeights, run: &Run, offsets: &[u32], s: &mut Scratch, out: Out) {
         let &Run { x, h, w, p0, n, p } = run;
         let c = wt.c;
         let hw = h * w;
-        depthwise(wt, run, &mut s.d, &mut s.pad);
-        layer_norm(wt, n, p, s);
+        depthwise(isa, wt, run, &mut s.d, &mut s.pad);
+        let norm = ColumnNorm {
+            gamma: &wt.gamma,
+            beta: &wt.beta,
+            eps: wt.eps,
+        };
+        // SAFETY: `s.d` holds C rows of `p ≥ n` floats; `isa` exists only where its CPU does.
+        unsafe { (isa.norm)(&norm, s.d.as_mut_ptr(), p, n, &mut s.mean, &mut s.m2) };
         // Hidden layer: hid[4C][P] = W1 · d + b1, then GELU.
         let b1 = Some(&wt.b1[..]);
         // SAFETY: `d` is C rows and `hid` 4C rows of `p` floats.
-        unsafe { pointwise(&wt.w1, &offsets[..c], s.d.as_ptr(), s.hid.as_mut_ptr(), p, 4 * c, n, b1) };
+        unsafe {
+            pointwise(
+                isa,
+                &wt.w1,
+                &offsets[..c],
+                s.d.as_ptr(),
+                s.hid.as_mut_ptr(),
+                p,
+                4 * c,
+                n,
+                b1,
+            )
+        };
         for row in s.hid[..4 * c * p].chunks_exact_mut(p) {
             gelu_slice(&mut row[..n]);
         }
@@ -295,20 +423,19 @@ pub(crate) mod avx512 {
             dst.iter_mut().zip(src).for_each(|(d, v)| *d = v + b2);
         }
         // SAFETY: `hid` is 4C rows of `p` floats; this task owns pixels p0..p0+n of every channel.
-        unsafe { pointwise(&wt.w2, offsets, s.hid.as_ptr(), out.at(p0), hw, c, n, None) };
+        unsafe { pointwise(isa, &wt.w2, offsets, s.hid.as_ptr(), out.at(p0), hw, c, n, None) };
     }
 
-    /// `dst[co][j] (+)= Σ_r a[co][r] · src[offsets[r] + j]` for `co < m`, `j < n`, on the
-    /// microkernel: `a` packed in panels of [`MR`] outputs (`[panel][K][MR]`, K = `offsets.len()`),
+    /// `dst[co][j] (+)= Σ_r a[co][r] · src[offsets[r] + j]` for `co < m`, `j < n`, on `isa`'s
+    /// microkernel: `a` packed in panels of MR outputs (`[panel][K][MR]`, K = `offsets.len()`),
     /// `dst` rows `dst_rs` floats apart. Starts from `bias` where given, else accumulates onto `dst`.
     ///
     /// # Safety
-    /// `src` must be readable at every `offsets[r] + j` for `j < n` rounded up to 32, and `dst`
-    /// writable at `co·dst_rs + j` for `co < m`, `j < n`, by this caller alone; the CPU must have
-    /// avx512f.
-    #[target_feature(enable = "avx512f,fma")]
+    /// `src` must be readable at every `offsets[r] + j` for `j < n` rounded up to NR, and `dst`
+    /// writable at `co·dst_rs + j` for `co < m`, `j < n`, by this caller alone.
     #[allow(clippy::too_many_arguments)]
     unsafe fn pointwise(
+        isa: Isa,
         a: &[f32],
         offsets: &[u32],
         src: *const f32,
@@ -318,22 +445,24 @@ pub(crate) mod avx512 {
         n: usize,
         bias: Option<&[f32]>,
     ) {
+        let (mr, nr) = (isa.mr, isa.nr);
         let k = offsets.len();
-        for panel in 0..m.div_ceil(MR) {
-            let a = &a[panel * k * MR..][..k * MR];
-            let lanes = MR.min(m - panel * MR);
-            let bias = bias.map(|b| &b[panel * MR..panel * MR + lanes]);
-            for x0 in (0..n).step_by(NR) {
-                // SAFETY: as the caller promised, for this panel's rows and this tile's columns.
+        for panel in 0..m.div_ceil(mr) {
+            let a = &a[panel * k * mr..][..k * mr];
+            let lanes = mr.min(m - panel * mr);
+            let bias = bias.map(|b| &b[panel * mr..panel * mr + lanes]);
+            for x0 in (0..n).step_by(nr) {
+                // SAFETY: as the caller promised, for this panel's rows and this tile's columns;
+                // `isa` exists only where its CPU does.
                 unsafe {
-                    kernel(
+                    (isa.kernel)(
                         a,
                         offsets,
                         src.add(x0),
-                        dst.add(panel * MR * dst_rs + x0),
+                        dst.add(panel * mr * dst_rs + x0),
                         dst_rs,
                         lanes,
-                        NR.min(n - x0),
+                        nr.min(n - x0),
                         bias,
                     )
                 };
@@ -344,14 +473,13 @@ pub(crate) mod avx512 {
     /// The depthwise conv (zero padding, output the input's size) at pixels `p0..p0+n` of the
     /// flattened image, into `d[ch][j]` for pixel `p0 + j`. Per channel, the rows the run needs are
     /// copied into a zero-padded buffer `pad` (`[rows][W + k − 1 + 64]`), so that every tap is a plain
-    /// unaligned load; 64 output pixels at a time stay in four zmm accumulators over the k² taps.
-    #[target_feature(enable = "avx512f,fma")]
-    fn depthwise(wt: &BlockWeights, run: &Run, d: &mut [f32], pad: &mut Vec<f32>) {
+    /// unaligned load; [`TAPS_RUN`] output pixels at a time stay in registers over the k² taps.
+    fn depthwise(isa: Isa, wt: &BlockWeights, run: &Run, d: &mut [f32], pad: &mut Vec<f32>) {
         let &Run { x, h, w, p0, n, p } = run;
         let (k, [pt, pl]) = (wt.k, wt.pad);
         let (y_first, y_last) = (p0 / w, (p0 + n - 1) / w);
         let rows = y_last - y_first + k;
-        let pw = w + k - 1 + 64; // 64: the last group of four vectors may read past the row
+        let pw = w + k - 1 + TAPS_RUN; // the last run of a row may read past the row
         pad.clear();
         pad.resize(rows * pw, 0.0); // margins and rows outside the image stay zero for every channel
         for ch in 0..wt.c {
@@ -370,109 +498,20 @@ pub(crate) mod avx512 {
                 let len = (w - x0).min(n - j);
                 let taps = &pad[(y - y_first) * pw + x0..];
                 let out = &mut d[ch * p + j..][..len];
-                for xo in (0..len).step_by(64) {
-                    let count = (len - xo).min(64);
-                    let taps = &taps[xo..];
-                    let out = &mut out[xo..xo + count];
-                    match count.div_ceil(16) {
-                        4 => taps_run::<4>(kern, k, taps, pw, bias, out),
-                        3 => taps_run::<3>(kern, k, taps, pw, bias, out),
-                        2 => taps_run::<2>(kern, k, taps, pw, bias, out),
-                        _ => taps_run::<1>(kern, k, taps, pw, bias, out),
-                    }
+                for xo in (0..len).step_by(TAPS_RUN) {
+                    let count = (len - xo).min(TAPS_RUN);
+                    // SAFETY: `taps` from xo on holds (k − 1)·pw + k − 1 + TAPS_RUN floats (the pad's
+                    // rows are pw wide with TAPS_RUN of slack); `isa` exists only where its CPU does.
+                    unsafe { (isa.taps)(kern, k, &taps[xo..], pw, bias, &mut out[xo..xo + count]) };
                 }
                 j += len;
             }
         }
     }
 
-    /// `out[i] = bias + Σ_{ky,kx} kern[ky·k + kx] · taps[ky·pw + kx + i]` for the ≤ 16·V pixels of
-    /// `out`, in V accumulators.
-    #[target_feature(enable = "avx512f,fma")]
-    fn taps_run<const V: usize>(kern: &[f32], k: usize, taps: &[f32], pw: usize, bias: f32, out: &mut [f32]) {
-        // Every load below stays inside `taps`: rows ky < k, columns < k − 1 + 16·V.
-        assert!(taps.len() >= (k - 1) * pw + k - 1 + 16 * V && out.len() <= 16 * V);
-        let mut acc = [_mm512_set1_ps(bias); V];
-        for ky in 0..k {
-            let row = taps[ky * pw..].as_ptr();
-            for kx in 0..k {
-                let wv = _mm512_set1_ps(kern[ky * k + kx]);
-                for (i, a) in acc.iter_mut().enumerate() {
-                    // SAFETY: in bounds by the assert above.
-                    *a = _mm512_fmadd_ps(wv, unsafe { _mm512_loadu_ps(row.add(kx + 16 * i)) }, *a);
-                }
-            }
-        }
-        for (i, a) in acc.iter().enumerate() {
-            let lanes = out.len().saturating_sub(16 * i).min(16);
-            let m: __mmask16 = ((1u32 << lanes) - 1) as u16;
-            // SAFETY: the mask covers only the `lanes` floats of `out` from 16·i on.
-            unsafe { _mm512_mask_storeu_ps(out.as_mut_ptr().add(16 * i), m, *a) };
-        }
-    }
-
-    /// LayerNorm over the channels of each of the `n` columns of `s.d` (biased variance, as burn's).
-    #[target_feature(enable = "avx512f")]
-    fn layer_norm(wt: &BlockWeights, n: usize, p: usize, s: &mut Scratch) {
-        let norm = ColumnNorm {
-            gamma: &wt.gamma,
-            beta: &wt.beta,
-            eps: wt.eps,
-        };
-        // SAFETY: `s.d` holds C rows of `p ≥ n` floats.
-        unsafe { norm.apply(s.d.as_mut_ptr(), p, n, &mut s.mean, &mut s.m2) };
-    }
-
-    /// LayerNorm over the channels (rows) of a `[C][stride]` buffer, column by column.
-    pub(crate) struct ColumnNorm<'a> {
-        pub(crate) gamma: &'a [f32],
-        pub(crate) beta: &'a [f32],
-        pub(crate) eps: f32,
-    }
-
-    impl ColumnNorm<'_> {
-        /// Normalises columns `0..n` of the C = `gamma.len()` rows at `base`, `stride` floats apart;
-        /// `mean` and `m2` are scratch of at least `n` floats. Two-pass variance (the columns are in
-        /// cache): no cancellation for large means.
-        ///
-        /// # Safety
-        /// `base` must be valid for reads and writes of C rows of `n` floats at that stride, which no
-        /// one else touches meanwhile; the CPU must have avx512f.
-        #[target_feature(enable = "avx512f")]
-        pub(crate) unsafe fn apply(&self, base: *mut f32, stride: usize, n: usize, mean: &mut [f32], m2: &mut [f32]) {
-            let c = self.gamma.len();
-            // SAFETY: as the caller promised.
-            let row = |ch: usize| unsafe { std::slice::from_raw_parts_mut(base.add(ch * stride), n) };
-            let (mean, m2) = (&mut mean[..n], &mut m2[..n]);
-            mean.fill(0.0);
-            for ch in 0..c {
-                mean.iter_mut().zip(&*row(ch)).for_each(|(m, v)| *m += v);
-            }
-            let inv_c = 1.0 / c as f32;
-            mean.iter_mut().for_each(|m| *m *= inv_c);
-            m2.fill(0.0);
-            for ch in 0..c {
-                m2.iter_mut()
-                    .zip(&*row(ch))
-                    .zip(&*mean)
-                    .for_each(|((q, v), m)| *q += (v - m) * (v - m));
-            }
-            m2.iter_mut().for_each(|q| *q = 1.0 / (*q * inv_c + self.eps).sqrt());
-            for ch in 0..c {
-                let (g, bt) = (self.gamma[ch], self.beta[ch]);
-                row(ch)
-                    .iter_mut()
-                    .zip(&*mean)
-                    .zip(&*m2)
-                    .for_each(|((v, m), r)| *v = (*v - m) * r * g + bt);
-            }
-        }
-    }
-
     /// LayerNorm over the channels of `[B, C, H·W]` images in place, columns in chunks of 256 pixels
     /// on rayon's threads.
-    pub(crate) fn channel_norm(norm: &ColumnNorm, x: &mut [f32], batch: usize, hw: usize) {
-        assert!(available(), "needs avx512f");
+    pub(crate) fn channel_norm(isa: Isa, norm: &ColumnNorm, x: &mut [f32], batch: usize, hw: usize) {
         let c = norm.gamma.len();
         assert_eq!(x.len(), batch * c * hw, "image size");
         const CHUNK: usize = 256;
@@ -482,9 +521,119 @@ pub(crate) mod avx512 {
             || (vec![0.0f32; CHUNK], vec![0.0f32; CHUNK]),
             |(mean, m2), task| {
                 let (b, j0) = (task / chunks, task % chunks * CHUNK);
-                // SAFETY: this task alone touches columns j0..j0+n of image b; avx512f checked above.
-                unsafe { norm.apply(base.at(b * c * hw + j0), hw, CHUNK.min(hw - j0), mean, m2) };
+                // SAFETY: this task alone touches columns j0..j0+n of image b; `isa` exists only
+                // where its CPU does.
+                unsafe { (isa.norm)(norm, base.at(b * c * hw + j0), hw, CHUNK.min(hw - j0), mean, m2) };
             },
         );
     }
+}
+
+/// Depthwise taps `V` vectors of `L` lanes at a time, written once per instruction set by a macro:
+/// the sets differ only in their vector type and intrinsics, and a generic over those would need a
+/// SIMD abstraction this crate does not otherwise carry.
+#[cfg(target_arch = "x86_64")]
+macro_rules! taps_fn {
+    ($lanes:expr, $vec:ty, $set1:ident, $fmadd:ident, $loadu:ident, $store:ident, $feature:literal) => {
+        /// [`super::TapsFn`] for this set: `out` (≤ 64 pixels) in `out.len() / L` accumulators.
+        #[target_feature(enable = $feature)]
+        pub(super) unsafe fn taps(kern: &[f32], k: usize, taps: &[f32], pw: usize, bias: f32, out: &mut [f32]) {
+            match out.len().div_ceil($lanes) {
+                0 => {}
+                1 => taps_run::<1>(kern, k, taps, pw, bias, out),
+                2 => taps_run::<2>(kern, k, taps, pw, bias, out),
+                3 => taps_run::<3>(kern, k, taps, pw, bias, out),
+                4 => taps_run::<4>(kern, k, taps, pw, bias, out),
+                5 => taps_run::<5>(kern, k, taps, pw, bias, out),
+                6 => taps_run::<6>(kern, k, taps, pw, bias, out),
+                7 => taps_run::<7>(kern, k, taps, pw, bias, out),
+                _ => taps_run::<8>(kern, k, taps, pw, bias, out),
+            }
+        }
+
+        #[target_feature(enable = $feature)]
+        fn taps_run<const V: usize>(kern: &[f32], k: usize, taps: &[f32], pw: usize, bias: f32, out: &mut [f32]) {
+            // Every load below stays inside `taps`: rows ky < k, columns < k − 1 + L·V.
+            assert!(taps.len() >= (k - 1) * pw + k - 1 + $lanes * V && out.len() <= $lanes * V);
+            let mut acc: [$vec; V] = [$set1(bias); V];
+            for ky in 0..k {
+                let row = taps[ky * pw..].as_ptr();
+                for kx in 0..k {
+                    let wv = $set1(kern[ky * k + kx]);
+                    for (i, a) in acc.iter_mut().enumerate() {
+                        // SAFETY: in bounds by the assert above.
+                        *a = $fmadd(wv, unsafe { $loadu(row.add(kx + $lanes * i)) }, *a);
+                    }
+                }
+            }
+            for (i, a) in acc.iter().enumerate() {
+                let lanes = out.len().saturating_sub($lanes * i).min($lanes);
+                // SAFETY: the store writes only the `lanes` floats of `out` from L·i on.
+                unsafe { $store(out.as_mut_ptr().add($lanes * i), lanes, *a) };
+            }
+        }
+
+        /// [`super::NormFn`] for this set.
+        #[target_feature(enable = $feature)]
+        pub(super) unsafe fn norm(
+            norm: &super::ColumnNorm,
+            base: *mut f32,
+            stride: usize,
+            n: usize,
+            mean: &mut [f32],
+            m2: &mut [f32],
+        ) {
+            // SAFETY: as the caller promised.
+            unsafe { norm.apply(base, stride, n, mean, m2) }
+        }
+    };
+}
+
+/// AVX-512F: 16 lanes, masked stores.
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::*;
+
+    /// Stores the first `lanes` (≤ 16) floats of `v` at `p`.
+    #[target_feature(enable = "avx512f")]
+    unsafe fn store(p: *mut f32, lanes: usize, v: __m512) {
+        let m: __mmask16 = ((1u32 << lanes) - 1) as u16;
+        // SAFETY: the caller's `lanes` floats at `p` are writable; the mask covers only those.
+        unsafe { _mm512_mask_storeu_ps(p, m, v) };
+    }
+
+    taps_fn!(
+        16,
+        __m512,
+        _mm512_set1_ps,
+        _mm512_fmadd_ps,
+        _mm512_loadu_ps,
+        store,
+        "avx512f,fma"
+    );
+}
+
+/// AVX2 + FMA: 8 lanes, masked stores through a lane mask.
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use std::arch::x86_64::*;
+
+    /// Stores the first `lanes` (≤ 8) floats of `v` at `p`.
+    #[target_feature(enable = "avx2")]
+    unsafe fn store(p: *mut f32, lanes: usize, v: __m256) {
+        let idx = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+        let m = _mm256_cmpgt_epi32(_mm256_set1_epi32(lanes as i32), idx);
+        // SAFETY: the caller's `lanes` floats at `p` are writable; the mask covers only those.
+        unsafe { _mm256_maskstore_ps(p, m, v) };
+    }
+
+    taps_fn!(
+        8,
+        __m256,
+        _mm256_set1_ps,
+        _mm256_fmadd_ps,
+        _mm256_loadu_ps,
+        store,
+        "avx2,fma"
+    );
 }

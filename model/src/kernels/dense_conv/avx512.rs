@@ -5,7 +5,6 @@
 use std::arch::x86_64::*;
 
 use super::ConvShape;
-pub(crate) use super::direct::Out;
 
 /// Output channels per microkernel (broadcast weights).
 pub(crate) const MR: usize = 8;

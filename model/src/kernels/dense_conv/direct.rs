@@ -14,33 +14,12 @@
 
 use rayon::prelude::*;
 
-use super::ConvShape;
+use super::{ConvShape, Kernel, Out};
 
 /// Input channels per block of taps.
 const CI_BLOCK: usize = 32;
 /// Output rows per thread task.
 const ROWS: usize = 4;
-
-/// A microkernel: `(a, offsets, b, c, c_rs, lanes, cols, init)`, see [`conv2d`].
-pub(crate) type Kernel = unsafe fn(&[f32], &[u32], *const f32, *mut f32, usize, usize, usize, Option<&[f32]>);
-
-/// A raw output pointer that threads write disjoint tiles through.
-#[derive(Clone, Copy)]
-pub(crate) struct Out(pub(crate) *mut f32);
-// SAFETY: every task writes only the output rows of its own row group.
-unsafe impl Send for Out {}
-unsafe impl Sync for Out {}
-
-impl Out {
-    /// The pointer `offset` floats on. (A method, so that closures capture the whole `Out`, which is
-    /// `Send`, rather than its raw-pointer field, which is not.)
-    ///
-    /// # Safety
-    /// As `pointer::add`.
-    pub(crate) unsafe fn at(self, offset: usize) -> *mut f32 {
-        unsafe { self.0.add(offset) }
-    }
-}
 
 /// The convolution (same contract as `super::conv2d_f32`) on the microkernel `kernel`, which keeps an
 /// `MR × NR` block of the output (module doc).

@@ -24,7 +24,7 @@ pub(crate) mod avx2;
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod avx512;
 #[cfg(target_arch = "x86_64")]
-mod direct;
+pub(crate) mod direct;
 
 /// The geometry of one convolution (NCHW input, OIHW weights).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -56,12 +56,25 @@ pub(crate) fn available() -> bool {
     false
 }
 
-/// Whether the AVX-512 microkernel runs (what the fused block is built on).
-pub(crate) fn avx512_available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    return avx512::available();
-    #[cfg(not(target_arch = "x86_64"))]
-    false
+/// A microkernel: `(a, offsets, b, c, c_rs, lanes, cols, init)`, see `direct::conv2d`.
+pub(crate) type Kernel = unsafe fn(&[f32], &[u32], *const f32, *mut f32, usize, usize, usize, Option<&[f32]>);
+
+/// A raw output pointer that threads write disjoint tiles through.
+#[derive(Clone, Copy)]
+pub(crate) struct Out(pub(crate) *mut f32);
+// SAFETY: every task writes only the output rows of its own row group.
+unsafe impl Send for Out {}
+unsafe impl Sync for Out {}
+
+impl Out {
+    /// The pointer `offset` floats on. (A method, so that closures capture the whole `Out`, which is
+    /// `Send`, rather than its raw-pointer field, which is not.)
+    ///
+    /// # Safety
+    /// As `pointer::add`.
+    pub(crate) unsafe fn at(self, offset: usize) -> *mut f32 {
+        unsafe { self.0.add(offset) }
+    }
 }
 
 /// `conv.forward(x)`, on the direct kernel where it applies (see the module docs).
