@@ -525,8 +525,13 @@ pub fn fresh_model(pyramid: &PyramidConfig, seed: u64, device: &Device) -> Pyram
 /// A model of `pyramid` that starts from `trained`, a checkpoint of its first levels (the paper's
 /// incremental phases): the condition encoders, VAE_norm and those levels are `trained`'s, the finer
 /// levels fresh (zero heads: they add nothing until trained), and so is a motion-cue embedding the
-/// trained model lacks (zero output: it starts as the trained model). `None` when `trained`'s config
-/// is not a prefix of `pyramid` (other levels, conditions, atlas, target or motion embedding).
+/// trained model lacks (zero output: it starts as the trained model). A trained level may also be
+/// deepened: where `pyramid`'s decoder has more blocks in a stage (the same widths, kernel and layer
+/// scale), the trained blocks come first and the fresh ones after, each a residual branch scaled by
+/// the layer scale (1e-6), so the deepened model drapes as the trained one did to about that
+/// fraction, and training adds capacity where the small decoders underfit (notes/training.md,
+/// session 20). `None` when `trained`'s config is not a prefix of `pyramid` (other levels,
+/// conditions, atlas, target or motion embedding).
 pub fn extend_model(
     trained: Pyramid,
     trained_config: &PyramidConfig,
@@ -538,7 +543,7 @@ pub fn extend_model(
     // A level's upscaler may be dropped (trained with the push-pull fill instead): it is no part of
     // what the level computes.
     let same_level = |a: &crate::config::LevelConfig, b: &crate::config::LevelConfig| {
-        a.resolution == b.resolution && a.encoder == b.encoder && a.decoder == b.decoder
+        a.resolution == b.resolution && a.encoder == b.encoder && deepens(&a.decoder, &b.decoder)
     };
     let prefix = k <= pyramid.levels.len()
         && trained_config
@@ -565,9 +570,24 @@ pub fn extend_model(
         if pyramid.levels[i].upscaler.is_none() {
             level.upscaler = None;
         }
-        model.levels[i] = level;
+        let fresh = std::mem::replace(&mut model.levels[i], level);
+        for (stage, fresh) in model.levels[i].decoder.stages.iter_mut().zip(fresh.decoder.stages) {
+            let trained_blocks = stage.blocks.blocks.len();
+            stage.blocks.blocks.extend(fresh.blocks.blocks.into_iter().skip(trained_blocks));
+        }
     }
     Some(model)
+}
+
+/// Whether decoder `b` is decoder `a`, or `a` with more blocks in some stages (nothing else changed).
+fn deepens(a: &crate::config::DecoderConfig, b: &crate::config::DecoderConfig) -> bool {
+    a.kernel == b.kernel
+        && a.output_channels == b.output_channels
+        && a.layer_scale == b.layer_scale
+        && a.stages.len() == b.stages.len()
+        && a.stages.iter().zip(&b.stages).all(|(sa, sb)| {
+            sa.channels() == sb.channels() && sa.out() == sb.out() && sa.blocks() <= sb.blocks()
+        })
 }
 
 /// Every level decoder's last per-pixel Linear set to zero, so that a fresh offset model outputs

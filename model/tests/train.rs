@@ -292,10 +292,27 @@ fn a_coarse_phase_trains_alone_and_extends_to_the_whole_pyramid() {
     assert!(f.levels.iter().all(|l| l.upscaler.is_none()));
     let fl = to_vec(f.valid().sample(&conds, opts).unwrap().levels[0].clone());
     assert_eq!(la, fl, "level 0 itself does not depend on its upscaler");
-    // Not a prefix: another level 0.
+    // Deepened: two more blocks in each of level 0's decoder stages. The trained blocks keep their
+    // place, the fresh ones (layer scale 1e-6) change level 0's output by about that fraction.
+    let mut deep = coarse.clone();
+    deep.levels[0].decoder.stages.iter_mut().for_each(|s| s.2 += 2);
+    let d = drape_model::train::extend_model(trained.clone(), &coarse, &deep, 5, &device).expect("a deeper decoder");
+    for (sd, st) in d.levels[0].decoder.stages.iter().zip(&trained.levels[0].decoder.stages) {
+        assert_eq!(sd.blocks.blocks.len(), st.blocks.blocks.len() + 2);
+        let w = |b: &drape_model::block::ConvNextBlock| to_vec(b.dwconv.weight.val());
+        assert_eq!(w(&sd.blocks.blocks[0]), w(&st.blocks.blocks[0]), "the trained blocks come first");
+    }
+    let ld = to_vec(d.valid().sample(&coarse_conds, opts).unwrap().levels[0].clone());
+    let worst = la.iter().zip(&ld).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    let scale = la.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    assert!(worst > 0.0 && worst < 1e-3 * scale, "deepened level 0 moved by {worst} (scale {scale})");
+    // Not a prefix: another level 0, or fewer blocks than trained.
     let mut other = coarse.clone();
     other.levels[0].decoder.kernel += 2;
-    assert!(drape_model::train::extend_model(trained, &other, &whole, 5, &device).is_none());
+    assert!(drape_model::train::extend_model(trained.clone(), &other, &whole, 5, &device).is_none());
+    let mut shallower = coarse.clone();
+    shallower.levels[0].decoder.stages[0].2 -= 1;
+    assert!(drape_model::train::extend_model(trained, &coarse, &shallower, 5, &device).is_none());
 }
 
 #[test]
