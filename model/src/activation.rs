@@ -595,7 +595,7 @@ mod tests {
     #[test]
     #[cfg_attr(
         not(host_avx512),
-        ignore = "needs AVX-512F: elsewhere the vector path is the scalar one"
+        ignore = "needs AVX-512F (the AVX2 forms: the_avx2_forms_match_the_scalar_ones)"
     )]
     fn the_vector_path_matches_the_scalar_one() {
         // −20 … 20 plus the special values, 16 lanes and a partial tail.
@@ -647,7 +647,7 @@ mod tests {
     #[test]
     #[cfg_attr(
         not(host_avx512),
-        ignore = "needs AVX-512F: elsewhere the vector path is the scalar one"
+        ignore = "needs AVX-512F (the AVX2 forms: the_avx2_forms_match_the_scalar_ones)"
     )]
     fn the_vector_gelu_parts_match_the_scalar_ones() {
         let mut v: Vec<f32> = (-150_000..=150_001).map(|i| i as f32 * 1e-4).collect();
@@ -679,11 +679,12 @@ mod tests {
     /// values (on any x86-64 CPU with AVX2 + FMA, whichever path the process chose).
     #[test]
     #[cfg(target_arch = "x86_64")]
+    #[cfg_attr(not(host_avx2), ignore = "needs AVX2 + FMA, which this CPU lacks")]
     fn the_avx2_forms_match_the_scalar_ones() {
-        if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
-            eprintln!("no AVX2 + FMA on this CPU: the AVX2 forms cannot run here");
-            return;
-        }
+        assert!(
+            is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"),
+            "the build machine had AVX2 + FMA; this one has not"
+        );
         let mut v: Vec<f32> = (-200_000..=200_003).map(|i| i as f32 * 1e-4).collect();
         v.extend([
             f32::INFINITY,

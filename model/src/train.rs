@@ -573,7 +573,10 @@ pub fn extend_model(
         let fresh = std::mem::replace(&mut model.levels[i], level);
         for (stage, fresh) in model.levels[i].decoder.stages.iter_mut().zip(fresh.decoder.stages) {
             let trained_blocks = stage.blocks.blocks.len();
-            stage.blocks.blocks.extend(fresh.blocks.blocks.into_iter().skip(trained_blocks));
+            stage
+                .blocks
+                .blocks
+                .extend(fresh.blocks.blocks.into_iter().skip(trained_blocks));
         }
     }
     Some(model)
@@ -585,9 +588,10 @@ fn deepens(a: &crate::config::DecoderConfig, b: &crate::config::DecoderConfig) -
         && a.output_channels == b.output_channels
         && a.layer_scale == b.layer_scale
         && a.stages.len() == b.stages.len()
-        && a.stages.iter().zip(&b.stages).all(|(sa, sb)| {
-            sa.channels() == sb.channels() && sa.out() == sb.out() && sa.blocks() <= sb.blocks()
-        })
+        && a.stages
+            .iter()
+            .zip(&b.stages)
+            .all(|(sa, sb)| sa.channels() == sb.channels() && sa.out() == sb.out() && sa.blocks() <= sb.blocks())
 }
 
 /// Every level decoder's last per-pixel Linear set to zero, so that a fresh offset model outputs

@@ -300,12 +300,19 @@ fn a_coarse_phase_trains_alone_and_extends_to_the_whole_pyramid() {
     for (sd, st) in d.levels[0].decoder.stages.iter().zip(&trained.levels[0].decoder.stages) {
         assert_eq!(sd.blocks.blocks.len(), st.blocks.blocks.len() + 2);
         let w = |b: &drape_model::block::ConvNextBlock| to_vec(b.dwconv.weight.val());
-        assert_eq!(w(&sd.blocks.blocks[0]), w(&st.blocks.blocks[0]), "the trained blocks come first");
+        assert_eq!(
+            w(&sd.blocks.blocks[0]),
+            w(&st.blocks.blocks[0]),
+            "the trained blocks come first"
+        );
     }
     let ld = to_vec(d.valid().sample(&coarse_conds, opts).unwrap().levels[0].clone());
     let worst = la.iter().zip(&ld).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
     let scale = la.iter().fold(0.0f32, |m, v| m.max(v.abs()));
-    assert!(worst > 0.0 && worst < 1e-3 * scale, "deepened level 0 moved by {worst} (scale {scale})");
+    assert!(
+        worst > 0.0 && worst < 1e-3 * scale,
+        "deepened level 0 moved by {worst} (scale {scale})"
+    );
     // Not a prefix: another level 0, or fewer blocks than trained.
     let mut other = coarse.clone();
     other.levels[0].decoder.kernel += 2;

@@ -29,7 +29,9 @@ pub struct Args {
     /// Go on with the run in --out (same settings) to --steps.
     #[arg(long)]
     pub resume: bool,
-    /// Start from the weights of this checkpoint (a fresh optimiser; not with --resume).
+    /// Start from the weights of this checkpoint (a fresh optimiser; not with --resume): the same
+    /// architecture as --config, its first levels (the finer ones start fresh), or levels whose
+    /// decoders --config gives more blocks per stage (the new blocks start near the identity).
     #[arg(long, conflicts_with = "resume")]
     pub init: Option<PathBuf>,
     /// Minutes between checkpoints (also written at the end and on Ctrl-C).
@@ -194,7 +196,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
             let model = drape_stages::model::train::extend_model(model, &stored, &pyramid, a.seed, &device);
             anyhow::ensure!(
                 model.is_some(),
-                "--init {}: its architecture ({}, {} levels) is neither --config {}'s nor its first levels",
+                "--init {}: its architecture ({}, {} levels) is neither --config {}'s, nor its first levels, nor those with shallower decoders",
                 dir.display(),
                 stored.name,
                 stored.levels.len(),

@@ -155,10 +155,12 @@ mod tests {
     /// runs the AVX-512 one in `forward`, so this calls the AVX2 driver directly).
     #[cfg(target_arch = "x86_64")]
     fn check_avx2(conv: &Conv2d, input: Tensor<4>, want: &[f32]) {
-        if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
-            eprintln!("no AVX2 + FMA on this CPU: its kernel cannot run here");
-            return;
-        }
+        // Every x86-64 CPU with AVX-512F has AVX2 + FMA too, so the tests that get here (ignored
+        // without either) can run the AVX2 kernel.
+        assert!(
+            is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"),
+            "no AVX2 + FMA on this CPU: its kernel cannot run here"
+        );
         let x = input.dims();
         let [cout, cin, kh, kw] = conv.weight.dims();
         let s = ConvShape {
@@ -191,8 +193,8 @@ mod tests {
 
     #[test]
     #[cfg_attr(
-        not(host_avx512),
-        ignore = "needs AVX-512F, the kernel's only path (issue 18 adds AVX2)"
+        not(any(host_avx512, host_avx2)),
+        ignore = "needs AVX-512F or AVX2 + FMA, the kernel's paths"
     )]
     fn matches_burn_conv2d_with_same_padding() {
         check(3, 16, [5, 5], PaddingConfig2d::Same, [1, 3, 12, 9]);
@@ -202,8 +204,8 @@ mod tests {
 
     #[test]
     #[cfg_attr(
-        not(host_avx512),
-        ignore = "needs AVX-512F, the kernel's only path (issue 18 adds AVX2)"
+        not(any(host_avx512, host_avx2)),
+        ignore = "needs AVX-512F or AVX2 + FMA, the kernel's paths"
     )]
     fn covers_partial_blocks_tiles_and_row_groups() {
         // Two channel blocks (40 = 32 + 8), a partial last weight panel (19 = 2·8 + 3), rows wider
@@ -214,8 +216,8 @@ mod tests {
 
     #[test]
     #[cfg_attr(
-        not(host_avx512),
-        ignore = "needs AVX-512F, the kernel's only path (issue 18 adds AVX2)"
+        not(any(host_avx512, host_avx2)),
+        ignore = "needs AVX-512F or AVX2 + FMA, the kernel's paths"
     )]
     fn handles_valid_asymmetric_and_wide_padding() {
         check(3, 4, [3, 5], PaddingConfig2d::Valid, [1, 3, 9, 11]);
@@ -225,7 +227,10 @@ mod tests {
 
     /// Where the kernel cannot run, `forward` is burn's conv, bit for bit.
     #[test]
-    #[cfg_attr(host_avx512, ignore = "this CPU has AVX-512F: forward() runs the kernel")]
+    #[cfg_attr(
+        any(host_avx512, host_avx2),
+        ignore = "this CPU has AVX-512F or AVX2 + FMA: forward() runs the kernel"
+    )]
     fn without_the_kernel_forward_is_burns_conv() {
         let dev = device();
         let conv = Conv2dConfig::new([3, 4], [3, 3])
