@@ -249,3 +249,72 @@ fn a_broken_plugin_stops_the_run_naming_stage_frame_and_stderr_and_leaves_nothin
     );
     assert!(tree(&d.join("ghost")).is_empty());
 }
+
+/// Ctrl-C while a plugin stalls (it reached frame 2 and sleeps a minute, under a 300-s timeout): the
+/// run's cancel ends the wait for its answer at once and kills it; the run exits 130 within seconds,
+/// leaving nothing. (Before, the stage waited out the plugin's timeout.)
+#[test]
+fn ctrl_c_during_a_stalled_plugin_ends_the_run_at_once() {
+    use std::time::{Duration, Instant};
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let flag = d.join("stalled");
+    let script = d.join("stall.py");
+    std::fs::write(
+        &script,
+        format!(
+            "import sys, time, pathlib\nsys.path.insert(0, {:?})\nimport drape_plugin\n\
+             for seq, frame in drape_plugin.frames():\n    if frame.frame == 2:\n        \
+             pathlib.Path({:?}).touch(); time.sleep(60)\n    frame.answer(frame.garment)\n",
+            repo().join("samples/plugins").display(),
+            flag.display()
+        ),
+    )
+    .unwrap();
+    let g = graph(d, &process("stall", &[script.to_str().unwrap()], "timeout_s = 300"), "");
+    let out_dir = d.join("out");
+    let mut child = drape()
+        .args(["run", "--quiet", "--garment", "shorts", "--frames", "0..12", "--motion"])
+        .arg(motion("walk"))
+        .arg("--config")
+        .arg(&g)
+        .arg("--out")
+        .arg(out_dir.join("w.pc2"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while !flag.exists() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "the plugin never reached frame 2"
+        );
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before the plugin stalled"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    let t1 = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if t1.elapsed() > Duration::from_secs(15) {
+            child.kill().ok();
+            panic!("still running 15 s after SIGINT: the stage waits out the stalled plugin");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+    assert_eq!(status.code(), Some(130), "{err}");
+    assert!(err.contains("cancelled"), "{err}");
+    assert!(tree(&out_dir).is_empty(), "left {:?}", tree(&out_dir));
+}

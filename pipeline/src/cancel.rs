@@ -70,8 +70,9 @@ impl CancelToken {
         self.inner.flag.load(Ordering::Relaxed)
     }
 
-    /// Ready (disconnected) once cancelled; for `select!`.
-    pub(crate) fn wake(&self) -> &Receiver<()> {
+    /// Ready (disconnected) once cancelled: for `select!`, in the runtime and in stages that wait on
+    /// channels of their own (an external process's answer), so that a cancel wakes them at once.
+    pub fn wake(&self) -> &Receiver<()> {
         &self.inner.wake
     }
 }

@@ -181,7 +181,7 @@ pub fn build(
                 let spec = Arc::new(spec.clone());
                 b.transform(
                     Spec::new(spec.name.clone()).workers(w(spec.workers)).capacity(cap),
-                    move |ctx| ProcessStage::new(spec.clone(), ctx.worker),
+                    move |ctx| ProcessStage::new(spec.clone(), ctx.worker, ctx.cancel.clone()),
                 )
             }
         };

@@ -32,9 +32,9 @@ use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use crossbeam_channel::{Receiver, RecvTimeoutError, bounded};
+use crossbeam_channel::{Receiver, bounded};
 use drape_body::garment::mesh::vertex_normals;
-use drape_pipeline::{FrameMeta, StageError, Transform};
+use drape_pipeline::{CancelToken, FrameMeta, StageError, Transform};
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
@@ -148,6 +148,8 @@ pub enum PluginError {
     Reply { error: Box<PluginError>, status: String },
     #[error("no answer within {0} s")]
     NoAnswer(f64),
+    #[error("the run was cancelled while it was waited for")]
+    Cancelled,
     #[error("its stdout ended ({0})")]
     StdoutEnded(String),
     #[error("answered the hello with {0} (expected {{\"type\": \"hello\", \"version\": {VERSION}}})")]
@@ -252,7 +254,7 @@ struct Plugin {
 }
 
 impl Plugin {
-    fn start(spec: &ProcessSpec, worker: usize) -> Result<Plugin, PluginError> {
+    fn start(spec: &ProcessSpec, worker: usize, cancel: &CancelToken) -> Result<Plugin, PluginError> {
         let mut child = Command::new(&spec.command[0])
             .args(&spec.command[1..])
             .current_dir(&spec.dir)
@@ -309,7 +311,7 @@ impl Plugin {
                    "worker": worker, "workers": spec.workers}),
             &[],
         )?;
-        let hello = p.reply(spec.timeout())?;
+        let hello = p.reply(spec.timeout(), cancel)?;
         if hello.header["type"] != "hello" || hello.header["version"] != VERSION {
             return Err(PluginError::Hello(hello.header));
         }
@@ -324,15 +326,21 @@ impl Plugin {
         })
     }
 
-    fn reply(&mut self, timeout: Duration) -> Result<Message, PluginError> {
-        match self.replies.recv_timeout(timeout) {
+    /// The next message, within `timeout`; a cancel of the run ends the wait at once (Ctrl-C must not
+    /// wait out a stalled plugin's timeout; the process is killed when the stage drops it).
+    fn reply(&mut self, timeout: Duration, cancel: &CancelToken) -> Result<Message, PluginError> {
+        let got = crossbeam_channel::select! {
+            recv(self.replies) -> m => m,
+            recv(cancel.wake()) -> _ => return Err(PluginError::Cancelled),
+            default(timeout) => return Err(PluginError::NoAnswer(timeout.as_secs_f64())),
+        };
+        match got {
             Ok(Ok(m)) => Ok(m),
             Ok(Err(e)) => Err(PluginError::Reply {
                 error: Box::new(e),
                 status: self.status(),
             }),
-            Err(RecvTimeoutError::Timeout) => Err(PluginError::NoAnswer(timeout.as_secs_f64())),
-            Err(RecvTimeoutError::Disconnected) => Err(PluginError::StdoutEnded(self.status())),
+            Err(_) => Err(PluginError::StdoutEnded(self.status())),
         }
     }
 
@@ -394,16 +402,19 @@ impl Drop for Plugin {
 pub struct ProcessStage {
     spec: Arc<ProcessSpec>,
     worker: usize,
+    cancel: CancelToken,
     plugin: Option<Plugin>,
     /// The sequence this worker's process was last told about.
     told: Option<u64>,
 }
 
 impl ProcessStage {
-    pub fn new(spec: Arc<ProcessSpec>, worker: usize) -> ProcessStage {
+    /// Worker `worker` of the stage; `cancel` is the run's (a cancel ends a wait for the process).
+    pub fn new(spec: Arc<ProcessSpec>, worker: usize, cancel: CancelToken) -> ProcessStage {
         ProcessStage {
             spec,
             worker,
+            cancel,
             plugin: None,
             told: None,
         }
@@ -426,7 +437,7 @@ impl ProcessStage {
     fn run_frame(&mut self, f: &DrapedFrame) -> Result<Vec<[f32; 3]>, PluginError> {
         let spec = self.spec.clone();
         if self.plugin.is_none() {
-            self.plugin = Some(Plugin::start(&spec, self.worker)?);
+            self.plugin = Some(Plugin::start(&spec, self.worker, &self.cancel)?);
         }
         let seq = &f.seq;
         let p = self.plugin.as_mut().expect("started above");
@@ -462,7 +473,7 @@ impl ProcessStage {
                 ("body", "f32", vec![f.body.len(), 3], bytemuck::cast_slice(&f.body)),
             ],
         )?;
-        let m = p.reply(spec.timeout())?;
+        let m = p.reply(spec.timeout(), &self.cancel)?;
         let h = &m.header;
         if h["type"] != "frame" || h["frame"] != f.motion_frame {
             return Err(PluginError::WrongFrame {

@@ -11,6 +11,7 @@ import struct
 import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -115,6 +116,60 @@ except KeyboardInterrupt as e:
     print("KeyboardInterrupt", e, flush=True)
     sys.exit(130)
 print("finished: the interrupt came after the last frame", flush=True)
+"""
+
+
+def test_ctrl_c_stops_a_stream_that_waits_on_a_stalled_stage(tmp_path):
+    # A frame that does not come: a plugin stage (samples/plugins' protocol) that answers frame 0 and
+    # then stalls for a minute. Python's own Ctrl-C handler cannot run while __next__ waits in Rust for
+    # the next frame, so the stream must check for signals as it waits (python/src/lib.rs) and cancel
+    # the graph, the stalled plugin with it: the interrupt ends the stream in seconds, not a minute.
+    graph = tmp_path / "graph"
+    graph.mkdir()
+    (graph / "drape_plugin.py").write_bytes((REPO / "samples" / "plugins" / "drape_plugin.py").read_bytes())
+    (graph / "stall.py").write_text(
+        "import time, drape_plugin\n"
+        "for seq, frame in drape_plugin.frames():\n"
+        "    if frame.frame >= 1:\n"
+        "        time.sleep(60)\n"
+        "    frame.answer(frame.garment)\n")
+    (graph / "graph.toml").write_text(
+        'version = 1\n[[stages]]\nkind = "pose"\n[[stages]]\nkind = "network"\n[[stages]]\nkind = "skin"\n'
+        '[[stages]]\nkind = "process"\nname = "stall"\ncommand = ["%s", "stall.py"]\ntimeout_s = 300\n'
+        '[[stages]]\nkind = "post"\n' % sys.executable)
+    out = tmp_path / "out"
+    out.mkdir()
+    child = subprocess.Popen(
+        [sys.executable, "-c", STALL_CHILD, str(WALK), str(out / "w.pc2"), str(graph / "graph.toml")],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert child.stdout.readline().strip() == "first frame", child.communicate()
+    time.sleep(0.5)  # the stream is now waiting for frame 1
+    started = time.monotonic()
+    child.send_signal(signal.SIGINT)
+    try:
+        stdout, stderr = child.communicate(timeout=20)
+    except subprocess.TimeoutExpired:
+        child.kill()
+        stdout, stderr = child.communicate()
+        pytest.fail(f"Ctrl-C did not end a stream waiting on a stalled stage: {stdout!r} {stderr[-2000:]!r}")
+    assert child.returncode == 130 and "KeyboardInterrupt" in stdout, (child.returncode, stdout, stderr)
+    assert time.monotonic() - started < 20
+    assert list(out.iterdir()) == [], list(out.iterdir())
+
+
+# The stalled-stage case's child: streams WALK (baseline) through GRAPH into OUT, says when the first
+# frame is out, and reports how the stream ended (130 for KeyboardInterrupt).
+STALL_CHILD = """
+import signal, sys, drape
+signal.signal(signal.SIGINT, signal.default_int_handler)
+try:
+    for i, f in enumerate(drape.drape(sys.argv[1], "shorts", baseline=True, out=[sys.argv[2]], config=sys.argv[3])):
+        if i == 0:
+            print("first frame", flush=True)
+except KeyboardInterrupt as e:
+    print("KeyboardInterrupt", e, flush=True)
+    sys.exit(130)
+print("finished", flush=True)
 """
 
 
