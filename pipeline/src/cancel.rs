@@ -115,4 +115,21 @@ mod tests {
             "a child of a cancelled token is born cancelled"
         );
     }
+
+    /// Every live child hears the parent's cancel, however many were made and dropped between, and
+    /// the parent's list of children does not grow with the dropped ones (a data set of thousands of
+    /// items makes a child per item).
+    #[test]
+    fn every_live_child_is_cancelled_and_dropped_ones_are_pruned() {
+        let parent = CancelToken::new();
+        let kept: Vec<CancelToken> = (0..3).map(|_| parent.child()).collect();
+        for _ in 0..100 {
+            drop(parent.child());
+        }
+        let last = parent.child();
+        let entries = parent.inner.children.lock().unwrap().len();
+        assert_eq!(entries, kept.len() + 1, "entries for the {} live children", kept.len() + 1);
+        parent.cancel();
+        assert!(kept.iter().all(CancelToken::is_cancelled) && last.is_cancelled());
+    }
 }
