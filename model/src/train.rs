@@ -526,11 +526,12 @@ pub fn fresh_model(pyramid: &PyramidConfig, seed: u64, device: &Device) -> Pyram
 /// incremental phases): the condition encoders, VAE_norm and those levels are `trained`'s, the finer
 /// levels fresh (zero heads: they add nothing until trained), and so is a motion-cue embedding the
 /// trained model lacks (zero output: it starts as the trained model). A trained level may also be
-/// deepened: where `pyramid`'s decoder has more blocks in a stage (the same widths, kernel and layer
-/// scale), the trained blocks come first and the fresh ones after, each a residual branch scaled by
-/// the layer scale (1e-6), so the deepened model drapes as the trained one did to about that
-/// fraction, and training adds capacity where the small decoders underfit (notes/training.md,
-/// session 20). `None` when `trained`'s config is not a prefix of `pyramid` (other levels,
+/// deepened: where `pyramid`'s decoder has more blocks in a stage (the same widths and kernel), the
+/// trained blocks come first, keeping their learnt layer scales, and the fresh ones after, each a
+/// residual branch scaled by `pyramid`'s layer scale: at the default 1e-6 the deepened model drapes
+/// as the trained one did to about that fraction, but the fresh blocks barely train (a 2,500-step
+/// run matched the undeepened one's losses to 1e-4, notes/training.md session 20); a larger scale
+/// (e.g. 0.1) gives them a say from the first step. `None` when `trained`'s config is not a prefix of `pyramid` (other levels,
 /// conditions, atlas, target or motion embedding).
 pub fn extend_model(
     trained: Pyramid,
@@ -582,11 +583,11 @@ pub fn extend_model(
     Some(model)
 }
 
-/// Whether decoder `b` is decoder `a`, or `a` with more blocks in some stages (nothing else changed).
+/// Whether decoder `b` is decoder `a`, or `a` with more blocks in some stages (the layer scale aside:
+/// it is only where fresh blocks start).
 fn deepens(a: &crate::config::DecoderConfig, b: &crate::config::DecoderConfig) -> bool {
     a.kernel == b.kernel
         && a.output_channels == b.output_channels
-        && a.layer_scale == b.layer_scale
         && a.stages.len() == b.stages.len()
         && a.stages
             .iter()

@@ -313,6 +313,25 @@ fn a_coarse_phase_trains_alone_and_extends_to_the_whole_pyramid() {
         worst > 0.0 && worst < 1e-3 * scale,
         "deepened level 0 moved by {worst} (scale {scale})"
     );
+    // The fresh blocks start at the deepened config's layer scale; the trained ones keep theirs.
+    let mut loud = deep.clone();
+    loud.levels[0].decoder.layer_scale = 0.1;
+    let l = drape_model::train::extend_model(trained.clone(), &coarse, &loud, 5, &device).expect("a deeper decoder");
+    let gamma = |b: &drape_model::block::ConvNextBlock| b.layer_scale.val().into_data().to_vec::<f32>().unwrap();
+    let (stage, before) = (
+        &l.levels[0].decoder.stages[0].blocks.blocks,
+        &trained.levels[0].decoder.stages[0].blocks.blocks,
+    );
+    assert_eq!(
+        gamma(&stage[0]),
+        gamma(&before[0]),
+        "a trained block keeps its learnt scale"
+    );
+    let fresh = gamma(stage.last().unwrap());
+    assert!(
+        fresh.iter().all(|g| (g - 0.1).abs() < 1e-7),
+        "a fresh block starts at 0.1: {fresh:?}"
+    );
     // Not a prefix: another level 0, or fewer blocks than trained.
     let mut other = coarse.clone();
     other.levels[0].decoder.kernel += 2;

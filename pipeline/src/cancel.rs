@@ -128,7 +128,12 @@ mod tests {
         }
         let last = parent.child();
         let entries = parent.inner.children.lock().unwrap().len();
-        assert_eq!(entries, kept.len() + 1, "entries for the {} live children", kept.len() + 1);
+        assert_eq!(
+            entries,
+            kept.len() + 1,
+            "entries for the {} live children",
+            kept.len() + 1
+        );
         parent.cancel();
         assert!(kept.iter().all(CancelToken::is_cancelled) && last.is_cancelled());
     }
