@@ -317,7 +317,7 @@ fn a_coarse_phase_trains_alone_and_extends_to_the_whole_pyramid() {
     let mut loud = deep.clone();
     loud.levels[0].decoder.layer_scale = 0.1;
     let l = drape_model::train::extend_model(trained.clone(), &coarse, &loud, 5, &device).expect("a deeper decoder");
-    let gamma = |b: &drape_model::block::ConvNextBlock| b.layer_scale.val().into_data().to_vec::<f32>().unwrap();
+    let gamma = |b: &drape_model::block::ConvNextBlock| b.layer_scale.val().into_data().try_to_vec::<f32>().unwrap();
     let (stage, before) = (
         &l.levels[0].decoder.stages[0].blocks.blocks,
         &trained.levels[0].decoder.stages[0].blocks.blocks,
