@@ -348,9 +348,14 @@ mod fused_tests {
         v
     }
 
-    /// The fused kernel against the block's burn ops on each of `isas`, with tasks of `tile` pixels
-    /// (the default where `None`). Returns how many sets ran.
-    fn check(isas: &[(&str, Isa)], c: usize, k: usize, dims: [usize; 4], tile: Option<usize>) -> usize {
+    /// The fused kernel against the block's burn ops on every set this CPU has, with tasks of `tile`
+    /// pixels (the default where `None`). Only for tests ignored where the build machine had none.
+    fn check(c: usize, k: usize, dims: [usize; 4], tile: Option<usize>) {
+        let isas = isas();
+        assert!(
+            !isas.is_empty(),
+            "the build machine had a fused path; this one has none"
+        );
         let dev = device();
         let mut block = ConvNextBlockConfig::new(c, k).with_layer_scale(0.7).init(&dev);
         // Non-trivial LayerNorm parameters, so that gamma and beta are exercised.
@@ -360,7 +365,7 @@ mod fused_tests {
         let want = to_vec(block.forward_ops(x.clone()));
         let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs()));
         let input = to_vec(x);
-        for &(name, isa) in isas {
+        for (name, isa) in isas {
             let weights = block.fused_weights(isa.mr());
             let got = driver::forward(isa, &weights, &input, dims, tile.unwrap_or(tile_pixels(c)));
             assert_eq!(got.len(), want.len());
@@ -370,7 +375,6 @@ mod fused_tests {
                 "{name} C{c} k{k} {dims:?} tile {tile:?}: max diff {worst}"
             );
         }
-        isas.len()
     }
 
     #[test]
@@ -379,14 +383,9 @@ mod fused_tests {
         ignore = "needs AVX-512F or AVX2 + FMA, the fused block's paths"
     )]
     fn matches_burns_ops_on_every_instruction_set() {
-        let isas = isas();
-        assert!(
-            !isas.is_empty(),
-            "the build machine had a fused path; this one has none"
-        );
-        check(&isas, 8, 7, [1, 8, 16, 8], None);
-        check(&isas, 32, 7, [2, 32, 12, 20], None); // batch 2, a tile shorter than the default
-        check(&isas, 16, 3, [1, 16, 5, 9], None); // k3
+        check(8, 7, [1, 8, 16, 8], None);
+        check(32, 7, [2, 32, 12, 20], None); // batch 2, a tile shorter than the default
+        check(16, 3, [1, 16, 5, 9], None); // k3
     }
 
     #[test]
@@ -395,19 +394,14 @@ mod fused_tests {
         ignore = "needs AVX-512F or AVX2 + FMA, the fused block's paths"
     )]
     fn covers_partial_panels_tiles_and_rows() {
-        let isas = isas();
-        assert!(
-            !isas.is_empty(),
-            "the build machine had a fused path; this one has none"
-        );
         // 12 channels: a partial last panel of the second layer (12 = 8 + 4 and 6 + 6 + 0: AVX2's
         // panels are full, so 10 channels too, 6 + 4); tiles of 32 and 64 pixels that start mid-row
         // and end in a partial column block (7·13 = 91 pixels); rows of 70 pixels, wider than one
         // run of depthwise taps (64).
-        check(&isas, 12, 7, [1, 12, 7, 13], Some(32));
-        check(&isas, 12, 7, [2, 12, 7, 13], Some(64));
-        check(&isas, 10, 5, [1, 10, 3, 70], Some(96));
-        check(&isas, 4, 7, [1, 4, 3, 2], Some(32)); // image smaller than the kernel: every tap clipped
+        check(12, 7, [1, 12, 7, 13], Some(32));
+        check(12, 7, [2, 12, 7, 13], Some(64));
+        check(10, 5, [1, 10, 3, 70], Some(96));
+        check(4, 7, [1, 4, 3, 2], Some(32)); // image smaller than the kernel: every tap clipped
     }
 
     /// `forward` takes the fused path exactly where `applies` says, and is burn's ops elsewhere.

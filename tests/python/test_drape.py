@@ -5,6 +5,7 @@ drape.DrapeError naming the file, and Ctrl-C or closing early leaves no partial 
 
 Run by scripts/test.sh after `pip install .` into the test venv:  .venv/bin/pytest tests/python
 """
+import json
 import os
 import pathlib
 import struct
@@ -91,7 +92,7 @@ def test_closing_early_or_ctrl_c_leaves_no_partial_output(tmp_path):
     # `_thread.interrupt_main` from a timer thread needs the GIL to fire and once came too late on a
     # loaded CI machine: the whole walk was draped first.)
     child = subprocess.Popen(
-        [sys.executable, "-c", CTRL_C_CHILD, str(WALK), str(out)],
+        [sys.executable, "-c", CTRL_C_CHILD, str(WALK), str(out), '{"fps": 1000}'],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert child.stdout.readline().strip() == "first frame", child.communicate()
     child.send_signal(signal.SIGINT)
@@ -100,16 +101,18 @@ def test_closing_early_or_ctrl_c_leaves_no_partial_output(tmp_path):
     assert list(tmp_path.iterdir()) == [], list(tmp_path.iterdir())
 
 
-# The Ctrl-C case's child: streams WALK at 1,000 fps into OUT, says when the first frame is out, and
-# reports how the stream ended (130 for KeyboardInterrupt, as a shell would).
+# The Ctrl-C cases' child: streams MOTION (baseline shorts) into OUT with the keyword arguments of the
+# JSON object KWARGS, says when the first frame is out, and reports how the stream ended (130 for
+# KeyboardInterrupt, as a shell would).
 CTRL_C_CHILD = """
-import signal, sys, drape
+import json, signal, sys, drape
 # Python installs its Ctrl-C handler only where SIGINT is not ignored at start, and a test run
 # launched in the background (`cmd &` in a script) ignores it: take it back, as an interactive
 # session has it (this is why the in-process version of this test once did not raise on CI).
 signal.signal(signal.SIGINT, signal.default_int_handler)
 try:
-    for i, f in enumerate(drape.drape(sys.argv[1], "shorts", baseline=True, fps=1000, out=[sys.argv[2]])):
+    kwargs = json.loads(sys.argv[3])
+    for i, f in enumerate(drape.drape(sys.argv[1], "shorts", baseline=True, out=[sys.argv[2]], **kwargs)):
         if i == 0:
             print("first frame", flush=True)
 except KeyboardInterrupt as e:
@@ -140,7 +143,7 @@ def test_ctrl_c_stops_a_stream_that_waits_on_a_stalled_stage(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
     child = subprocess.Popen(
-        [sys.executable, "-c", STALL_CHILD, str(WALK), str(out / "w.pc2"), str(graph / "graph.toml")],
+        [sys.executable, "-c", CTRL_C_CHILD, str(WALK), str(out / "w.pc2"), json.dumps({"config": str(graph / "graph.toml")})],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert child.stdout.readline().strip() == "first frame", child.communicate()
     time.sleep(0.5)  # the stream is now waiting for frame 1
@@ -155,22 +158,6 @@ def test_ctrl_c_stops_a_stream_that_waits_on_a_stalled_stage(tmp_path):
     assert child.returncode == 130 and "KeyboardInterrupt" in stdout, (child.returncode, stdout, stderr)
     assert time.monotonic() - started < 20
     assert list(out.iterdir()) == [], list(out.iterdir())
-
-
-# The stalled-stage case's child: streams WALK (baseline) through GRAPH into OUT, says when the first
-# frame is out, and reports how the stream ended (130 for KeyboardInterrupt).
-STALL_CHILD = """
-import signal, sys, drape
-signal.signal(signal.SIGINT, signal.default_int_handler)
-try:
-    for i, f in enumerate(drape.drape(sys.argv[1], "shorts", baseline=True, out=[sys.argv[2]], config=sys.argv[3])):
-        if i == 0:
-            print("first frame", flush=True)
-except KeyboardInterrupt as e:
-    print("KeyboardInterrupt", e, flush=True)
-    sys.exit(130)
-print("finished", flush=True)
-"""
 
 
 def test_a_job_runs_and_resumes_as_drape_batch(tmp_path):
