@@ -565,6 +565,14 @@ fn metrics_count_frames_and_name_the_slowest_stage() {
         heavy.busy
     );
     assert_eq!(report.bottleneck().unwrap().name, "heavy");
+    // Both of its workers sleep through every frame while the rest is instant: busy most of the run
+    // (the share of workers × wall; a stage idle half the time would read 0.5).
+    assert!(
+        heavy.utilisation > 0.6 && heavy.utilisation <= 1.0,
+        "heavy utilisation {} (busy {:?})",
+        heavy.utilisation,
+        heavy.busy
+    );
     let cheap = report.stages.iter().find(|s| s.name == "cheap").unwrap();
     assert!(cheap.blocked_out > Duration::ZERO || cheap.blocked_in > Duration::ZERO);
     let table = report.to_string();
