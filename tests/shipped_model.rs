@@ -19,10 +19,9 @@ fn bars(topology: &str) -> (f64, f64) {
         // Body: measured 0.58 × (punch trousers) and 0.64 × (walk shorts), inside 0.87 / 0.23 %;
         // the same model trained without the collision term leaves 3.1-5.4 % inside.
         "body" => (0.8, 1.5),
-        // Skirt: measured 0.70 × (walk skirt) and 0.71 × (punch dress), inside 0.46 / 1.29 % (run Kn,
-        // session 20; Kj before it 0.72 / 0.74 ×, 0.52 / 1.96 %); a run without the extra collision
-        // fine-tune (Kk) leaves 1.9 % inside over the validation frames, a 3 × collision weight from
-        // the start 0.86 × (notes/training.md).
+        // Skirt: measured 0.68 × (walk skirt) and 0.70 × (punch dress), inside 0.37 / 1.64 % (run Ks,
+        // session 20; Kj before it 0.72 / 0.74 ×, 0.52 / 1.96 %); session 19's Kg, 2.5 % inside over
+        // the validation frames, and the template itself (1.0 ×) fail them (notes/training.md).
         "skirt" => (0.8, 2.0),
         other => panic!("no bars for the {other} topology"),
     }
