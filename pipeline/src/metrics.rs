@@ -154,3 +154,22 @@ impl fmt::Display for RunReport {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Frames per second: frames over the wall time (60 frames in 1.5 s is 40 frames/s), and 0, not
+    /// infinity or NaN, for a run that took no measurable time.
+    #[test]
+    fn frames_per_second_is_frames_over_the_wall_time() {
+        let report = |wall, frames| RunReport {
+            wall,
+            frames,
+            stages: Vec::new(),
+        };
+        assert_eq!(report(Duration::from_millis(1500), 60).frames_per_second(), 40.0);
+        assert_eq!(report(Duration::from_millis(250), 3).frames_per_second(), 12.0);
+        assert_eq!(report(Duration::ZERO, 5).frames_per_second(), 0.0);
+    }
+}
