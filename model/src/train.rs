@@ -531,8 +531,8 @@ pub fn fresh_model(pyramid: &PyramidConfig, seed: u64, device: &Device) -> Pyram
 /// residual branch scaled by `pyramid`'s layer scale: at the default 1e-6 the deepened model drapes
 /// as the trained one did to about that fraction, but the fresh blocks barely train (a 2,500-step
 /// run matched the undeepened one's losses to 1e-4, notes/training.md session 20); a larger scale
-/// (e.g. 0.1) gives them a say from the first step. `None` when `trained`'s config is not a prefix of `pyramid` (other levels,
-/// conditions, atlas, target or motion embedding).
+/// (e.g. 0.1) gives them a say from the first step. `None` when `trained`'s config is not a prefix
+/// of `pyramid` (other levels, conditions, atlas, target or motion embedding).
 pub fn extend_model(
     trained: Pyramid,
     trained_config: &PyramidConfig,
