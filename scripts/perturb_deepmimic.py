@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Perturbed variants of DeepMimic humanoid clips, for training-data diversity (issue 15 §1).
 
-usage: perturb_deepmimic.py IN.txt... --out DIR [--variants K] [--seed S]
-       (writes DIR/STEM_p1.txt .. DIR/STEM_pK.txt)
+usage: perturb_deepmimic.py IN.txt... --out DIR [--variants K] [--seed S] [--first F]
+       (writes DIR/STEM_pF.txt .. DIR/STEM_p(F+K-1).txt; F defaults to 1)
 
 Each variant keeps the clip's root path and orientation (so it still stands, walks or spins as the
 original does) and adds to every joint a smooth random offset: two sinusoids per rotation axis with
@@ -108,12 +108,15 @@ def main():
     ap.add_argument("--out", required=True)
     ap.add_argument("--variants", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
+    # A later round of variants numbers on from the last one, so that it never overwrites a file
+    # an earlier round (perhaps of another seed) wrote and a data set already simulated.
+    ap.add_argument("--first", type=int, default=1)
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
     for p in a.inputs:
         stem = os.path.splitext(os.path.basename(p))[0]
         d = json.load(open(p))
-        for k in range(1, a.variants + 1):
+        for k in range(a.first, a.first + a.variants):
             rng = random.Random(f"{a.seed}/{stem}/{k}")
             v = dict(d)
             v["Frames"] = perturb(d["Frames"], rng)

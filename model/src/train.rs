@@ -96,10 +96,20 @@ pub struct TrainConfig {
     /// only the finer levels learn, on the residual the frozen ones leave. 0: everything trains.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub frozen_levels: usize,
+    /// The condition encoders and VAE_norm keep their weights and every level learns: a fine-tune
+    /// of a trained model's levels. Those parts run at the atlas resolution with 7×7 kernels, so
+    /// their backward passes are most of a one-level step's cost (notes/model-perf.md), and in a
+    /// fine-tune of a model trained on the same kind of images they have little left to learn.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub frozen_conditions: bool,
 }
 
 fn is_zero(n: &usize) -> bool {
     *n == 0
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 fn default_collision_eps() -> f64 {
@@ -128,6 +138,7 @@ impl Default for TrainConfig {
             collision: 0.0,
             collision_eps: default_collision_eps(),
             frozen_levels: 0,
+            frozen_conditions: false,
         }
     }
 }
@@ -327,9 +338,11 @@ impl Trainer {
                     ),
                 });
             }
+        }
+        if c.frozen_levels > 0 || c.frozen_conditions {
             self.freeze(c.frozen_levels);
         }
-        let train_vae_norm = c.vae_norm && c.frozen_levels == 0;
+        let train_vae_norm = c.vae_norm && c.frozen_levels == 0 && !c.frozen_conditions;
         let (mut conds, images) = batch.prepare(&self.pyramid);
         // The posterior noise of this step: reproducible from the seed and the step alone.
         let noise = c.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ step as u64;
@@ -425,7 +438,8 @@ impl Trainer {
         Ok(losses)
     }
 
-    /// Marks the condition encoders, VAE_norm and the first `k` levels (their upscalers with them) as
+    /// Marks the condition encoders, VAE_norm and the first `k` levels (their upscalers with them; none
+    /// for `k` = 0) as
     /// constants: burn's autodiff then records none of their ops, and the optimiser, which steps only
     /// the parameters that have a gradient, leaves them as they are. Done before every step, as a
     /// loaded or resumed model's parameters all start tracked.

@@ -405,6 +405,63 @@ fn frozen_levels_keep_their_weights_while_the_finer_ones_learn() {
     assert!(n.step(&b).is_err());
 }
 
+/// `frozen_conditions`: the condition encoders and VAE_norm keep their weights bit for bit (their
+/// codes and VAE_norm's decoded normals are unchanged), while the level learns (the loss falls and the
+/// sampled output moves). Without the flag the same steps move the encoders: the check can fail.
+#[test]
+fn frozen_conditions_keep_the_encoders_while_the_levels_learn() {
+    let device = Device::flex().autodiff();
+    let mut config = tiny();
+    config.levels.truncate(1);
+    let tc = TrainConfig {
+        lr: 2e-3,
+        batch: 2,
+        ..TrainConfig::default()
+    };
+    let b = batch(&config, 2, 41, &device);
+    let dev = Device::flex();
+    let probe = batch(&config, 1, 79, &dev);
+    // The condition code, VAE_norm's normals from a fixed prior, and the sampled garment.
+    let parts = |t: &Trainer| {
+        let m = t.model.valid();
+        let z_tb = m.conditions.encode_template_body(probe.template.clone(), probe.body.clone());
+        let codes = to_vec(m.conditions.with_normals(z_tb.clone(), probe.normals.clone()));
+        let [n, _, h, w] = z_tb.dims();
+        let prior = Tensor::<4>::ones([n, t.pyramid.vae_norm_latent_channels(), h, w], &dev);
+        let normals = to_vec(m.vae_norm.decode(prior, z_tb, probe.mask.clone()));
+        let conds = Conditions::new(&t.pyramid, probe.template.clone(), probe.body.clone(), probe.mask.clone());
+        let uv = to_vec(m.sample(&conds, SampleOptions::seed(4)).unwrap().uv);
+        (codes, normals, uv)
+    };
+    let run = |frozen: bool| {
+        let mut t = Trainer::new(
+            config.clone(),
+            TrainConfig {
+                frozen_conditions: frozen,
+                ..tc.clone()
+            },
+            &device,
+        );
+        let before = parts(&t);
+        let first = t.step(&b).unwrap();
+        let mut last = first.clone();
+        for _ in 0..80 {
+            last = t.step(&b).unwrap();
+        }
+        (before, parts(&t), first.reconstruction(), last.reconstruction())
+    };
+    let ((codes0, normals0, uv0), (codes1, normals1, uv1), first, last) = run(true);
+    assert_eq!(codes1, codes0, "a frozen condition encoder moved");
+    assert_eq!(normals1, normals0, "a frozen VAE_norm moved");
+    let moved = uv1.iter().zip(&uv0).filter(|(a, b)| (*a - *b).abs() > 1e-6).count();
+    assert!(moved > uv0.len() / 10, "the level barely changed the output: {moved} values");
+    assert!(last < 0.7 * first, "the level on frozen conditions: {first:.3e} -> {last:.3e}");
+    // The same steps unfrozen move both.
+    let ((codes0, normals0, _), (codes1, normals1, _), _, _) = run(false);
+    assert_ne!(codes1, codes0);
+    assert_ne!(normals1, normals0);
+}
+
 /// Two frames alike in every image but with opposite targets and opposite motion cues: a level that
 /// sees only the images can do no better than their mean (zero) on the sampling path, one that reads
 /// the cues tells them apart. (One level, a KL weight of 1 so the latent cannot carry the sign.) And the cue embedding added to a trained model starts as

@@ -98,6 +98,11 @@ pub struct Args {
     /// `--levels 2 --freeze-levels 1`). A step then runs no backward pass through the frozen parts.
     #[arg(long, default_value_t = 0)]
     pub freeze_levels: usize,
+    /// Keep the condition encoders and VAE_norm as they are and train every level (a fine-tune of
+    /// a trained model's levels, with --init): no backward pass through the atlas-resolution
+    /// encoders, the larger part of a one-level step.
+    #[arg(long)]
+    pub freeze_conditions: bool,
     /// Condition the decoders on the frame's motion cues (the root's effective gravity, spin and
     /// velocity now and up to 0.75 s ago: `drape_body::motion_cues`), beyond the paper's single
     /// frame; with --init from a model without them, the cue embedding starts at zero.
@@ -170,6 +175,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         collision: a.collision,
         collision_eps: a.collision_mm * 1e-3,
         frozen_levels: a.freeze_levels,
+        frozen_conditions: a.freeze_conditions,
         ..TrainConfig::default()
     };
     anyhow::ensure!(
