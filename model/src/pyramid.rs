@@ -381,6 +381,19 @@ impl Pyramid {
         images: &[LevelImages],
         noise_seed: Option<u64>,
     ) -> Result<Reconstruction, ModelError> {
+        self.reconstruct_with_code(conds, images, noise_seed, None)
+    }
+
+    /// [`Self::reconstruct`], given the condition code of the template, body and normals
+    /// `[B, Cc, 8, 4]` where it is known (training with frozen condition encoders computes it on the
+    /// inference device); `None` encodes it here.
+    pub fn reconstruct_with_code(
+        &self,
+        conds: &Conditions,
+        images: &[LevelImages],
+        noise_seed: Option<u64>,
+        code: Option<Tensor<4>>,
+    ) -> Result<Reconstruction, ModelError> {
         conds.check(self.levels.len())?;
         let normals = conds.normals.clone().ok_or_else(|| ModelError::Input {
             name: "normals".into(),
@@ -393,10 +406,13 @@ impl Pyramid {
             });
         }
         let device = conds.template.device();
-        let z_tb = self
-            .conditions
-            .encode_template_body(conds.template.clone(), conds.body.clone());
-        let z_cond = self.with_motion(self.conditions.with_normals(z_tb, normals), conds)?; // [B, Cc, 8, 4]
+        let code = code.unwrap_or_else(|| {
+            let z_tb = self
+                .conditions
+                .encode_template_body(conds.template.clone(), conds.body.clone());
+            self.conditions.with_normals(z_tb, normals)
+        });
+        let z_cond = self.with_motion(code, conds)?; // [B, Cc, 8, 4]
 
         let mut levels = Vec::with_capacity(self.levels.len());
         let mut upscaled: Option<Tensor<4>> = None;

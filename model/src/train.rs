@@ -12,6 +12,11 @@
 //!   template and body code detached, so the normals' larger loss (unit vectors, not centimetre
 //!   offsets) does not steer the condition encoders the levels share.
 //!
+//! Frozen parts (`frozen_conditions`, `frozen_levels`: the condition encoders and VAE_norm) are
+//! constants of a step: on the flex CPU device they run on its inference device, with the fused
+//! kernels, and only their outputs enter the graph (a `--freeze-conditions` one-level step at batch 8,
+//! one thread: 16 samples/s through the tracked ops, 25.5 so; unfrozen 4.1; notes/model-perf.md).
+//!
 //! The β schedule follows the paper: start small and hold it while the reconstruction loss still
 //! falls; once it is flat (the mean of the last window improves on the window before by less than a
 //! tolerance), raise β linearly to its maximum. The schedule's state is part of the checkpoint.
@@ -35,6 +40,7 @@ use crate::error::ModelError;
 use crate::loss::{collision, kl_divergence, masked_l2};
 use crate::noise::{VAE_NORM_STREAM, gaussian};
 use crate::pyramid::{Conditions, LevelImages, Pyramid};
+use crate::vae_norm::VaeNorm;
 
 /// The settings of a training run (saved in every checkpoint; a resume checks them).
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
@@ -102,6 +108,13 @@ pub struct TrainConfig {
     /// fine-tune of a model trained on the same kind of images they have little left to learn.
     #[serde(default, skip_serializing_if = "is_false")]
     pub frozen_conditions: bool,
+}
+
+/// The device a frozen part's forward pass runs on for a model trained on `device`: the flex
+/// autodiff device's inner one, where the fused inference kernels apply (a frozen part records no
+/// graph, so nothing is lost); `None` elsewhere (GPU), where burn's ops are the only path anyway.
+fn inference_device(device: &Device) -> Option<Device> {
+    (*device == Device::flex().autodiff()).then(Device::flex)
 }
 
 fn is_zero(n: &usize) -> bool {
@@ -347,24 +360,37 @@ impl Trainer {
         // The posterior noise of this step: reproducible from the seed and the step alone.
         let noise = c.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ step as u64;
         let device = batch.mask.device();
-        // The template and body code, detached: what VAE_norm reads.
-        let z_tb = self
-            .model
-            .conditions
-            .encode_template_body(batch.template.clone(), batch.body.clone())
-            .detach(); // [B, Ct+Cb, 8, 4]
-        if c.sampled_normals {
-            let cv = self.pyramid.vae_norm_latent_channels();
-            let [b, _, lh, lw] = z_tb.dims();
-            let prior = gaussian([b, cv, lh, lw], !noise, VAE_NORM_STREAM, &device);
-            let sampled = self
-                .model
-                .vae_norm
-                .decode(prior, z_tb.clone(), batch.mask.clone())
-                .detach(); // [B, 3, H, W]
-            conds.normals = Some(sampled);
-        }
-        let r = self.model.reconstruct(&conds, &images, Some(noise))?;
+        let frozen = c.frozen_levels > 0 || c.frozen_conditions;
+        let (z_tb, code) = match inference_device(&device).filter(|_| frozen) {
+            // Constants of the step: encoded where the inference kernels run (module doc).
+            Some(inner) => {
+                let on = |t: &Tensor<4>| t.clone().to_device(&inner);
+                let conditions = self.model.conditions.valid();
+                let z_tb = conditions.encode_template_body(on(&batch.template), on(&batch.body));
+                let normals = if c.sampled_normals {
+                    self.sampled_normals(&self.model.vae_norm.valid(), z_tb.clone(), on(&batch.mask), noise)
+                } else {
+                    on(&batch.normals)
+                };
+                let code = conditions.with_normals(z_tb.clone(), normals.clone()); // [B, Cc, 8, 4]
+                conds.normals = Some(normals.to_device(&device));
+                (z_tb.to_device(&device), Some(code.to_device(&device)))
+            }
+            None => {
+                // The template and body code, detached: what VAE_norm reads.
+                let z_tb = self
+                    .model
+                    .conditions
+                    .encode_template_body(batch.template.clone(), batch.body.clone())
+                    .detach(); // [B, Ct+Cb, 8, 4]
+                if c.sampled_normals {
+                    let sampled = self.sampled_normals(&self.model.vae_norm, z_tb.clone(), batch.mask.clone(), noise);
+                    conds.normals = Some(sampled.detach());
+                }
+                (z_tb, None)
+            }
+        };
+        let r = self.model.reconstruct_with_code(&conds, &images, Some(noise), code)?;
         let mut losses = StepLosses {
             beta,
             ..StepLosses::default()
@@ -436,6 +462,14 @@ impl Trainer {
         self.state.schedule.observe(&c, step, losses.reconstruction());
         self.state.step += 1;
         Ok(losses)
+    }
+
+    /// The normals VAE_norm decodes from this step's prior sample, `[B, 3, H, W]` on `z_tb`'s device.
+    fn sampled_normals(&self, vae_norm: &VaeNorm, z_tb: Tensor<4>, mask: Tensor<4>, noise: u64) -> Tensor<4> {
+        let cv = self.pyramid.vae_norm_latent_channels();
+        let [b, _, lh, lw] = z_tb.dims();
+        let prior = gaussian([b, cv, lh, lw], !noise, VAE_NORM_STREAM, &z_tb.device());
+        vae_norm.decode(prior, z_tb, mask)
     }
 
     /// Marks the condition encoders, VAE_norm and the first `k` levels (their upscalers with them; none

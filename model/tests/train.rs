@@ -408,6 +408,7 @@ fn frozen_levels_keep_their_weights_while_the_finer_ones_learn() {
 /// `frozen_conditions`: the condition encoders and VAE_norm keep their weights bit for bit (their
 /// codes and VAE_norm's decoded normals are unchanged), while the level learns (the loss falls and the
 /// sampled output moves). Without the flag the same steps move the encoders: the check can fail.
+/// The frozen parts run on the inference device; the first step's loss equals the tracked path's.
 #[test]
 fn frozen_conditions_keep_the_encoders_while_the_levels_learn() {
     let device = Device::flex().autodiff();
@@ -456,10 +457,15 @@ fn frozen_conditions_keep_the_encoders_while_the_levels_learn() {
     let moved = uv1.iter().zip(&uv0).filter(|(a, b)| (*a - *b).abs() > 1e-6).count();
     assert!(moved > uv0.len() / 10, "the level barely changed the output: {moved} values");
     assert!(last < 0.7 * first, "the level on frozen conditions: {first:.3e} -> {last:.3e}");
-    // The same steps unfrozen move both.
-    let ((codes0, normals0, _), (codes1, normals1, _), _, _) = run(false);
+    // The same steps unfrozen move both; their first step, before any update, sees the code the
+    // frozen run computes on the inference device (fused kernels) through burn's tracked ops.
+    let ((codes0, normals0, _), (codes1, normals1, _), tracked_first, _) = run(false);
     assert_ne!(codes1, codes0);
     assert_ne!(normals1, normals0);
+    assert!(
+        (first - tracked_first).abs() <= 1e-4 * tracked_first,
+        "first step: frozen {first:.6e}, tracked {tracked_first:.6e}"
+    );
 }
 
 /// Two frames alike in every image but with opposite targets and opposite motion cues: a level that
