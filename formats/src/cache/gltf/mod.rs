@@ -762,3 +762,74 @@ impl AnimatedMeshWriter for GltfCacheWriter {
 
     fn abort(self: Box<Self>) {}
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The checker, read back by the PNG decoder: 8-pixel squares alternating in both directions,
+    /// the red edge at the bottom rows (v = 1) and the green one at the right columns (u = 1).
+    #[test]
+    fn the_uv_checker_alternates_its_squares_and_marks_two_edges() {
+        let png = checker_png().unwrap();
+        let img = crate::image::png::decode_rgb8(std::io::Cursor::new(png)).unwrap();
+        assert_eq!((img.width, img.height), (128, 128));
+        let (light, dark) = ([225, 225, 225], [150, 150, 160]);
+        for (x, y, want) in [
+            (0, 0, light),
+            (8, 0, dark),
+            (0, 8, dark),
+            (8, 8, light),
+            (16, 0, light),
+            (23, 15, dark),
+        ] {
+            assert_eq!(img.pixel(x, y), want, "pixel ({x}, {y})");
+        }
+        assert_eq!(img.pixel(40, 127), [200, 60, 60], "the red edge is the last rows");
+        assert_eq!(img.pixel(127, 40), [60, 170, 60], "the green edge is the last columns");
+    }
+
+    /// A non-finite TRS value is refused with the field it lies in and its index in the 10 values.
+    #[test]
+    fn a_non_finite_trs_value_names_its_field() {
+        let good = Trs {
+            translation: [0.0; 3],
+            rotation: [0.0, 0.0, 0.0, 1.0],
+            scale: [1.0; 3],
+        };
+        assert!(check_trs(Path::new("a.glb"), 3, "hip", &good).is_ok());
+        for (i, field) in [
+            (0, "translation"),
+            (2, "translation"),
+            (3, "rotation"),
+            (6, "rotation"),
+            (7, "scale"),
+            (9, "scale"),
+        ] {
+            let mut t = good;
+            let mut v: Vec<f32> = t
+                .translation
+                .iter()
+                .chain(&t.rotation)
+                .chain(&t.scale)
+                .copied()
+                .collect();
+            v[i] = f32::NAN;
+            t.translation.copy_from_slice(&v[..3]);
+            t.rotation.copy_from_slice(&v[3..7]);
+            t.scale.copy_from_slice(&v[7..]);
+            match check_trs(Path::new("a.glb"), 3, "hip", &t) {
+                Err(CacheError::NonFinite {
+                    frame,
+                    mesh,
+                    field: f,
+                    index,
+                    ..
+                }) => {
+                    assert_eq!((frame, mesh.as_str(), f, index), (3, "hip", field, i), "value {i}");
+                }
+                other => panic!("value {i}: {other:?}"),
+            }
+        }
+    }
+}
