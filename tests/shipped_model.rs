@@ -19,8 +19,8 @@ fn bars(topology: &str) -> (f64, f64) {
         // Body: measured 0.58 × (punch trousers) and 0.64 × (walk shorts), inside 0.87 / 0.23 %;
         // the same model trained without the collision term leaves 3.1-5.4 % inside.
         "body" => (0.8, 1.5),
-        // Skirt: measured 0.68 × (walk skirt) and 0.70 × (punch dress), inside 0.37 / 1.64 % (run Ks,
-        // session 20; Kj before it 0.72 / 0.74 ×, 0.52 / 1.96 %); session 19's Kg, 2.5 % inside over
+        // Skirt: measured 0.68 × (walk skirt) and 0.68 × (punch dress), inside 0.40 / 1.54 % (run Kv,
+        // session 21; Ks before it 0.68 / 0.70 ×, 0.37 / 1.64 %); session 19's Kg, 2.5 % inside over
         // the validation frames, and the template itself (1.0 ×) fail them (notes/training.md).
         "skirt" => (0.8, 2.0),
         other => panic!("no bars for the {other} topology"),
