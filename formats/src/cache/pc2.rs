@@ -272,6 +272,30 @@ mod tests {
         assert!(e.contains("numSamples"), "{e}");
     }
 
+    /// Counts as the header gives them: a negative one is refused naming the field (mutant
+    /// pc2.rs:72 `<` → `==` read it as a size mismatch and refused empty caches), an empty cache
+    /// (no points, or no samples) is a valid file.
+    #[test]
+    fn negative_counts_are_refused_and_empty_caches_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("e.pc2");
+        for (points, samples) in [(-1i32, 1i32), (2, -3)] {
+            let mut b = header(0, 0.0, 1.0, 0).to_vec();
+            b[16..20].copy_from_slice(&points.to_le_bytes());
+            b[28..32].copy_from_slice(&samples.to_le_bytes());
+            fs::write(&path, &b).unwrap();
+            match read_pc2(&path) {
+                Err(CacheError::Format { field, .. }) => assert_eq!(field, "numPoints", "{points}, {samples}"),
+                other => panic!("{points} points, {samples} samples: {other:?}"),
+            }
+        }
+        for (points, samples) in [(0u32, 4u32), (3, 0)] {
+            fs::write(&path, header(points, 1.0, 1.0, samples)).unwrap();
+            let c = read_pc2(&path).unwrap();
+            assert_eq!((c.num_points, c.frames.len()), (points as usize, samples as usize));
+        }
+    }
+
     #[test]
     fn nan_leaves_no_file() {
         let dir = tempfile::tempdir().unwrap();
