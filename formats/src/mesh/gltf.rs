@@ -205,6 +205,35 @@ mod tests {
         out
     }
 
+    /// `glb` with the first occurrence of `from` in its JSON replaced by `to` (the same length).
+    fn glb_with(from: &[u8], to: &[u8]) -> Vec<u8> {
+        let mut b = glb(1.0, true);
+        let at = b.windows(from.len()).position(|w| w == from).unwrap();
+        b[at..at + to.len()].copy_from_slice(to);
+        b
+    }
+
+    /// A primitive whose indices name one accessor past the last is refused with an error naming
+    /// the file. (The gltf crate's own validation refuses it before `parse`'s bounds check, which
+    /// makes mutants of that check's `indices` half unreachable: notes/mutants.md.)
+    #[test]
+    fn indices_one_past_the_last_accessor_are_refused() {
+        let e = parse(Path::new("q.glb"), &glb_with(br#""indices":2"#, br#""indices":3"#)).unwrap_err();
+        assert!(
+            e.to_string().contains("q.glb") && e.to_string().contains("indices"),
+            "{e}"
+        );
+    }
+
+    /// The same for an attribute: today gltf-json 1.4.1's validation panics on it (mesh.rs:151
+    /// indexes the accessors) before `parse`'s own check runs.
+    #[test]
+    #[ignore = "a known bug, found by mutation testing in session 21: gltf-json panics validating an out-of-range attribute accessor; fix: parse without validation, check bounds, then validate"]
+    fn an_attribute_one_past_the_last_accessor_is_refused() {
+        let e = parse(Path::new("q.glb"), &glb_with(br#""POSITION":0"#, br#""POSITION":3"#)).unwrap_err();
+        assert!(e.to_string().contains("q.glb"), "{e}");
+    }
+
     #[test]
     fn a_glb_quad_reads_with_its_node_scale_and_flipped_uvs() {
         let m = parse(Path::new("quad.glb"), &glb(0.01, true)).unwrap();
