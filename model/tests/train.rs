@@ -425,12 +425,19 @@ fn frozen_conditions_keep_the_encoders_while_the_levels_learn() {
     // The condition code, VAE_norm's normals from a fixed prior, and the sampled garment.
     let parts = |t: &Trainer| {
         let m = t.model.valid();
-        let z_tb = m.conditions.encode_template_body(probe.template.clone(), probe.body.clone());
+        let z_tb = m
+            .conditions
+            .encode_template_body(probe.template.clone(), probe.body.clone());
         let codes = to_vec(m.conditions.with_normals(z_tb.clone(), probe.normals.clone()));
         let [n, _, h, w] = z_tb.dims();
         let prior = Tensor::<4>::ones([n, t.pyramid.vae_norm_latent_channels(), h, w], &dev);
         let normals = to_vec(m.vae_norm.decode(prior, z_tb, probe.mask.clone()));
-        let conds = Conditions::new(&t.pyramid, probe.template.clone(), probe.body.clone(), probe.mask.clone());
+        let conds = Conditions::new(
+            &t.pyramid,
+            probe.template.clone(),
+            probe.body.clone(),
+            probe.mask.clone(),
+        );
         let uv = to_vec(m.sample(&conds, SampleOptions::seed(4)).unwrap().uv);
         (codes, normals, uv)
     };
@@ -455,8 +462,14 @@ fn frozen_conditions_keep_the_encoders_while_the_levels_learn() {
     assert_eq!(codes1, codes0, "a frozen condition encoder moved");
     assert_eq!(normals1, normals0, "a frozen VAE_norm moved");
     let moved = uv1.iter().zip(&uv0).filter(|(a, b)| (*a - *b).abs() > 1e-6).count();
-    assert!(moved > uv0.len() / 10, "the level barely changed the output: {moved} values");
-    assert!(last < 0.7 * first, "the level on frozen conditions: {first:.3e} -> {last:.3e}");
+    assert!(
+        moved > uv0.len() / 10,
+        "the level barely changed the output: {moved} values"
+    );
+    assert!(
+        last < 0.7 * first,
+        "the level on frozen conditions: {first:.3e} -> {last:.3e}"
+    );
     // The same steps unfrozen move both; their first step, before any update, sees the code the
     // frozen run computes on the inference device (fused kernels) through burn's tracked ops.
     let ((codes0, normals0, _), (codes1, normals1, _), tracked_first, _) = run(false);
