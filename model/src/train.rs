@@ -340,17 +340,15 @@ impl Trainer {
         let c = self.state.config.clone();
         let step = self.state.step;
         let beta = self.state.schedule.beta(&c, step);
-        if c.frozen_levels > 0 {
-            if c.frozen_levels >= self.model.levels.len() {
-                return Err(ModelError::Input {
-                    name: "frozen_levels".into(),
-                    message: format!(
-                        "{} of the pyramid's {} levels frozen: nothing would train",
-                        c.frozen_levels,
-                        self.model.levels.len()
-                    ),
-                });
-            }
+        if c.frozen_levels > 0 && c.frozen_levels >= self.model.levels.len() {
+            return Err(ModelError::Input {
+                name: "frozen_levels".into(),
+                message: format!(
+                    "{} of the pyramid's {} levels frozen: nothing would train",
+                    c.frozen_levels,
+                    self.model.levels.len()
+                ),
+            });
         }
         if c.frozen_levels > 0 || c.frozen_conditions {
             self.freeze(c.frozen_levels);
