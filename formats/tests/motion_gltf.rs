@@ -113,6 +113,12 @@ fn undefined_enum_strings_and_dangling_indices_are_errors() {
             "\"bufferView\": 3, \"byteOffset\": 40",
         ),
         ("\"bufferViews\": [{\"buffer\": 0", "\"bufferViews\": [{\"buffer\": 2"),
+        // A mesh beside the skin whose POSITION names an accessor past the last: the gltf crate's
+        // own validation follows that index unchecked and panicked (session 21).
+        (
+            "\"skins\": [",
+            "\"meshes\": [{\"primitives\": [{\"attributes\": {\"POSITION\": 9}}]}], \"skins\": [",
+        ),
     ];
     for (from, to) in edits {
         let text = small_gltf();

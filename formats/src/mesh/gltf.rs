@@ -9,7 +9,7 @@ use glam::{Mat4, Vec2, Vec3};
 use gltf::mesh::Mode;
 
 use super::{MeshFileError, StaticMesh};
-use crate::motion::gltf::{BufferError, check_indices, load_buffers};
+use crate::motion::gltf::{BufferError, load_buffers, parse_validated};
 
 /// Read a `.gltf` (buffers beside it or in data URIs) or `.glb`.
 pub fn read(path: &Path) -> Result<StaticMesh, MeshFileError> {
@@ -29,29 +29,10 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<StaticMesh, MeshFileError> {
         field,
         message,
     };
-    let g = gltf::Gltf::from_slice(bytes).map_err(|e| bad("gltf", format!("not a valid glTF/GLB: {e}")))?;
-    let doc = &g.document;
-    check_indices(doc).map_err(|m| bad("gltf", m))?;
-    let j = doc.as_json();
     // The accessors a primitive names must exist before the crate's readers touch them (they unwrap).
-    for (mi, m) in j.meshes.iter().enumerate() {
-        for p in &m.primitives {
-            let ok = p.attributes.values().all(|a| a.value() < j.accessors.len())
-                && p.indices.is_none_or(|a| a.value() < j.accessors.len());
-            if !ok {
-                return Err(bad(
-                    "meshes",
-                    format!("mesh {mi}: a primitive names an accessor that does not exist"),
-                ));
-            }
-        }
-    }
-    if j.nodes
-        .iter()
-        .any(|n| n.mesh.is_some_and(|m| m.value() >= j.meshes.len()))
-    {
-        return Err(bad("nodes", "a node names a mesh that does not exist".into()));
-    }
+    let g = parse_validated(bytes).map_err(|(field, m)| bad(field, m))?;
+    let doc = &g.document;
+    let j = doc.as_json();
     let buffers = load_buffers(path, &g).map_err(|e| match e {
         BufferError::Invalid(m) => bad("buffers", m),
         BufferError::Io(path, source) => MeshFileError::Io { path, source },
@@ -205,33 +186,50 @@ mod tests {
         out
     }
 
-    /// `glb` with the first occurrence of `from` in its JSON replaced by `to` (the same length).
+    /// `glb(1.0, true)` with the first `from` in its JSON chunk replaced by `to`, re-chunked.
     fn glb_with(from: &[u8], to: &[u8]) -> Vec<u8> {
-        let mut b = glb(1.0, true);
-        let at = b.windows(from.len()).position(|w| w == from).unwrap();
-        b[at..at + to.len()].copy_from_slice(to);
-        b
+        let b = glb(1.0, true);
+        let n = u32::from_le_bytes(b[12..16].try_into().unwrap()) as usize;
+        let (json, bin) = (&b[20..20 + n], &b[20 + n..]);
+        let at = json.windows(from.len()).position(|w| w == from).unwrap();
+        let mut json = [&json[..at], to, &json[at + from.len()..]].concat();
+        while json.len() % 4 != 0 {
+            json.push(b' ');
+        }
+        let mut out = b[..12].to_vec();
+        out[8..12].copy_from_slice(&((12 + 8 + json.len() + bin.len()) as u32).to_le_bytes());
+        out.extend((json.len() as u32).to_le_bytes());
+        out.extend(b"JSON");
+        out.extend(json);
+        out.extend(bin);
+        out
     }
 
-    /// A primitive whose indices name one accessor past the last is refused with an error naming
-    /// the file. (The gltf crate's own validation refuses it before `parse`'s bounds check, which
-    /// makes mutants of that check's `indices` half unreachable: notes/mutants.md.)
+    /// A primitive naming one accessor past the last, as its indices, an attribute or a morph
+    /// target, is refused with an error naming the file and field. (An attribute used to panic inside
+    /// the gltf crate's own validation, which follows the POSITION index unchecked: found by mutation
+    /// testing in session 21.)
     #[test]
-    fn indices_one_past_the_last_accessor_are_refused() {
-        let e = parse(Path::new("q.glb"), &glb_with(br#""indices":2"#, br#""indices":3"#)).unwrap_err();
-        assert!(
-            e.to_string().contains("q.glb") && e.to_string().contains("indices"),
-            "{e}"
-        );
-    }
-
-    /// The same for an attribute: today gltf-json 1.4.1's validation panics on it (mesh.rs:151
-    /// indexes the accessors) before `parse`'s own check runs.
-    #[test]
-    #[ignore = "a known bug, found by mutation testing in session 21: gltf-json panics validating an out-of-range attribute accessor; fix: parse without validation, check bounds, then validate"]
-    fn an_attribute_one_past_the_last_accessor_is_refused() {
-        let e = parse(Path::new("q.glb"), &glb_with(br#""POSITION":0"#, br#""POSITION":3"#)).unwrap_err();
-        assert!(e.to_string().contains("q.glb"), "{e}");
+    fn an_accessor_one_past_the_last_is_refused() {
+        for (from, to) in [
+            (&br#""indices":2"#[..], &br#""indices":3"#[..]),
+            (br#""POSITION":0"#, br#""POSITION":3"#),
+            (br#""TEXCOORD_0":1"#, br#""TEXCOORD_0":3"#),
+        ] {
+            let e = parse(Path::new("q.glb"), &glb_with(from, to)).unwrap_err().to_string();
+            assert!(
+                e.contains("q.glb: meshes:") && e.contains("names an accessor that does not exist"),
+                "{e}"
+            );
+        }
+        let b = glb_with(br#""TEXCOORD_0":1}"#, br#""TEXCOORD_0":1},"targets":[{"POSITION":7}]"#);
+        let e = parse(Path::new("q.glb"), &b).unwrap_err().to_string();
+        assert!(e.contains("q.glb: meshes:"), "{e}");
+        // A node naming a mesh past the last.
+        let e = parse(Path::new("q.glb"), &glb_with(br#""mesh":0"#, br#""mesh":1"#))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("q.glb: nodes:"), "{e}");
     }
 
     #[test]

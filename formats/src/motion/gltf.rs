@@ -117,9 +117,8 @@ pub fn parse(path: &Path, bytes: &[u8], opts: &GltfOptions) -> Result<Motion, Mo
     if !(opts.fps.is_finite() && opts.fps > 0.0) {
         return Err(bad("fps", format!("sampling rate must be > 0, got {}", opts.fps)));
     }
-    let g = gltf::Gltf::from_slice(bytes).map_err(|e| bad("gltf", format!("not a valid glTF/GLB: {e}")))?;
+    let g = parse_validated(bytes).map_err(|(field, m)| bad(field, m))?;
     let doc = &g.document;
-    check_indices(doc).map_err(|m| bad("gltf", m))?;
     let buffers = load_buffers(path, &g).map_err(|e| match e {
         BufferError::Invalid(m) => bad("buffers", m),
         BufferError::Io(p, e) => MotionError::io(&p, e),
@@ -349,6 +348,55 @@ pub fn parse(path: &Path, bytes: &[u8], opts: &GltfOptions) -> Result<Motion, Mo
     };
     m.validate()?;
     Ok(m)
+}
+
+/// The document of glTF JSON or GLB bytes, validated as `gltf::Gltf::from_slice` would, but with the
+/// indices that validation itself follows checked first: its primitive hook indexes the POSITION
+/// accessor unchecked, so a primitive naming one past the last panicked inside the gltf crate
+/// (found by mutation testing, session 21). Then [`check_indices`]. `Err((field, message))`.
+pub(crate) fn parse_validated(bytes: &[u8]) -> Result<gltf::Gltf, (&'static str, String)> {
+    use gltf::json::validation::Validate;
+    let g =
+        gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| ("gltf", format!("not a valid glTF/GLB: {e}")))?;
+    let j = g.document.as_json();
+    let accessors = j.accessors.len();
+    for (mi, m) in j.meshes.iter().enumerate() {
+        for p in &m.primitives {
+            let mut targets = p
+                .targets
+                .iter()
+                .flatten()
+                .flat_map(|t| [t.positions, t.normals, t.tangents])
+                .flatten();
+            let ok = p.attributes.values().all(|a| a.value() < accessors)
+                && p.indices.is_none_or(|a| a.value() < accessors)
+                && targets.all(|a| a.value() < accessors);
+            if !ok {
+                return Err((
+                    "meshes",
+                    format!("mesh {mi}: a primitive names an accessor that does not exist"),
+                ));
+            }
+        }
+    }
+    if j.nodes
+        .iter()
+        .any(|n| n.mesh.is_some_and(|m| m.value() >= j.meshes.len()))
+    {
+        return Err(("nodes", "a node names a mesh that does not exist".into()));
+    }
+    let mut errors = Vec::new();
+    j.validate(j, gltf::json::Path::new, &mut |path, e| {
+        errors.push(format!("{}: {e}", path()))
+    });
+    if !errors.is_empty() {
+        return Err((
+            "gltf",
+            format!("not a valid glTF/GLB: invalid glTF: {}", errors.join("; ")),
+        ));
+    }
+    check_indices(&g.document).map_err(|m| ("gltf", m))?;
+    Ok(g)
 }
 
 /// Index and enum checks the gltf crate's validation leaves to its accessors, which unwrap (fuzzed
