@@ -148,6 +148,12 @@ mod tests {
     /// A GLB by hand (the spec's layout, independent of the gltf crate's writer): one node scaled by
     /// `scale` holding a quad of two triangles with UVs.
     fn glb(scale: f32, with_indices: bool) -> Vec<u8> {
+        let (json, bin) = glb_parts(scale, with_indices);
+        chunked(&json, &bin)
+    }
+
+    /// The JSON and the binary chunk of [`glb`].
+    fn glb_parts(scale: f32, with_indices: bool) -> (String, Vec<u8>) {
         let pos: [[f32; 3]; 4] = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]];
         let uv: [[f32; 2]; 4] = [[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]];
         let idx: [u16; 6] = [0, 1, 2, 0, 2, 3];
@@ -168,8 +174,13 @@ mod tests {
                          {{"bufferView":2,"componentType":5123,"count":6,"type":"SCALAR"}}]}}"#,
             bin.len()
         );
-        let mut json = json.into_bytes();
-        while json.len() % 4 != 0 {
+        (json, bin)
+    }
+
+    /// A GLB of the JSON (padded with spaces) and binary chunks.
+    fn chunked(json: &str, bin: &[u8]) -> Vec<u8> {
+        let mut json = json.as_bytes().to_vec();
+        while !json.len().is_multiple_of(4) {
             json.push(b' ');
         }
         let total = 12 + 8 + json.len() + 8 + bin.len();
@@ -186,23 +197,11 @@ mod tests {
         out
     }
 
-    /// `glb(1.0, true)` with the first `from` in its JSON chunk replaced by `to`, re-chunked.
-    fn glb_with(from: &[u8], to: &[u8]) -> Vec<u8> {
-        let b = glb(1.0, true);
-        let n = u32::from_le_bytes(b[12..16].try_into().unwrap()) as usize;
-        let (json, bin) = (&b[20..20 + n], &b[20 + n..]);
-        let at = json.windows(from.len()).position(|w| w == from).unwrap();
-        let mut json = [&json[..at], to, &json[at + from.len()..]].concat();
-        while json.len() % 4 != 0 {
-            json.push(b' ');
-        }
-        let mut out = b[..12].to_vec();
-        out[8..12].copy_from_slice(&((12 + 8 + json.len() + bin.len()) as u32).to_le_bytes());
-        out.extend((json.len() as u32).to_le_bytes());
-        out.extend(b"JSON");
-        out.extend(json);
-        out.extend(bin);
-        out
+    /// `glb(1.0, true)` with the first `from` in its JSON replaced by `to`.
+    fn glb_with(from: &str, to: &str) -> Vec<u8> {
+        let (json, bin) = glb_parts(1.0, true);
+        assert!(json.contains(from), "the fixture has `{from}`");
+        chunked(&json.replacen(from, to, 1), &bin)
     }
 
     /// A primitive naming one accessor past the last, as its indices, an attribute or a morph
@@ -212,9 +211,9 @@ mod tests {
     #[test]
     fn an_accessor_one_past_the_last_is_refused() {
         for (from, to) in [
-            (&br#""indices":2"#[..], &br#""indices":3"#[..]),
-            (br#""POSITION":0"#, br#""POSITION":3"#),
-            (br#""TEXCOORD_0":1"#, br#""TEXCOORD_0":3"#),
+            (r#""indices":2"#, r#""indices":3"#),
+            (r#""POSITION":0"#, r#""POSITION":3"#),
+            (r#""TEXCOORD_0":1"#, r#""TEXCOORD_0":3"#),
         ] {
             let e = parse(Path::new("q.glb"), &glb_with(from, to)).unwrap_err().to_string();
             assert!(
@@ -222,11 +221,11 @@ mod tests {
                 "{e}"
             );
         }
-        let b = glb_with(br#""TEXCOORD_0":1}"#, br#""TEXCOORD_0":1},"targets":[{"POSITION":7}]"#);
+        let b = glb_with(r#""TEXCOORD_0":1}"#, r#""TEXCOORD_0":1},"targets":[{"POSITION":7}]"#);
         let e = parse(Path::new("q.glb"), &b).unwrap_err().to_string();
         assert!(e.contains("q.glb: meshes:"), "{e}");
         // A node naming a mesh past the last.
-        let e = parse(Path::new("q.glb"), &glb_with(br#""mesh":0"#, br#""mesh":1"#))
+        let e = parse(Path::new("q.glb"), &glb_with(r#""mesh":0"#, r#""mesh":1"#))
             .unwrap_err()
             .to_string();
         assert!(e.contains("q.glb: nodes:"), "{e}");
