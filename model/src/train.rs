@@ -350,7 +350,8 @@ impl Trainer {
                 ),
             });
         }
-        if c.frozen_levels > 0 || c.frozen_conditions {
+        let frozen = c.frozen_levels > 0 || c.frozen_conditions;
+        if frozen {
             self.freeze(c.frozen_levels);
         }
         let train_vae_norm = c.vae_norm && c.frozen_levels == 0 && !c.frozen_conditions;
@@ -358,7 +359,6 @@ impl Trainer {
         // The posterior noise of this step: reproducible from the seed and the step alone.
         let noise = c.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ step as u64;
         let device = batch.mask.device();
-        let frozen = c.frozen_levels > 0 || c.frozen_conditions;
         let (z_tb, code) = match inference_device(&device).filter(|_| frozen) {
             // Constants of the step: encoded where the inference kernels run (module doc).
             Some(inner) => {
