@@ -9,8 +9,9 @@
 //! every backend built; ndarray and wgpu need `--features ndarray` / `wgpu`), `--iters N`,
 //! `--torch PYTHON` (omit to skip PyTorch), `--threads N` (PyTorch's; set RAYON_NUM_THREADS for burn),
 //! `--train-steps N` (time N Adam steps of the reconstruction path of each config at batch 4 on the
-//! flex autodiff device, 0 to skip; default 2, small config only unless `--train-paper`), `--upscale fill` (the
-//! push-pull fill in place of every learned upscaler: the upscaler lever; the parts table
+//! flex autodiff device, split into forward, backward and optimiser, and the same step in PyTorch,
+//! benches/torch_train.py, where `--torch` is given; 0 to skip; default 2, small config only unless
+//! `--train-paper`), `--upscale fill` (the push-pull fill in place of every learned upscaler: the upscaler lever; the parts table
 //! names it `level i fill`).
 
 use std::collections::BTreeMap;
@@ -159,13 +160,15 @@ fn timed_sample(model: &Pyramid, conds: &Conditions, seed: u64, parts: &mut BTre
     }
 }
 
-fn torch_time(
+/// Runs one of the benches' PyTorch scripts on `config` and returns its last line's JSON.
+fn torch_json(
     python: &str,
+    script: &str,
     config: &str,
     batch: usize,
     threads: usize,
-    iters: usize,
-) -> Option<(f64, BTreeMap<String, f64>)> {
+    extra: &[String],
+) -> Option<serde_json::Value> {
     let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
     let path = match config {
         "paper" | "small" => format!("{root}/samples/models/{config}.json"),
@@ -176,7 +179,7 @@ fn torch_time(
     let wait = std::env::var("OMP_WAIT_POLICY").unwrap_or_else(|_| "PASSIVE".into());
     let out = Command::new(python)
         .env("OMP_WAIT_POLICY", wait)
-        .arg(format!("{}/benches/torch_forward.py", env!("CARGO_MANIFEST_DIR")))
+        .arg(format!("{}/benches/{script}", env!("CARGO_MANIFEST_DIR")))
         .args([
             "--config",
             &path,
@@ -185,7 +188,7 @@ fn torch_time(
             "--threads",
             &threads.to_string(),
         ])
-        .args(["--iters", &iters.to_string()])
+        .args(extra)
         .output()
         .ok()?;
     if !out.status.success() {
@@ -193,16 +196,60 @@ fn torch_time(
         return None;
     }
     let line = String::from_utf8_lossy(&out.stdout).lines().last()?.to_string();
-    let v: serde_json::Value = serde_json::from_str(&line).ok()?;
+    serde_json::from_str(&line).ok()
+}
+
+/// The value and the named parts of a PyTorch script's JSON line.
+fn torch_parts(v: &serde_json::Value, key: &str) -> Option<(f64, BTreeMap<String, f64>)> {
     let parts = v["parts"]
         .as_object()
         .map(|m| m.iter().map(|(k, x)| (k.clone(), x.as_f64().unwrap_or(0.0))).collect())
         .unwrap_or_default();
-    Some((v["ms_per_frame"].as_f64()?, parts))
+    Some((v[key].as_f64()?, parts))
 }
 
-/// Seconds per Adam step (reconstruction path, masked L2 + KL, backward, update) at `batch`.
-fn train_step_time(config: &PyramidConfig, batch: usize, steps: usize) -> f64 {
+/// PyTorch's sampling path, ms per frame, and its parts.
+fn torch_time(
+    python: &str,
+    config: &str,
+    batch: usize,
+    threads: usize,
+    iters: usize,
+) -> Option<(f64, BTreeMap<String, f64>)> {
+    let v = torch_json(
+        python,
+        "torch_forward.py",
+        config,
+        batch,
+        threads,
+        &["--iters".into(), iters.to_string()],
+    )?;
+    torch_parts(&v, "ms_per_frame")
+}
+
+/// PyTorch's training step (benches/torch_train.py), s per step, and its parts (forward, backward,
+/// optimiser).
+fn torch_train_time(
+    python: &str,
+    config: &str,
+    batch: usize,
+    threads: usize,
+    steps: usize,
+) -> Option<(f64, BTreeMap<String, f64>)> {
+    let v = torch_json(
+        python,
+        "torch_train.py",
+        config,
+        batch,
+        threads,
+        &["--steps".into(), steps.to_string()],
+    )?;
+    torch_parts(&v, "s_per_step")
+}
+
+/// Seconds per Adam step (reconstruction path, masked L2 + KL, backward, update) at `batch`, and the
+/// step's parts: forward (through the loss), backward, optimiser.
+fn train_step_time(config: &PyramidConfig, batch: usize, steps: usize) -> (f64, BTreeMap<String, f64>) {
     let device = Device::flex().autodiff();
     let mut model: Pyramid = config.init(&device);
     let [h, w] = config.atlas;
@@ -216,7 +263,9 @@ fn train_step_time(config: &PyramidConfig, batch: usize, steps: usize) -> f64 {
         .map(|m| LevelImages::downscaled(&target, &conds.template, &conds.body, &normals, m))
         .collect();
     let mut optim = AdamConfig::new().init();
-    let mut step = |model: Pyramid, seed: u64| {
+    let mut parts: BTreeMap<String, f64> = BTreeMap::new();
+    let mut step = |model: Pyramid, seed: u64, parts: &mut BTreeMap<String, f64>| {
+        let t0 = Instant::now();
         let r = model.reconstruct(&conds, &images, Some(seed)).expect("reconstruct");
         let mut loss = masked_l2(r.uv.clone(), target.clone(), conds.mask.clone());
         for (i, l) in r.levels.iter().enumerate() {
@@ -227,16 +276,27 @@ fn train_step_time(config: &PyramidConfig, batch: usize, steps: usize) -> f64 {
                     conds.level_masks[i].clone(),
                 ) + kl_divergence(&l.posterior).mul_scalar(1e-3);
         }
+        let _ = loss.clone().into_data(); // the forward pass done
+        let t1 = Instant::now();
         let grads = GradientsParams::from_grads(loss.backward(), &model);
-        optim.step(1e-4, model, grads)
+        let t2 = Instant::now();
+        let model = optim.step(1e-4, model, grads);
+        let t3 = Instant::now();
+        for (name, d) in [("forward", t1 - t0), ("backward", t2 - t1), ("optimiser", t3 - t2)] {
+            *parts.entry(name.to_string()).or_default() += d.as_secs_f64();
+        }
+        model
     };
-    model = step(model, 0); // warm-up
+    model = step(model, 0, &mut parts); // warm-up
+    parts.clear();
     let t = Instant::now();
     for s in 0..steps {
-        model = step(model, s as u64 + 1);
+        model = step(model, s as u64 + 1, &mut parts);
     }
     let _ = model;
-    t.elapsed().as_secs_f64() / steps as f64
+    let secs = t.elapsed().as_secs_f64() / steps as f64;
+    parts.values_mut().for_each(|v| *v /= steps as f64);
+    (secs, parts)
 }
 
 fn main() {
@@ -320,20 +380,37 @@ fn main() {
         }
     }
     if o.train_steps > 0 {
-        println!("\ntraining step (reconstruction path + masked L2 + KL, backward, Adam) on flex autodiff, batch 4:");
+        println!(
+            "\ntraining step (reconstruction path + masked L2 + KL, backward, Adam) on flex autodiff, batch 4, s/step (burn | torch):"
+        );
         for name in &o.configs {
             if name == "paper" && !o.train_paper {
                 continue;
             }
             let config = PyramidConfig::named_or_file(name).expect("config");
-            let secs = train_step_time(&config, 4, o.train_steps);
+            let (secs, parts) = train_step_time(&config, 4, o.train_steps);
+            let torch = o
+                .torch
+                .as_ref()
+                .and_then(|py| torch_train_time(py, name, 4, o.threads, o.train_steps));
             let frames_per_hour = 4.0 * 3600.0 / secs;
+            let vs = match &torch {
+                Some((t, _)) => format!(" | torch {t:.2} s/step, ratio {:.2}", secs / t),
+                None => String::new(),
+            };
             println!(
-                "{:<7} {secs:.2} s/step ({:.1} frames/s): {frames_per_hour:.0} frames per hour, {:.1} epochs of 3000 frames",
+                "{:<7} {secs:.2} s/step ({:.1} frames/s, {frames_per_hour:.0} frames per hour){vs}",
                 config.name,
                 4.0 / secs,
-                frames_per_hour / 3000.0
             );
+            for (part, s) in &parts {
+                let t = torch
+                    .as_ref()
+                    .and_then(|(_, tp)| tp.get(part))
+                    .map(|t| format!(" | {t:.3}"))
+                    .unwrap_or_default();
+                println!("  {part:<10} {s:.3}{t}");
+            }
         }
     }
     println!("\nper part, ms per frame (burn | torch):");

@@ -2,8 +2,8 @@
 //! and the channel LayerNorm on NCHW images both encoders and decoders use.
 
 use crate::activation::gelu;
-use crate::kernels::dense_conv;
 use crate::kernels::fused_block::{self, BlockParams, BlockWeights, floats, floats_or_zeros};
+use crate::kernels::{conv_grad, dense_conv};
 use burn::module::Param;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig, PaddingConfig2d};
@@ -141,7 +141,7 @@ impl ConvNextBlock {
 
     /// The block op by op on burn (training, the GPU, and the fused kernel's reference).
     pub fn forward_ops(&self, input: Tensor<4>) -> Tensor<4> {
-        let x = self.dwconv.forward(input.clone()); // [B, C, H, W]
+        let x = conv_grad::forward(&self.dwconv, &input).unwrap_or_else(|| self.dwconv.forward(input.clone())); // [B, C, H, W]
         let x = x.permute([0, 2, 3, 1]); // [B, H, W, C]
         let x = self.norm.forward(x); // [B, H, W, C]
         let x = self.pwconv1.forward(x); // [B, H, W, 4C]

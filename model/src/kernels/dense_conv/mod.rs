@@ -77,11 +77,13 @@ impl Out {
     }
 }
 
-/// `conv.forward(x)`, on the direct kernel where it applies (see the module docs).
+/// `conv.forward(x)`, on the direct kernel where it applies (see the module docs); in training,
+/// through `conv_grad`'s backward node where that applies.
 pub(crate) fn forward(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     let plain = conv.groups == 1 && conv.stride == [1, 1] && conv.dilation == [1, 1];
     if !(plain && flex_inference(&x) && available()) {
-        return conv.forward(x);
+        // Training on the CPU: burn's value, the crate's backward (conv_grad).
+        return super::conv_grad::forward(conv, &x).unwrap_or_else(|| conv.forward(x));
     }
     let device = x.device();
     let [batch, cin, h, w] = x.dims();
