@@ -149,7 +149,19 @@ fn same_conv(
     bias: Option<FlexTensor>,
     options: ConvOptions<2>,
 ) -> FlexTensor {
-    if kind == Kind::Depthwise || !dense_conv::available() {
+    same_conv_on(dense_conv::available(), kind, x, w, bias, options)
+}
+
+/// [`same_conv`] with the direct kernel's use given (tests run both ways on one CPU).
+fn same_conv_on(
+    direct: bool,
+    kind: Kind,
+    x: FlexTensor,
+    w: FlexTensor,
+    bias: Option<FlexTensor>,
+    options: ConvOptions<2>,
+) -> FlexTensor {
+    if kind == Kind::Depthwise || !direct {
         return Flex::conv2d(x, w, bias, options);
     }
     let (xs, [batch, cin, h, wd]) = host(x);
@@ -322,6 +334,38 @@ mod tests {
             assert!(gx < 1e-4, "x gradient differs by {gx} at {at}");
             assert!(gw < 1e-3, "weight gradient differs by {gw} at {at}");
             assert!(gb < 1e-3, "bias gradient differs by {gb} at {at}");
+        }
+    }
+
+    /// The dense convolution on the direct kernel equals burn-flex's, which runs where the CPU has
+    /// no kernel (`DRAPE_KERNELS=portable`, other architectures): both branches run here.
+    #[test]
+    #[cfg_attr(
+        not(any(host_avx512, host_avx2)),
+        ignore = "needs AVX-512F or AVX2 + FMA, the direct kernel's paths"
+    )]
+    fn the_dense_forward_is_the_same_on_either_branch() {
+        let inf = Device::flex();
+        let prim = |t: Tensor<4>| t.try_into_primitive::<Flex>().unwrap();
+        for (ci, co, k) in [(3, 32, 5), (16, 8, 3)] {
+            let x = Tensor::<4>::random([2, ci, 9, 21], Distribution::Normal(0.0, 1.0), &inf);
+            let w = Tensor::<4>::random([co, ci, k, k], Distribution::Normal(0.0, 0.2), &inf);
+            let b = Tensor::<1>::random([co], Distribution::Normal(0.0, 1.0), &inf);
+            let options = ConvOptions::new([1, 1], [k / 2, k / 2], [1, 1], 1);
+            let run = |direct| {
+                let bp = b.clone().try_into_primitive::<Flex>().unwrap();
+                let y = same_conv_on(
+                    direct,
+                    Kind::Dense,
+                    prim(x.clone()),
+                    prim(w.clone()),
+                    Some(bp),
+                    options.clone(),
+                );
+                Tensor::<4>::from_primitive::<Flex>(y)
+            };
+            let d = max_abs(run(true), run(false));
+            assert!(d < 1e-4, "{ci}->{co} k{k}: the branches differ by {d}");
         }
     }
 

@@ -244,7 +244,7 @@ mod tests {
     }
 
     #[test]
-    fn autodiff_keeps_burns_path() {
+    fn autodiff_keeps_the_input_gradient() {
         let dev = device().autodiff();
         let conv = Conv2dConfig::new([2, 3], [3, 3])
             .with_padding(PaddingConfig2d::Same)
