@@ -16,8 +16,9 @@ use glam::Vec3;
 /// live when the model shipped and below what a broken model gives (notes/training.md).
 fn bars(topology: &str) -> (f64, f64) {
     match topology {
-        // Body: measured 0.58 × (punch trousers) and 0.64 × (walk shorts), inside 0.87 / 0.23 %;
-        // the same model trained without the collision term leaves 3.1-5.4 % inside.
+        // Body: measured 0.63 × (punch trousers) and 0.61 × (walk shorts), inside 0.95 / 0.17 % (run
+        // Ba, session 22; U before it 0.64 / 0.64 ×, 0.87 / 0.23 %); the same model trained without
+        // the collision term leaves 3.1-5.4 % inside.
         "body" => (0.8, 1.5),
         // Skirt: measured 0.68 × (walk skirt) and 0.68 × (punch dress), inside 0.40 / 1.54 % (run Kv,
         // session 21; Ks before it 0.68 / 0.70 ×, 0.37 / 1.64 %); session 19's Kg, 2.5 % inside over
