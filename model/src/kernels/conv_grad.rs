@@ -345,6 +345,10 @@ mod tests {
         ignore = "needs AVX-512F or AVX2 + FMA, the direct kernel's paths"
     )]
     fn the_dense_forward_is_the_same_on_either_branch() {
+        assert!(
+            dense_conv::available(),
+            "the direct kernel cannot run (DRAPE_KERNELS forces another path)"
+        );
         let inf = Device::flex();
         let prim = |t: Tensor<4>| t.try_into_primitive::<Flex>().unwrap();
         for (ci, co, k) in [(3, 32, 5), (16, 8, 3)] {
