@@ -28,6 +28,7 @@ def main():
     ap.add_argument("--batch", type=int, default=1)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--iters", type=int, default=3)
+    ap.add_argument("--channels-last", action="store_true", help="NHWC memory format for modules and inputs")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     cfg = json.load(open(a.config))
@@ -41,6 +42,10 @@ def main():
     mask[:, :, H // 2 + H // 16 : H - H // 16, W // 8 : W - W // 8] = 1
     template = torch.randn(B, 3, H, W) * mask
     body = torch.randn(B, 3, H, W) * mask
+    if a.channels_last:
+        pyr = pyr.to(memory_format=torch.channels_last)
+        vn_dec = vn_dec.to(memory_format=torch.channels_last)
+        mask, template, body = (x.contiguous(memory_format=torch.channels_last) for x in (mask, template, body))
     res = [tuple(l["resolution"]) for l in cfg["levels"]]
     masks = [(F.avg_pool2d(mask, H // r[0]) >= 0.5).float() if r[0] != H else mask for r in res]
     lat_c, lh, lw = cfg["latent"]

@@ -49,12 +49,12 @@ def main():
     ap.add_argument("--batch", type=int, default=4)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--steps", type=int, default=3)
+    ap.add_argument("--channels-last", action="store_true", help="NHWC memory format for modules and inputs")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     cfg = json.load(open(config_path(a.config)))
     torch.manual_seed(0)
     pyr = Pyramid(cfg).train()  # BatchNorm on batch statistics, as burn's on the autodiff device
-    opt = torch.optim.Adam(pyr.parameters(), lr=1e-4)
     B = a.batch
     H, W = cfg["atlas"]
     # The bench's mask: two atlas halves, each inset by H/16 rows and W/8 columns.
@@ -65,6 +65,12 @@ def main():
     body = torch.randn(B, 3, H, W) * mask
     normals = torch.randn(B, 3, H, W) * mask
     target = torch.randn(B, 3, H, W) * 0.3 * mask
+    if a.channels_last:
+        pyr = pyr.to(memory_format=torch.channels_last)
+        mask, template, body, normals, target = (
+            x.contiguous(memory_format=torch.channels_last) for x in (mask, template, body, normals, target)
+        )
+    opt = torch.optim.Adam(pyr.parameters(), lr=1e-4)
     res = [tuple(l["resolution"]) for l in cfg["levels"]]
 
     def down(x, r):
