@@ -16,8 +16,8 @@ use glam::Vec3;
 /// live when the model shipped and below what a broken model gives (notes/training.md).
 fn bars(topology: &str) -> (f64, f64) {
     match topology {
-        // Body: measured 0.63 × (punch trousers) and 0.61 × (walk shorts), inside 0.95 / 0.17 % (run
-        // Ba, session 22; U before it 0.64 / 0.64 ×, 0.87 / 0.23 %); the same model trained without
+        // Body: measured 0.62 × (punch trousers) and 0.60 × (walk shorts), inside 0.85 / 0.17 % (run
+        // Bb, session 22; U before it 0.64 / 0.64 ×, 0.87 / 0.23 %); the same model trained without
         // the collision term leaves 3.1-5.4 % inside.
         "body" => (0.8, 1.5),
         // Skirt: measured 0.68 × (walk skirt) and 0.68 × (punch dress), inside 0.40 / 1.54 % (run Kv,
