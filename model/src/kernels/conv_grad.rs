@@ -13,8 +13,8 @@
 //! output gradient [B, Co, H, W] and ⋆ cross-correlation at padding p:
 //!
 //! - input gradient: dL/dx = g ⋆ w', w'[i, o, u, v] = w[o, i, k−1−u, k−1−v] (the kernel flipped, its
-//!   channel axes swapped; per channel for a depthwise one): one forward convolution, on
-//!   burn-flex's fast forward paths;
+//!   channel axes swapped; per channel for a depthwise one): one forward convolution, on the
+//!   direct kernel (dense) or burn-flex's fast depthwise path;
 //! - weight gradient: dL/dw[o, i, u, v] = Σ_{b,q} g[b, o, q] · x[b, i, q + (u, v) − p] (x zero
 //!   outside): for a dense convolution a matrix product of g [Co, HW] with the shifted copies of x
 //!   [Ci·k·k, HW] per image (gemm); for a depthwise one k·k dot products of rows per channel;
@@ -164,23 +164,13 @@ fn same_conv_on(
     if kind == Kind::Depthwise || !direct {
         return Flex::conv2d(x, w, bias, options);
     }
-    let (xs, [batch, cin, h, wd]) = host(x);
-    let (ws, [cout, _, k, _]) = host(w);
+    let (xs, x_dims) = host(x);
+    let (ws, w_dims) = host(w);
     let bs = bias.map(|b| floats(Tensor::<1>::from_primitive::<Flex>(b)));
-    let p = k / 2;
-    let shape = ConvShape {
-        batch,
-        cin,
-        h,
-        w: wd,
-        cout,
-        kh: k,
-        kw: k,
-        pad: [p; 4],
-    };
+    let s = ConvShape::of(x_dims, w_dims, [w_dims[2] / 2; 4]); // "same": p = k / 2 on every side
     to_flex(
-        dense_conv::conv2d_f32(&xs, &ws, bs.as_deref(), &shape),
-        [batch, cout, h, wd],
+        dense_conv::conv2d_f32(&xs, &ws, bs.as_deref(), &s),
+        [s.batch, s.cout, s.h, s.w],
     )
 }
 

@@ -41,6 +41,21 @@ pub(crate) struct ConvShape {
 }
 
 impl ConvShape {
+    /// The geometry of input `[B, Cin, H, W]` ⋆ weight `[Cout, Cin, kh, kw]` with `pad` (top,
+    /// bottom, left, right).
+    pub(crate) fn of([batch, cin, h, w]: [usize; 4], [cout, _, kh, kw]: [usize; 4], pad: [usize; 4]) -> Self {
+        ConvShape {
+            batch,
+            cin,
+            h,
+            w,
+            cout,
+            kh,
+            kw,
+            pad,
+        }
+    }
+
     /// Output height and width.
     pub(crate) fn out_hw(&self) -> [usize; 2] {
         let [t, b, l, r] = self.pad;
@@ -82,28 +97,18 @@ impl Out {
 pub(crate) fn forward(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     let plain = conv.groups == 1 && conv.stride == [1, 1] && conv.dilation == [1, 1];
     if !(plain && flex_inference(&x) && available()) {
-        // Training on the CPU: burn's value, the crate's backward (conv_grad).
+        // Training on the CPU: conv_grad's node (this kernel's value, its own backward), else burn's.
         return super::conv_grad::forward(conv, &x).unwrap_or_else(|| conv.forward(x));
     }
     let device = x.device();
-    let [batch, cin, h, w] = x.dims();
-    let [cout, _, kh, kw] = conv.weight.dims();
-    let shape = ConvShape {
-        batch,
-        cin,
-        h,
-        w,
-        cout,
-        kh,
-        kw,
-        pad: padding(&conv.padding, [kh, kw]),
-    };
+    let [_, _, kh, kw] = conv.weight.dims();
+    let shape = ConvShape::of(x.dims(), conv.weight.dims(), padding(&conv.padding, [kh, kw]));
     let x = floats(x); // [B, Cin, H, W]
     let weight = floats(conv.weight.val()); // [Cout, Cin, kh, kw]
     let bias = conv.bias.as_ref().map(|b| floats(b.val())); // [Cout]
     let y = conv2d_f32(&x, &weight, bias.as_deref(), &shape);
     let [ho, wo] = shape.out_hw();
-    Tensor::from_data(TensorData::new(y, [batch, cout, ho, wo]), &device)
+    Tensor::from_data(TensorData::new(y, [shape.batch, shape.cout, ho, wo]), &device)
 }
 
 /// Top, bottom, left, right padding of a stride-1 conv, as burn's `PaddingConfig2d` gives it (`Same`
@@ -165,16 +170,7 @@ mod tests {
         );
         let x = input.dims();
         let [cout, cin, kh, kw] = conv.weight.dims();
-        let s = ConvShape {
-            batch: x[0],
-            cin,
-            h: x[2],
-            w: x[3],
-            cout,
-            kh,
-            kw,
-            pad: padding(&conv.padding, [kh, kw]),
-        };
+        let s = ConvShape::of(x, conv.weight.dims(), padding(&conv.padding, [kh, kw]));
         let input = floats(input);
         let weight = floats(conv.weight.val());
         let bias = conv.bias.as_ref().map(|b| floats(b.val()));
