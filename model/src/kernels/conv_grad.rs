@@ -185,44 +185,82 @@ fn to_flex(v: Vec<f32>, shape: [usize; 4]) -> FlexTensor {
     t.try_into_primitive::<Flex>().expect("a flex tensor")
 }
 
-/// dL/dw `[Co, Ci, k, k]` of a dense "same" convolution: per image b, its shifted input copies
-/// `[Ci·k·k, HW]` (row (i, u, v) holds x[b, i] shifted by (u − p, v − p), zero outside) times the
-/// transpose of g_b `[Co, HW]`, summed over the batch and transposed; the products on burn-flex's
-/// gemm.
+/// dL/dw `[Co, Ci, k, k]` of a dense "same" convolution, one gemm per image and kernel tap (u, v)
+/// with no shifted copies: x is zero-padded once to rows of width W + 2p and g laid out on the same
+/// row width (zeros in its last 2p columns), so that tap (u, v)'s window of every padded input plane
+/// is one contiguous run, offset u·(W + 2p) + v, of the length of g's rows, and
+/// dL/dw[·, ·, u, v] `[Co, Ci]` = Σ_b g'_b `[Co, L]` · window_b(u, v)ᵀ `[L, Ci]`, L = H·(W + 2p).
+/// The taps run in parallel. (The first version materialised the shifted copies, `[B, Ci·k·k, HW]`:
+/// 105 MB for the level-1 upscaler's 32 → 16 convolution, and its weight gradient took 4.4 × the
+/// convolution's forward time, memory-bound; notes/model-perf.md, session 23.)
 fn dense_weight_grad(x: FlexTensor, g: FlexTensor, [co, ci, k]: [usize; 3]) -> FlexTensor {
     let (xs, [b, _, h, w]) = host(x);
-    let hw = h * w;
-    let rows = ci * k * k;
-    let mut col = vec![0.0f32; b * rows * hw]; // [B, Ci·k·k, HW]
-    col.par_chunks_mut(hw).enumerate().for_each(|(r, dst)| {
-        let (bi, rem) = (r / rows, r % rows);
-        let (i, u, v) = (rem / (k * k), rem / k % k, rem % k);
-        shifted_copy(
-            &xs[(bi * ci + i) * hw..(bi * ci + i + 1) * hw],
-            [h, w],
-            [u, v],
-            k / 2,
-            dst,
-        );
-    });
-    let dev = Device::flex();
-    let g = Tensor::<4>::from_primitive::<Flex>(g).reshape([b, co, hw]); // [B, Co, HW]
-    let col = Tensor::<3>::from_data(TensorData::new(col, [b, rows, hw]), &dev); // [B, Ci·k·k, HW]
-    // colᵀ's product the other way round: gemm ran g · colᵀ (colᵀ a strided view) 6× slower
-    // (110 against 18 ms at [4, 16, 8192] and [4, 800, 8192], one thread).
-    let gw_t = col.matmul(g.swap_dims(1, 2)).sum_dim(0); // [1, Ci·k·k, Co]
-    let gw = gw_t.reshape([rows, co]).transpose().reshape([co, ci, k, k]); // [Co, Ci, k, k]
-    gw.try_into_primitive::<Flex>().expect("a flex tensor")
-}
-
-/// `dst[q] = src[q + (u − p, v − p)]` over an `[h, w]` plane, zero where that lies outside.
-fn shifted_copy(src: &[f32], [h, w]: [usize; 2], [u, v]: [usize; 2], p: usize, dst: &mut [f32]) {
-    let (i0, i1) = (p.saturating_sub(u), (h + p).saturating_sub(u).min(h));
-    let (j0, j1) = (p.saturating_sub(v), (w + p).saturating_sub(v).min(w));
-    for i in i0..i1 {
-        let si = (i + u - p) * w;
-        dst[i * w + j0..i * w + j1].copy_from_slice(&src[si + j0 + v - p..si + j1 + v - p]);
+    let (gs, _) = host(g);
+    let p = k / 2;
+    let wp = w + 2 * p; // the padded row width
+    let plane = (h + 2 * p) * wp; // one padded input plane
+    let len = h * wp; // one output plane on padded rows: every window's length
+    // [B, Ci, H + 2p, W + 2p], and k spare zeros: the last window runs up to k − 2 elements past
+    // its plane's end (over columns where g' is zero; within the buffer, the next plane or these).
+    let mut xp = vec![0.0f32; b * ci * plane + k];
+    xp[..b * ci * plane]
+        .par_chunks_mut(plane)
+        .zip(xs.par_chunks(h * w))
+        .for_each(|(dst, src)| {
+            for (r, row) in src.chunks_exact(w).enumerate() {
+                dst[(r + p) * wp + p..(r + p) * wp + p + w].copy_from_slice(row);
+            }
+        });
+    let mut gp = vec![0.0f32; b * co * len]; // [B, Co, H, W + 2p], zero in the last 2p columns
+    gp.par_chunks_mut(wp)
+        .zip(gs.par_chunks(w))
+        .for_each(|(dst, src)| dst[..w].copy_from_slice(src));
+    let taps: Vec<Vec<f32>> = (0..k * k)
+        .into_par_iter()
+        .map(|tap| {
+            let off = (tap / k) * wp + tap % k;
+            let mut dw = vec![0.0f32; co * ci]; // [Co, Ci] at tap (u, v)
+            for bi in 0..b {
+                let lhs = &gp[bi * co * len..(bi + 1) * co * len]; // [Co, L], rows contiguous
+                let rhs = &xp[bi * ci * plane + off..]; // column i: plane i's window
+                debug_assert!((ci - 1) * plane + len <= rhs.len());
+                // SAFETY: every index the product reads lies inside `lhs` ([Co, L] at row stride L)
+                // or `rhs` (Ci columns of L elements at stride `plane`, asserted above), and `dw`
+                // holds the [Co, Ci] it writes; the three slices do not overlap.
+                unsafe {
+                    gemm::gemm(
+                        co,
+                        ci,
+                        len,
+                        dw.as_mut_ptr(),
+                        1,
+                        ci as isize,
+                        bi > 0,
+                        lhs.as_ptr(),
+                        1,
+                        len as isize,
+                        rhs.as_ptr(),
+                        plane as isize,
+                        1,
+                        1.0,
+                        1.0,
+                        false,
+                        false,
+                        false,
+                        gemm::Parallelism::None,
+                    );
+                }
+            }
+            dw
+        })
+        .collect();
+    let mut out = vec![0.0f32; co * ci * k * k]; // [Co, Ci, k, k]
+    for (tap, dw) in taps.iter().enumerate() {
+        for (oi, v) in dw.iter().enumerate() {
+            out[oi * k * k + tap] = *v;
+        }
     }
+    to_flex(out, [co, ci, k, k])
 }
 
 /// dL/dw `[C, 1, k, k]` of a depthwise "same" convolution: per channel (in parallel) and image,
