@@ -2,6 +2,7 @@
 """Perturbed variants of DeepMimic humanoid clips, for training-data diversity (issue 15 §1).
 
 usage: perturb_deepmimic.py IN.txt... --out DIR [--variants K] [--seed S] [--first F]
+                            [--amplitude LO HI]
        (writes DIR/STEM_pF.txt .. DIR/STEM_p(F+K-1).txt; F defaults to 1)
 
 Each variant keeps the clip's root path and orientation (so it still stands, walks or spins as the
@@ -12,6 +13,13 @@ changes the cloth's dynamics). Amplitudes follow the joints' freedom in the clip
 X forward, Z lateral: rotation about Z flexes a hip or bends the chest forward, about X abducts,
 about Y twists): large in flexion, small in abduction so the legs do not cross. The 1-DoF knees and
 elbows stay within their anatomical range (knee -2.3..0 rad, elbow 0..2.5 rad).
+
+`--amplitude LO HI` (off by default) first scales the clip's own joint rotations towards the rest
+pose: each limb group (legs, trunk, arms) by its own slowly varying factor in [LO, HI] (a Wave
+mapped onto the range), a joint's rotation vector times the factor and a hinge's angle likewise.
+The offsets only restyle a performance; the scale makes new ones between it and standing (a run at
+half its amplitude strides like a jog, a kick at 0.6 is a knee raise), so the pose space between
+the training clips and the rest pose is covered.
 
 A variant belongs to its original's side of the train/validation split (stages' `split_of` strips
 the `_pK` suffix as it does `_mirror`), so never perturb a validation motion into training.
@@ -75,6 +83,21 @@ class Wave:
         return sum(math.sin(2 * math.pi * t / p + ph) for p, ph in self.terms) / len(self.terms)
 
 
+def to_rotvec(q):
+    w, x, y, z = q if q[0] >= 0 else [-c for c in q]
+    s = math.sqrt(x * x + y * y + z * z)
+    if s < 1e-12:
+        return [0.0, 0.0, 0.0]
+    t = 2 * math.atan2(s, w)
+    return [x / s * t, y / s * t, z / s * t]
+
+
+# Which factor of `--amplitude` scales a joint.
+GROUP = {"chest": "trunk", "neck": "trunk", "r_hip": "legs", "l_hip": "legs", "r_knee": "legs",
+         "l_knee": "legs", "r_ankle": "legs", "l_ankle": "legs", "r_shoulder": "arms",
+         "l_shoulder": "arms", "r_elbow": "arms", "l_elbow": "arms"}
+
+
 def split(f):
     parts, i = {}, 0
     for name, n in LAYOUT:
@@ -84,14 +107,24 @@ def split(f):
     return parts
 
 
-def perturb(frames, rng):
+def perturb(frames, rng, amplitude=None):
     speed = rng.uniform(0.8, 1.25)
     waves = {j: [Wave(rng) for _ in range(3)] for j in AMPLITUDE}
     hinge_waves = {j: Wave(rng) for j in HINGE}
+    # Drawn after the offsets' waves so that a run without --amplitude makes the files it always has.
+    scale_waves = {g: Wave(rng) for g in ("legs", "trunk", "arms")} if amplitude else None
     out, t = [], 0.0
     for f in frames:
         p = split(f)
         p["dt"] = [p["dt"][0] / speed]
+        if amplitude:
+            lo, hi = amplitude
+            k = {g: lo + (hi - lo) * (w(t) + 1) / 2 for g, w in scale_waves.items()}
+            for j, g in GROUP.items():
+                if j in HINGE:
+                    p[j] = [p[j][0] * k[g]]
+                else:
+                    p[j] = from_rotvec([c * k[g] for c in to_rotvec(p[j])])
         for j, amp in AMPLITUDE.items():
             v = [a * w(t) for a, w in zip(amp, waves[j])]
             p[j] = normalised(qmul(p[j], from_rotvec(v)))
@@ -111,6 +144,7 @@ def main():
     # A later round of variants numbers on from the last one, so that it never overwrites a file
     # an earlier round (perhaps of another seed) wrote and a data set already simulated.
     ap.add_argument("--first", type=int, default=1)
+    ap.add_argument("--amplitude", type=float, nargs=2, metavar=("LO", "HI"))
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
     for p in a.inputs:
@@ -119,7 +153,7 @@ def main():
         for k in range(a.first, a.first + a.variants):
             rng = random.Random(f"{a.seed}/{stem}/{k}")
             v = dict(d)
-            v["Frames"] = perturb(d["Frames"], rng)
+            v["Frames"] = perturb(d["Frames"], rng, a.amplitude)
             with open(os.path.join(a.out, f"{stem}_p{k}.txt"), "w") as fh:
                 json.dump(v, fh)
 
