@@ -10,6 +10,7 @@ use burn::prelude::*;
 
 use crate::block::{BlockStack, LayerNorm2d, LayerNorm2dConfig};
 use crate::config::DecoderConfig;
+use crate::patch_conv;
 
 /// Upsampling after a decoder stage. Stage 0: `conv` then `norm`; later stages: `norm` then `conv`.
 #[derive(Module, Debug)]
@@ -69,9 +70,9 @@ impl Decoder {
             x = stage.blocks.forward(x); // [B, Ci, h, w]
             let up = &stage.upsample;
             x = if up.norm_first {
-                up.conv.forward(up.norm.forward(x)) // [B, Ci+1, 2h, 2w]
+                patch_conv::conv_transpose(&up.conv, up.norm.forward(x)) // [B, Ci+1, 2h, 2w]
             } else {
-                up.norm.forward(up.conv.forward(x)) // [B, Ci+1, 4h, 4w]
+                up.norm.forward(patch_conv::conv_transpose(&up.conv, x)) // [B, Ci+1, 4h, 4w]
             };
         }
         let x = x.permute([0, 2, 3, 1]); // [B, H, W, C]

@@ -8,6 +8,7 @@ use burn::prelude::*;
 
 use crate::block::{BlockStack, LayerNorm2d, LayerNorm2dConfig};
 use crate::config::{EncoderConfig, VariationalEncoderConfig};
+use crate::patch_conv;
 
 /// Stem: conv k4 s4 then LayerNorm.
 #[derive(Module, Debug)]
@@ -67,13 +68,13 @@ impl EncoderConfig {
 impl ConvNextEncoder {
     /// `[B, Cin, H, W]` → `[B, C, H/r, W/r]` with r = 4·2^(downsamplings).
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let x = self.stem.conv.forward(x); // [B, C0, H/4, W/4]
+        let x = patch_conv::conv(&self.stem.conv, x); // [B, C0, H/4, W/4]
         let mut x = self.stem.norm.forward(x); // [B, C0, H/4, W/4]
         for stage in &self.stages {
             x = stage.blocks.forward(x); // [B, Ci, h, w]
             if let Some(down) = &stage.downsample {
                 x = down.norm.forward(x); // [B, Ci, h, w]
-                x = down.conv.forward(x); // [B, Ci+1, h/2, w/2]
+                x = patch_conv::conv(&down.conv, x); // [B, Ci+1, h/2, w/2]
             }
         }
         crate::activation::tanh(x) // [B, C, 8, 4]

@@ -23,6 +23,7 @@ pub mod level;
 pub mod loss;
 pub mod motion;
 pub mod noise;
+pub mod patch_conv;
 pub mod pyramid;
 pub mod torch_import;
 pub mod train;

@@ -168,10 +168,12 @@ fn the_collision_term_keeps_the_garment_out_of_the_body() {
     eprintln!("collision cost of the sampled garment: {without:.3e} m² without the term, {with:.3e} with it");
     assert_eq!(off.collision, 0.0, "an off term is not computed");
     assert!(on.collision > 0.0 && on.total.is_finite());
-    // Measured over 80 steps: 2.2e-4 m² without the term (the fit pulls the garment inside), 2.8e-5
-    // with it (8× less).
+    // Measured over 80 steps: 1.4e-4 to 2.2e-4 m² without the term (the fit pulls the garment
+    // inside), 2.8e-5 to 4.5e-5 with it: 3.2 to 7.9× less. The spread is rounding: the same
+    // gradients summed in another order (session 23's convolution gradients, equal to burn's to
+    // 2e-5) take the unconstrained 80-step trajectory elsewhere. A term that did nothing gives 1×.
     assert!(
-        with < without / 4.0,
+        with < without / 2.5,
         "collision cost with the term {with:.3e}, without {without:.3e}"
     );
 }
