@@ -232,6 +232,15 @@ mod tests {
         assert!(why.contains("x.pc2"), "{why}");
         // A different plan is refused before the cache is read.
         assert!(verify_item(&dir, &rec, &key, 0, 4).unwrap_err().contains("frames"));
+        // The same motion stem from another folder has the same id (ids are made of stems) but is
+        // another item: its record is not this one's (a resume must simulate it, not skip it).
+        let elsewhere = ItemKey {
+            motion: "other/humanoid3d_walk.txt".into(),
+            ..key.clone()
+        };
+        assert_eq!(elsewhere.id(), rec.id);
+        let why = verify_item(&dir, &rec, &elsewhere, 0, 3).unwrap_err();
+        assert!(why.contains("record is for"), "{why}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
