@@ -557,7 +557,7 @@ fn settle(
 fn garment_binding(model: &BodyModel, body: &[Vec3], points: &[Vec3], faces: &[[u32; 3]]) -> SkinBinding {
     let (k, nj) = (model.skin.per_vertex, model.num_joints());
     let surface = BodySurface::new(body, &model.faces, 0.15);
-    let mut dense: Vec<Vec<f32>> = points
+    let dense: Vec<Vec<f32>> = points
         .iter()
         .map(|&p| {
             let mut w = vec![0f32; nj];
@@ -585,25 +585,7 @@ fn garment_binding(model: &BodyModel, body: &[Vec3], points: &[Vec3], faces: &[[
             w
         })
         .collect();
-    let mut neighbours = vec![Vec::new(); points.len()];
-    for (a, b) in drape_body::garment::mesh::unique_edges(faces) {
-        neighbours[a as usize].push(b);
-        neighbours[b as usize].push(a);
-    }
-    for _ in 0..WEIGHT_SMOOTHING {
-        dense = (0..points.len())
-            .map(|i| {
-                let nb = &neighbours[i];
-                if nb.is_empty() {
-                    return dense[i].clone();
-                }
-                let inv = 0.5 / nb.len() as f32;
-                (0..nj)
-                    .map(|j| 0.5 * dense[i][j] + inv * nb.iter().map(|&n| dense[n as usize][j]).sum::<f32>())
-                    .collect()
-            })
-            .collect();
-    }
+    let dense = smooth_weights(dense, faces, WEIGHT_SMOOTHING);
     let mut joints = Vec::with_capacity(points.len() * k);
     let mut weights = Vec::with_capacity(points.len() * k);
     for w in &dense {
@@ -635,6 +617,33 @@ fn garment_binding(model: &BodyModel, body: &[Vec3], points: &[Vec3], faces: &[[
 
 /// Sweeps of neighbour averaging of the garment's skinning weights (a few garment edges' reach).
 const WEIGHT_SMOOTHING: usize = 6;
+
+/// `rounds` of smoothing of per-vertex weight rows `dense` [N][joints] over the mesh's edges: each
+/// row becomes half its own plus half its neighbours' mean (a vertex without neighbours keeps its
+/// row). A convex combination, so rows that sum to 1 still do, and a field equal on every vertex
+/// is left as it is.
+fn smooth_weights(mut dense: Vec<Vec<f32>>, faces: &[[u32; 3]], rounds: usize) -> Vec<Vec<f32>> {
+    let mut neighbours = vec![Vec::new(); dense.len()];
+    for (a, b) in drape_body::garment::mesh::unique_edges(faces) {
+        neighbours[a as usize].push(b);
+        neighbours[b as usize].push(a);
+    }
+    for _ in 0..rounds {
+        dense = (0..dense.len())
+            .map(|i| {
+                let nb = &neighbours[i];
+                if nb.is_empty() {
+                    return dense[i].clone();
+                }
+                let inv = 0.5 / nb.len() as f32;
+                (0..dense[i].len())
+                    .map(|j| 0.5 * dense[i][j] + inv * nb.iter().map(|&n| dense[n as usize][j]).sum::<f32>())
+                    .collect()
+            })
+            .collect();
+    }
+    dense
+}
 
 /// The garment's colour in previews.
 pub const GARMENT_COLOUR: [f32; 3] = [0.85, 0.45, 0.35];
@@ -674,5 +683,36 @@ impl FitOutput {
             ),
         ];
         contact_sheet_meshes(&frames, Quat::IDENTITY)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::smooth_weights;
+
+    /// On a strip of two triangles (vertices 0-1-2-3, edges 01 02 12 13 23): the analytic first
+    /// round for a spike at vertex 0, rows that stay convex, and a uniform field left as it is.
+    #[test]
+    fn smoothing_averages_over_the_edges_and_keeps_a_uniform_field() {
+        let faces = [[0, 1, 2], [1, 3, 2]];
+        let spike = vec![vec![1.0, 0.0], vec![0.0, 1.0], vec![0.0, 1.0], vec![0.0, 1.0]];
+        let one = smooth_weights(spike.clone(), &faces, 1);
+        // Vertex 0 (neighbours 1, 2): 0.5 · 1 + 0.5 · 0 in the first joint; vertex 1 (0, 2, 3):
+        // 0.5 · 0 + 0.5 · 1/3; vertex 3 (1, 2) sees no spike.
+        let want = [[0.5, 0.5], [1.0 / 6.0, 5.0 / 6.0], [1.0 / 6.0, 5.0 / 6.0], [0.0, 1.0]];
+        for (got, want) in one.iter().zip(want) {
+            for (g, w) in got.iter().zip(want) {
+                assert!((g - w).abs() < 1e-6, "{one:?}");
+            }
+        }
+        for row in smooth_weights(spike, &faces, 6) {
+            assert!((row.iter().sum::<f32>() - 1.0).abs() < 1e-5, "{row:?}");
+            assert!(row.iter().all(|w| (0.0..=1.0).contains(w)), "{row:?}");
+        }
+        let uniform = vec![vec![0.25, 0.75]; 4];
+        assert_eq!(smooth_weights(uniform.clone(), &faces, 6), uniform);
+        // A vertex on no face keeps its row.
+        let lone = smooth_weights(vec![vec![1.0, 0.0], vec![0.0, 1.0]], &[], 3);
+        assert_eq!(lone, vec![vec![1.0, 0.0], vec![0.0, 1.0]]);
     }
 }
