@@ -1200,8 +1200,13 @@ fn training_stopped_by_a_signal_keeps_its_checkpoint_and_resumes() {
         "--quiet dataset build --val run5 --sim $D/sim --out $D/data",
         &vars,
     )));
-    let train =
-        "--quiet train --config small --levels 1 --batch 2 --steps 20 --val-frames 2 --data $D/data --out $D/run";
+    // Long enough that the last signal (2.8 s) still finds it running: 20 steps ended before it once
+    // the step ran on rayon's pool (session 24).
+    const STEPS: usize = 100;
+    let train = format!(
+        "--quiet train --config small --levels 1 --batch 2 --steps {STEPS} --val-frames 2 --data $D/data --out $D/run"
+    );
+    let train = train.as_str();
     let mut tally = Tally::default();
     for (i, (signal, delay_ms)) in [("INT", 1200), ("TERM", 2000), ("INT", 2800)].into_iter().enumerate() {
         let vars = [("D", d.join(format!("case{i}")))];
@@ -1250,8 +1255,8 @@ fn training_stopped_by_a_signal_keeps_its_checkpoint_and_resumes() {
                         "the resume failed: {}",
                         String::from_utf8_lossy(&resumed.stderr)
                     ))
-                } else if steps != 20 {
-                    Err(format!("{steps} steps logged after the resume, expected 20"))
+                } else if steps != STEPS {
+                    Err(format!("{steps} steps logged after the resume, expected {STEPS}"))
                 } else {
                     Ok(())
                 }

@@ -1,5 +1,5 @@
 //! Where a training step's time goes on the flex autodiff device: the small config's upscalers and
-//! ConvNeXt blocks at their shapes, forward and backward timed apart (best of 3), with the model's
+//! ConvNeXt blocks and LayerNorm2d at their shapes, forward and backward timed apart (best of 3), with the model's
 //! own backward node for the convolutions (`kernels::conv_grad`); `DRAPE_KERNELS=burn` times burn's
 //! ops throughout instead (notes/model-perf.md, session 22).
 //! `RAYON_NUM_THREADS=1 cargo run --release -p drape-model --example train_parts -- [B C H W]...`
@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use burn::prelude::*;
 use burn::tensor::Distribution;
-use drape_model::block::ConvNextBlockConfig;
+use drape_model::block::{ConvNextBlockConfig, LayerNorm2dConfig};
 use drape_model::config::UpscalerConfig;
 
 /// Forward (through a scalar loss) and backward ms of `f`, best of 3 after a warm-up.
@@ -59,5 +59,8 @@ fn main() {
         let r = Tensor::<4>::random([b, c, h, w], Distribution::Normal(0.0, 1.0), &dev);
         let (f, bk) = fwd_bwd(&|| block.forward_ops(x.clone()), &r);
         println!("block {b} x {c:>3} x {h:>3} x {w:>3}: forward {f:7.1} ms, backward {bk:7.1} ms");
+        let norm = LayerNorm2dConfig::new(c).init(&dev);
+        let (f, bk) = fwd_bwd(&|| norm.forward(x.clone()), &r);
+        println!("norm  {b} x {c:>3} x {h:>3} x {w:>3}: forward {f:7.1} ms, backward {bk:7.1} ms");
     }
 }

@@ -3,6 +3,7 @@
 
 use crate::activation::gelu;
 use crate::kernels::fused_block::{self, BlockParams, BlockWeights, floats, floats_or_zeros};
+use crate::kernels::norm_grad::{self, Layout};
 use crate::kernels::{conv_grad, dense_conv};
 use burn::module::Param;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
@@ -41,10 +42,11 @@ impl LayerNorm2d {
         if fused_block::channel_norm_applies(&x) {
             return fused_block::channel_norm(&self.norm, LN_EPS as f32, x);
         }
-        self.forward_ops(x)
+        // Training on the CPU: one node (the crate's), no permutes.
+        norm_grad::channel_norm(&self.norm, LN_EPS as f32, &x, Layout::Nchw).unwrap_or_else(|| self.forward_ops(x))
     }
 
-    /// The norm as burn's ops (training, the GPU, and the fast path's reference).
+    /// The norm as burn's ops (the GPU, burn's autodiff elsewhere, and the fast paths' reference).
     pub fn forward_ops(&self, x: Tensor<4>) -> Tensor<4> {
         let x = x.permute([0, 2, 3, 1]); // [B, H, W, C]
         let x = self.norm.forward(x); // [B, H, W, C]
@@ -142,8 +144,9 @@ impl ConvNextBlock {
     /// The block op by op on burn (training, the GPU, and the fused kernel's reference).
     pub fn forward_ops(&self, input: Tensor<4>) -> Tensor<4> {
         let x = conv_grad::forward(&self.dwconv, &input).unwrap_or_else(|| self.dwconv.forward(input.clone())); // [B, C, H, W]
-        let x = x.permute([0, 2, 3, 1]); // [B, H, W, C]
-        let x = self.norm.forward(x); // [B, H, W, C]
+        // [B, H, W, C]; in training on the CPU one node (the crate's) that writes channels-last.
+        let x = norm_grad::channel_norm(&self.norm, LN_EPS as f32, &x, Layout::Nhwc)
+            .unwrap_or_else(|| self.norm.forward(x.permute([0, 2, 3, 1])));
         let x = self.pwconv1.forward(x); // [B, H, W, 4C]
         let x = gelu(x); // [B, H, W, 4C]
         let x = self.pwconv2.forward(x); // [B, H, W, C]

@@ -8,3 +8,4 @@
 pub(crate) mod conv_grad;
 pub(crate) mod dense_conv;
 pub(crate) mod fused_block;
+pub(crate) mod norm_grad;
