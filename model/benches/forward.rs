@@ -388,8 +388,7 @@ fn main() {
                 continue;
             }
             let config = PyramidConfig::named_or_file(name).expect("config");
-            // On the pool, as `Trainer::step` runs (`backend::on_pool`).
-            let (secs, parts) = drape_model::backend::on_pool(|| train_step_time(&config, 4, o.train_steps));
+            let (secs, parts) = train_step_time(&config, 4, o.train_steps);
             let torch = o
                 .torch
                 .as_ref()

@@ -191,23 +191,6 @@ pub(crate) fn avx2_allowed() -> bool {
     kernel_path() == KernelPath::Avx2
 }
 
-/// Runs `f` on a worker thread of rayon's global pool (where the CPU backend's parallel loops run)
-/// and returns its result; inline when already on one.
-///
-/// Why: every op of burn-flex and of the crate's kernels is a rayon loop, and one started from a
-/// thread outside the pool is injected into it and waits on a latch, so each op costs the caller's
-/// thread a sleep and a wake-up: a training step has thousands of ops. Measured (notes/model-perf.md,
-/// session 24): the small config's training step 0.36-0.39 → 0.26-0.31 s at one rayon thread and
-/// 0.28-0.30 → 0.21-0.22 s at two. The model's entry points (sampling, reconstruction, a training
-/// step) call it, so callers (the graph's stages, the CLI) need not. `f` must not block on other
-/// work of the pool's (a channel fed by another stage): the caller's loop stays outside it.
-pub fn on_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
-    if rayon::current_thread_index().is_some() {
-        return f();
-    }
-    rayon::scope(|_| f())
-}
-
 /// Keep large freed buffers in the process for reuse (glibc only; elsewhere a no-op). Call it first
 /// thing in `main`, before threads start; it is process-wide, so a library never calls it itself.
 ///

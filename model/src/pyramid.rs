@@ -276,29 +276,27 @@ impl Pyramid {
         latents: &Latents,
         stop_after: Option<usize>,
     ) -> Result<PyramidOutput, ModelError> {
-        crate::backend::on_pool(|| {
-            conds.check(self.levels.len())?;
-            if latents.levels.len() != self.levels.len() {
-                return Err(ModelError::Input {
-                    name: "latents".into(),
-                    message: format!("{} latents for {} levels", latents.levels.len(), self.levels.len()),
-                });
-            }
-            let last = stop_after.unwrap_or(self.levels.len() - 1).min(self.levels.len() - 1);
-            let (z_cond, normals) = self.condition_code(conds, &latents.vae_norm)?;
-            let mut outputs = Vec::with_capacity(last + 1);
-            let mut carry: Option<Tensor<4>> = None;
-            for i in 0..=last {
-                let step = self.sample_level(i, conds, &z_cond, latents.levels[i].clone(), carry.take(), i == last);
-                outputs.push(step.prediction);
-                carry = step.upscaled;
-            }
-            let uv = self.to_atlas(last, outputs[last].clone(), conds);
-            Ok(PyramidOutput {
-                levels: outputs,
-                uv,
-                normals,
-            })
+        conds.check(self.levels.len())?;
+        if latents.levels.len() != self.levels.len() {
+            return Err(ModelError::Input {
+                name: "latents".into(),
+                message: format!("{} latents for {} levels", latents.levels.len(), self.levels.len()),
+            });
+        }
+        let last = stop_after.unwrap_or(self.levels.len() - 1).min(self.levels.len() - 1);
+        let (z_cond, normals) = self.condition_code(conds, &latents.vae_norm)?;
+        let mut outputs = Vec::with_capacity(last + 1);
+        let mut carry: Option<Tensor<4>> = None;
+        for i in 0..=last {
+            let step = self.sample_level(i, conds, &z_cond, latents.levels[i].clone(), carry.take(), i == last);
+            outputs.push(step.prediction);
+            carry = step.upscaled;
+        }
+        let uv = self.to_atlas(last, outputs[last].clone(), conds);
+        Ok(PyramidOutput {
+            levels: outputs,
+            uv,
+            normals,
         })
     }
 
@@ -311,19 +309,17 @@ impl Pyramid {
         conds: &Conditions,
         vae_norm_latent: &Tensor<4>,
     ) -> Result<(Tensor<4>, Tensor<4>), ModelError> {
-        crate::backend::on_pool(|| {
-            let z_tb = self
-                .conditions
-                .encode_template_body(conds.template.clone(), conds.body.clone()); // [B, Ct+Cb, 8, 4]
-            let normals = match &conds.normals {
-                Some(n) => n.clone(),
-                None => self
-                    .vae_norm
-                    .decode(vae_norm_latent.clone(), z_tb.clone(), conds.mask.clone()), // [B, 3, H, W]
-            };
-            let code = self.with_motion(self.conditions.with_normals(z_tb, normals.clone()), conds)?;
-            Ok((code, normals))
-        })
+        let z_tb = self
+            .conditions
+            .encode_template_body(conds.template.clone(), conds.body.clone()); // [B, Ct+Cb, 8, 4]
+        let normals = match &conds.normals {
+            Some(n) => n.clone(),
+            None => self
+                .vae_norm
+                .decode(vae_norm_latent.clone(), z_tb.clone(), conds.mask.clone()), // [B, 3, H, W]
+        };
+        let code = self.with_motion(self.conditions.with_normals(z_tb, normals.clone()), conds)?;
+        Ok((code, normals))
     }
 
     /// The condition code `[B, Cc, h, w]` shifted by the motion embedding of `conds.motion`; unchanged
@@ -360,23 +356,21 @@ impl Pyramid {
         previous: Option<Tensor<4>>,
         last: bool,
     ) -> LevelStep {
-        crate::backend::on_pool(|| {
-            let mask = conds.level_masks[i].clone(); // [B, 1, h, w]
-            let level_out = self.levels[i].decode(latent, z_cond.clone(), mask.clone()); // [B, 3, h, w]
-            let prediction = match previous {
-                None => level_out,
-                Some(prev) => prev + level_out, // [B, 3, h, w]
-            };
-            let upscaled = (!last && i + 1 < self.levels.len())
-                .then(|| self.upscale(i, prediction.clone(), mask, conds.level_masks[i + 1].clone())); // [B, 3, 2h, 2w]
-            LevelStep { prediction, upscaled }
-        })
+        let mask = conds.level_masks[i].clone(); // [B, 1, h, w]
+        let level_out = self.levels[i].decode(latent, z_cond.clone(), mask.clone()); // [B, 3, h, w]
+        let prediction = match previous {
+            None => level_out,
+            Some(prev) => prev + level_out, // [B, 3, h, w]
+        };
+        let upscaled = (!last && i + 1 < self.levels.len())
+            .then(|| self.upscale(i, prediction.clone(), mask, conds.level_masks[i + 1].clone())); // [B, 3, 2h, 2w]
+        LevelStep { prediction, upscaled }
     }
 
     /// Level `i`'s accumulated prediction brought to atlas resolution `[B, 3, H, W]` and masked (the
     /// last step of the sampling path when it stops after level `i`).
     pub fn prediction_at_atlas(&self, i: usize, prediction: Tensor<4>, conds: &Conditions) -> Tensor<4> {
-        crate::backend::on_pool(|| self.to_atlas(i, prediction, conds))
+        self.to_atlas(i, prediction, conds)
     }
 
     /// The reconstruction path: level 0 encodes the absolute target, later levels the residual to the
@@ -400,60 +394,58 @@ impl Pyramid {
         noise_seed: Option<u64>,
         code: Option<Tensor<4>>,
     ) -> Result<Reconstruction, ModelError> {
-        crate::backend::on_pool(|| {
-            conds.check(self.levels.len())?;
-            let normals = conds.normals.clone().ok_or_else(|| ModelError::Input {
-                name: "normals".into(),
-                message: "the reconstruction path needs the ground-truth normals".into(),
-            })?;
-            if images.len() != self.levels.len() {
-                return Err(ModelError::Input {
-                    name: "images".into(),
-                    message: format!("{} level images for {} levels", images.len(), self.levels.len()),
-                });
-            }
-            let device = conds.template.device();
-            let code = code.unwrap_or_else(|| {
-                let z_tb = self
-                    .conditions
-                    .encode_template_body(conds.template.clone(), conds.body.clone());
-                self.conditions.with_normals(z_tb, normals)
+        conds.check(self.levels.len())?;
+        let normals = conds.normals.clone().ok_or_else(|| ModelError::Input {
+            name: "normals".into(),
+            message: "the reconstruction path needs the ground-truth normals".into(),
+        })?;
+        if images.len() != self.levels.len() {
+            return Err(ModelError::Input {
+                name: "images".into(),
+                message: format!("{} level images for {} levels", images.len(), self.levels.len()),
             });
-            let z_cond = self.with_motion(code, conds)?; // [B, Cc, 8, 4]
+        }
+        let device = conds.template.device();
+        let code = code.unwrap_or_else(|| {
+            let z_tb = self
+                .conditions
+                .encode_template_body(conds.template.clone(), conds.body.clone());
+            self.conditions.with_normals(z_tb, normals)
+        });
+        let z_cond = self.with_motion(code, conds)?; // [B, Cc, 8, 4]
 
-            let mut levels = Vec::with_capacity(self.levels.len());
-            let mut upscaled: Option<Tensor<4>> = None;
-            let last = self.levels.len() - 1;
-            for (i, (level, img)) in self.levels.iter().zip(images).enumerate() {
-                let mask = conds.level_masks[i].clone(); // [B, 1, h, w]
-                let target = match &upscaled {
-                    None => img.target.clone(),
-                    Some(prev) => img.target.clone() - prev.clone(), // residual [B, 3, h, w]
-                };
-                let input = Tensor::cat(
-                    vec![target, img.template.clone(), img.body.clone(), img.normals.clone()],
-                    1,
-                ); // [B, 12, h, w]
-                let posterior = level.encode(input); // [B, C, 8, 4]
-                let eps = noise_seed.map(|s| gaussian(posterior.mean.dims(), s, i as u64, &device));
-                let z = posterior.sample(eps); // [B, C, 8, 4]
-                let level_out = level.decode(z, z_cond.clone(), mask.clone()); // [B, 3, h, w]
-                let prediction = match upscaled.take() {
-                    None => level_out,
-                    Some(prev) => prev + level_out,
-                };
-                levels.push(LevelReconstruction {
-                    prediction: prediction.clone(),
-                    posterior,
-                });
-                if i < last {
-                    upscaled = Some(self.upscale(i, prediction, mask, conds.level_masks[i + 1].clone()));
-                }
+        let mut levels = Vec::with_capacity(self.levels.len());
+        let mut upscaled: Option<Tensor<4>> = None;
+        let last = self.levels.len() - 1;
+        for (i, (level, img)) in self.levels.iter().zip(images).enumerate() {
+            let mask = conds.level_masks[i].clone(); // [B, 1, h, w]
+            let target = match &upscaled {
+                None => img.target.clone(),
+                Some(prev) => img.target.clone() - prev.clone(), // residual [B, 3, h, w]
+            };
+            let input = Tensor::cat(
+                vec![target, img.template.clone(), img.body.clone(), img.normals.clone()],
+                1,
+            ); // [B, 12, h, w]
+            let posterior = level.encode(input); // [B, C, 8, 4]
+            let eps = noise_seed.map(|s| gaussian(posterior.mean.dims(), s, i as u64, &device));
+            let z = posterior.sample(eps); // [B, C, 8, 4]
+            let level_out = level.decode(z, z_cond.clone(), mask.clone()); // [B, 3, h, w]
+            let prediction = match upscaled.take() {
+                None => level_out,
+                Some(prev) => prev + level_out,
+            };
+            levels.push(LevelReconstruction {
+                prediction: prediction.clone(),
+                posterior,
+            });
+            if i < last {
+                upscaled = Some(self.upscale(i, prediction, mask, conds.level_masks[i + 1].clone()));
             }
-            let final_level = levels[last].prediction.clone();
-            let uv = self.to_atlas(last, final_level, conds);
-            Ok(Reconstruction { levels, uv })
-        })
+        }
+        let final_level = levels[last].prediction.clone();
+        let uv = self.to_atlas(last, final_level, conds);
+        Ok(Reconstruction { levels, uv })
     }
 
     /// Level `i`'s upscaler fills the background (a level without one: the deterministic

@@ -337,133 +337,129 @@ impl Trainer {
 
     /// One Adam step on `batch` (tensors on the trainer's device).
     pub fn step(&mut self, batch: &TrainBatch) -> Result<StepLosses, ModelError> {
-        // On the pool: the step's thousands of ops start without a cross-thread wake-up each.
-        crate::backend::on_pool(|| {
-            let c = self.state.config.clone();
-            let step = self.state.step;
-            let beta = self.state.schedule.beta(&c, step);
-            if c.frozen_levels > 0 && c.frozen_levels >= self.model.levels.len() {
-                return Err(ModelError::Input {
-                    name: "frozen_levels".into(),
-                    message: format!(
-                        "{} of the pyramid's {} levels frozen: nothing would train",
-                        c.frozen_levels,
-                        self.model.levels.len()
-                    ),
-                });
+        let c = self.state.config.clone();
+        let step = self.state.step;
+        let beta = self.state.schedule.beta(&c, step);
+        if c.frozen_levels > 0 && c.frozen_levels >= self.model.levels.len() {
+            return Err(ModelError::Input {
+                name: "frozen_levels".into(),
+                message: format!(
+                    "{} of the pyramid's {} levels frozen: nothing would train",
+                    c.frozen_levels,
+                    self.model.levels.len()
+                ),
+            });
+        }
+        let frozen = c.frozen_levels > 0 || c.frozen_conditions;
+        if frozen {
+            self.freeze(c.frozen_levels);
+        }
+        let train_vae_norm = c.vae_norm && c.frozen_levels == 0 && !c.frozen_conditions;
+        let (mut conds, images) = batch.prepare(&self.pyramid);
+        // The posterior noise of this step: reproducible from the seed and the step alone.
+        let noise = c.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ step as u64;
+        let device = batch.mask.device();
+        let (z_tb, code) = match inference_device(&device).filter(|_| frozen) {
+            // Constants of the step: encoded where the inference kernels run (module doc).
+            Some(inner) => {
+                let on = |t: &Tensor<4>| t.clone().to_device(&inner);
+                let conditions = self.model.conditions.valid();
+                let z_tb = conditions.encode_template_body(on(&batch.template), on(&batch.body));
+                let normals = if c.sampled_normals {
+                    self.sampled_normals(&self.model.vae_norm.valid(), z_tb.clone(), on(&batch.mask), noise)
+                } else {
+                    on(&batch.normals)
+                };
+                let code = conditions.with_normals(z_tb.clone(), normals.clone()); // [B, Cc, 8, 4]
+                conds.normals = Some(normals.to_device(&device));
+                (z_tb.to_device(&device), Some(code.to_device(&device)))
             }
-            let frozen = c.frozen_levels > 0 || c.frozen_conditions;
-            if frozen {
-                self.freeze(c.frozen_levels);
-            }
-            let train_vae_norm = c.vae_norm && c.frozen_levels == 0 && !c.frozen_conditions;
-            let (mut conds, images) = batch.prepare(&self.pyramid);
-            // The posterior noise of this step: reproducible from the seed and the step alone.
-            let noise = c.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ step as u64;
-            let device = batch.mask.device();
-            let (z_tb, code) = match inference_device(&device).filter(|_| frozen) {
-                // Constants of the step: encoded where the inference kernels run (module doc).
-                Some(inner) => {
-                    let on = |t: &Tensor<4>| t.clone().to_device(&inner);
-                    let conditions = self.model.conditions.valid();
-                    let z_tb = conditions.encode_template_body(on(&batch.template), on(&batch.body));
-                    let normals = if c.sampled_normals {
-                        self.sampled_normals(&self.model.vae_norm.valid(), z_tb.clone(), on(&batch.mask), noise)
-                    } else {
-                        on(&batch.normals)
-                    };
-                    let code = conditions.with_normals(z_tb.clone(), normals.clone()); // [B, Cc, 8, 4]
-                    conds.normals = Some(normals.to_device(&device));
-                    (z_tb.to_device(&device), Some(code.to_device(&device)))
+            None => {
+                // The template and body code, detached: what VAE_norm reads.
+                let z_tb = self
+                    .model
+                    .conditions
+                    .encode_template_body(batch.template.clone(), batch.body.clone())
+                    .detach(); // [B, Ct+Cb, 8, 4]
+                if c.sampled_normals {
+                    let sampled = self.sampled_normals(&self.model.vae_norm, z_tb.clone(), batch.mask.clone(), noise);
+                    conds.normals = Some(sampled.detach());
                 }
-                None => {
-                    // The template and body code, detached: what VAE_norm reads.
-                    let z_tb = self
-                        .model
-                        .conditions
-                        .encode_template_body(batch.template.clone(), batch.body.clone())
-                        .detach(); // [B, Ct+Cb, 8, 4]
-                    if c.sampled_normals {
-                        let sampled =
-                            self.sampled_normals(&self.model.vae_norm, z_tb.clone(), batch.mask.clone(), noise);
-                        conds.normals = Some(sampled.detach());
-                    }
-                    (z_tb, None)
-                }
-            };
-            let r = self.model.reconstruct_with_code(&conds, &images, Some(noise), code)?;
-            let mut losses = StepLosses {
-                beta,
-                ..StepLosses::default()
-            };
-            let mut total: Option<Tensor<1>> = None;
-            let mut add = |t: Tensor<1>| {
-                total = Some(match total.take() {
-                    None => t,
-                    Some(s) => s + t,
-                })
-            };
-            for (i, l) in r.levels.iter().enumerate() {
-                let l2 = masked_l2(
-                    l.prediction.clone(),
-                    images[i].target.clone(),
-                    conds.level_masks[i].clone(),
-                );
-                let kl = kl_divergence(&l.posterior);
-                losses.levels.push(scalar(&l2));
-                losses.kl.push(scalar(&kl));
-                add(l2 + kl.mul_scalar(beta));
+                (z_tb, None)
             }
-            let last_res = self.pyramid.levels.last().map(|l| l.resolution);
-            if last_res != Some(self.pyramid.atlas) {
-                // The last level is below the atlas: its upscaled output is what users get.
-                add(masked_l2(r.uv.clone(), batch.target.clone(), batch.mask.clone()));
-            }
-            if c.collision > 0.0 {
-                let contact = batch.contact.as_ref().ok_or_else(|| ModelError::Input {
-                    name: "batch".into(),
-                    message: "the collision term needs the body contact images (a training set of format v3)".into(),
-                })?;
-                let garment = self.pyramid.target.garment(r.uv.clone(), batch.template.clone()); // [B, 3, H, W] m
-                let col = collision(
-                    garment,
-                    contact.point.clone(),
-                    contact.normal.clone(),
-                    batch.mask.clone(),
-                    c.collision_eps as f32,
-                );
-                losses.collision = scalar(&col);
-                add(col.mul_scalar(c.collision));
-            }
-            if train_vae_norm {
-                let posterior =
-                    self.model
-                        .vae_norm
-                        .encode(batch.normals.clone(), batch.template.clone(), batch.body.clone());
-                let eps = gaussian(posterior.mean.dims(), noise, VAE_NORM_STREAM, &device);
-                let z = posterior.sample(Some(eps)); // [B, Cv, 8, 4]
-                let n = self.model.vae_norm.decode(z, z_tb, batch.mask.clone()); // [B, 3, H, W]
-                let l2 = masked_l2(n, batch.normals.clone(), batch.mask.clone());
-                let kl = kl_divergence(&posterior);
-                losses.normals = scalar(&l2);
-                losses.normals_kl = scalar(&kl);
-                add(l2 + kl.mul_scalar(beta));
-            }
-            let total = total.expect("at least one level");
-            losses.total = scalar(&total);
-            if !losses.total.is_finite() {
-                return Err(ModelError::Input {
-                    name: "loss".into(),
-                    message: format!("not finite at step {step}: {losses:?}"),
-                });
-            }
-            let grads = GradientsParams::from_grads(total.backward(), &self.model);
-            let model = self.model.clone();
-            self.model = self.optim.step(c.lr_at(step), model, grads);
-            self.state.schedule.observe(&c, step, losses.reconstruction());
-            self.state.step += 1;
-            Ok(losses)
-        })
+        };
+        let r = self.model.reconstruct_with_code(&conds, &images, Some(noise), code)?;
+        let mut losses = StepLosses {
+            beta,
+            ..StepLosses::default()
+        };
+        let mut total: Option<Tensor<1>> = None;
+        let mut add = |t: Tensor<1>| {
+            total = Some(match total.take() {
+                None => t,
+                Some(s) => s + t,
+            })
+        };
+        for (i, l) in r.levels.iter().enumerate() {
+            let l2 = masked_l2(
+                l.prediction.clone(),
+                images[i].target.clone(),
+                conds.level_masks[i].clone(),
+            );
+            let kl = kl_divergence(&l.posterior);
+            losses.levels.push(scalar(&l2));
+            losses.kl.push(scalar(&kl));
+            add(l2 + kl.mul_scalar(beta));
+        }
+        let last_res = self.pyramid.levels.last().map(|l| l.resolution);
+        if last_res != Some(self.pyramid.atlas) {
+            // The last level is below the atlas: its upscaled output is what users get.
+            add(masked_l2(r.uv.clone(), batch.target.clone(), batch.mask.clone()));
+        }
+        if c.collision > 0.0 {
+            let contact = batch.contact.as_ref().ok_or_else(|| ModelError::Input {
+                name: "batch".into(),
+                message: "the collision term needs the body contact images (a training set of format v3)".into(),
+            })?;
+            let garment = self.pyramid.target.garment(r.uv.clone(), batch.template.clone()); // [B, 3, H, W] m
+            let col = collision(
+                garment,
+                contact.point.clone(),
+                contact.normal.clone(),
+                batch.mask.clone(),
+                c.collision_eps as f32,
+            );
+            losses.collision = scalar(&col);
+            add(col.mul_scalar(c.collision));
+        }
+        if train_vae_norm {
+            let posterior =
+                self.model
+                    .vae_norm
+                    .encode(batch.normals.clone(), batch.template.clone(), batch.body.clone());
+            let eps = gaussian(posterior.mean.dims(), noise, VAE_NORM_STREAM, &device);
+            let z = posterior.sample(Some(eps)); // [B, Cv, 8, 4]
+            let n = self.model.vae_norm.decode(z, z_tb, batch.mask.clone()); // [B, 3, H, W]
+            let l2 = masked_l2(n, batch.normals.clone(), batch.mask.clone());
+            let kl = kl_divergence(&posterior);
+            losses.normals = scalar(&l2);
+            losses.normals_kl = scalar(&kl);
+            add(l2 + kl.mul_scalar(beta));
+        }
+        let total = total.expect("at least one level");
+        losses.total = scalar(&total);
+        if !losses.total.is_finite() {
+            return Err(ModelError::Input {
+                name: "loss".into(),
+                message: format!("not finite at step {step}: {losses:?}"),
+            });
+        }
+        let grads = GradientsParams::from_grads(total.backward(), &self.model);
+        let model = self.model.clone();
+        self.model = self.optim.step(c.lr_at(step), model, grads);
+        self.state.schedule.observe(&c, step, losses.reconstruction());
+        self.state.step += 1;
+        Ok(losses)
     }
 
     /// The normals VAE_norm decodes from this step's prior sample, `[B, 3, H, W]` on `z_tb`'s device.
