@@ -107,4 +107,19 @@ mod tests {
         assert!((x[0] - 0.5).abs() < 1e-12 && x[1].abs() < 1e-12);
         assert!(cholesky_solve(&[1.0, 2.0, 2.0, 1.0], &[1.0, 1.0], 2).is_none());
     }
+
+    /// A 3 × 3 system whose solution has no zero component, so that the factorisation's sums run
+    /// over k ≥ 1 and every term of both substitutions enters (the 2 × 2 case above never sums past
+    /// k = 0, which hid a wrong index into the factor's rows: cargo-mutants, session 24).
+    #[test]
+    fn cholesky_solves_a_full_system() {
+        let a = [4.0, 1.0, 2.0, 1.0, 3.0, 0.0, 2.0, 0.0, 5.0];
+        let want = [1.0, -2.0, 3.0];
+        let b: Vec<f64> = (0..3).map(|i| (0..3).map(|j| a[i * 3 + j] * want[j]).sum()).collect();
+        assert_eq!(b, [8.0, -5.0, 17.0]);
+        let x = cholesky_solve(&a, &b, 3).unwrap();
+        for (got, want) in x.iter().zip(want) {
+            assert!((got - want).abs() < 1e-12, "{x:?}");
+        }
+    }
 }

@@ -84,11 +84,26 @@ fn broken_or_misplaced_garments_give_clear_errors() {
     assert!(matches!(e, RegisterError::OffBody { .. }), "{e}");
     // Too far out to be represented (a 4× inflated garment touches the body only in places).
     let fat: Vec<Vec3> = g.rest.iter().map(|p| Vec3::new(p.x * 1.6, p.y, p.z * 1.6)).collect();
-    let e = register("shorts", &fat, &g.faces, &b, &RegisterOptions::default()).unwrap_err();
-    assert!(
-        e.to_string().contains("does not fit") || matches!(e, RegisterError::OffBody { .. }),
-        "{e}"
-    );
+    let opts = RegisterOptions::default();
+    let e = register("shorts", &fat, &g.faces, &b, &opts).unwrap_err();
+    assert!(e.to_string().contains("does not fit"), "{e}");
+    // The figures the message gives are what was measured against what was asked, in % and mm
+    // (a need of 0.9 % instead of 90 % passed the text check: cargo-mutants, session 24).
+    let RegisterError::DoesNotFit {
+        covered,
+        need,
+        tol_mm,
+        mean_mm,
+        max_mm,
+        ..
+    } = e
+    else {
+        unreachable!()
+    };
+    assert_eq!(need, opts.min_covered * 100.0, "{e}");
+    assert_eq!(tol_mm, opts.fit_tolerance * 1e3, "{e}");
+    assert!((0.0..need).contains(&covered), "{e}");
+    assert!(0.0 < mean_mm && mean_mm <= max_mm && max_mm < 1e3, "{e}");
     // An OBJ that does not parse names its line.
     let e = mesh::parse_obj(std::path::Path::new("x.obj"), "v 0 0\n")
         .unwrap_err()

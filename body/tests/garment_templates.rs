@@ -351,3 +351,27 @@ fn eased_garments_start_outside_the_body() {
         assert!(worst > bound, "{kind:?}: a vertex {worst} m from the body (signed)");
     }
 }
+
+/// Skirts' and dresses' hems lie where their parameter puts them: `hem` along the leg from the hip
+/// joints (0) to the ankles (1). At the skin fit (no ease reshaping) the lowest vertex is the hem
+/// ring: measured 3.6 mm (skirt) and 2.1 mm (dress) above the line (session 24); the bound allows
+/// 1 cm below (the skin offset) to 2 cm above. A hem placed at the ankle plus `hem` metres instead moves the dress's
+/// 18 cm (cargo-mutants, session 24; the skirt's default happens to land within a millimetre).
+#[test]
+fn skirt_and_dress_hems_lie_at_their_fraction_of_the_leg() {
+    let m = body();
+    let s = skirt_topology(&m).unwrap();
+    let l = drape_body::garment::parts::Landmarks::new(&m, &m.joints(&[])).unwrap();
+    let (hip, ankle) = (l.hip[0].y.min(l.hip[1].y), l.ankle[0].y.max(l.ankle[1].y));
+    for kind in [GarmentKind::Skirt, GarmentKind::Dress] {
+        let p = GarmentParams::for_fit(kind, drape_body::garment::Fit::Skin);
+        let g = template::make(&m, &s, kind, &p, &[]).unwrap();
+        let lowest = g.rest.iter().map(|v| v.y).fold(f32::INFINITY, f32::min);
+        let hem = hip + (ankle - hip) * p.hem;
+        assert!(
+            (hem - 0.01..hem + 0.02).contains(&lowest),
+            "{}: lowest vertex at {lowest:.3} m, the hem line at {hem:.3} m",
+            kind.name()
+        );
+    }
+}

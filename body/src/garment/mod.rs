@@ -138,3 +138,27 @@ pub fn is_skirt_like(vertices: &[Vec3], faces: &[[u32; 3]], crotch_y: f32, ankle
         })
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One triangle, crotch at 0.8 m, ankles at 0.1 m. Its edge from (−0.3, 0.5) to (0.1, 0.9)
+    /// crosses the mid-plane three quarters of the way along, at y = 0.8: above the crotch's 3 cm
+    /// margin, although one end lies far below it; the edge back from (0.1, 0.9) crosses at 0.91.
+    /// So it is not skirt-like, and only the crossing's interpolation says so (a crossing taken at
+    /// the wrong fraction lands at 0.38 and calls it a skirt: cargo-mutants, session 24).
+    #[test]
+    fn an_edge_bridges_the_legs_only_where_it_crosses_below_the_crotch() {
+        let (crotch, ankle) = (0.8, 0.1);
+        let tri = |a: [f32; 2], b: [f32; 2], c: [f32; 2]| [a, b, c].map(|[x, y]| Vec3::new(x, y, 0.0)).to_vec();
+        let above = tri([-0.3, 0.5], [0.1, 0.9], [-0.35, 0.95]);
+        assert!(!is_skirt_like(&above, &[[0, 1, 2]], crotch, ankle));
+        // The same shape lowered 0.2 m: the first crossing at 0.6, between the thighs.
+        let below = tri([-0.3, 0.3], [0.1, 0.7], [-0.35, 0.75]);
+        assert!(is_skirt_like(&below, &[[0, 1, 2]], crotch, ankle));
+        // Lowered 0.9 m: both crossings (−0.1 and 0.01) below the ankles, where no leg gap is.
+        let feet = tri([-0.3, -0.4], [0.1, 0.0], [-0.35, 0.05]);
+        assert!(!is_skirt_like(&feet, &[[0, 1, 2]], crotch, ankle));
+    }
+}
