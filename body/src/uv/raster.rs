@@ -247,3 +247,59 @@ pub fn inpaint(img: &mut UvImage, holes: &[u32]) {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Background that reaches the border only by going up from it is not a hole: a column of
+    /// background open at the bottom edge, walled in by the garment on every other side. And a
+    /// pixel walled in all round is one. (A flood fill that never stepped up passed every test
+    /// before: cargo-mutants, session 24.)
+    #[test]
+    fn only_background_cut_off_from_the_border_is_a_hole() {
+        #[rustfmt::skip]
+        let column = [
+            1.0, 1.0, 1.0,
+            1.0, 0.0, 1.0,
+            1.0, 0.0, 1.0,
+            1.0, 0.0, 1.0,
+        ];
+        assert_eq!(enclosed(&column, 4, 3, 4), Vec::<u32>::new());
+        #[rustfmt::skip]
+        let ring = [
+            0.0, 0.0, 0.0, 0.0,
+            0.0, 1.0, 1.0, 1.0,
+            0.0, 1.0, 0.0, 1.0,
+            0.0, 1.0, 1.0, 1.0,
+        ];
+        assert_eq!(enclosed(&ring, 4, 4, 4), vec![10]);
+        // The same column open at the top edge of the lower half (rows 4..8 of two halves of 4):
+        // each half's own edges are its border.
+        let mut two = [1.0f32; 24];
+        for y in [4, 5, 6] {
+            two[y * 3 + 1] = 0.0;
+        }
+        assert_eq!(enclosed(&two, 8, 3, 4), Vec::<u32>::new());
+    }
+
+    /// A hole whose four neighbours are known takes their mean, in every channel.
+    #[test]
+    fn a_hole_takes_the_mean_of_its_known_neighbours() {
+        let mut img = UvImage {
+            height: 3,
+            width: 3,
+            channels: 2,
+            data: vec![0.0; 18],
+            mask: vec![1.0; 9],
+        };
+        img.mask[4] = 0.0;
+        // Up, left, right, down of the centre: 1, 3, 4, 2 in channel 0; ten times that in channel 1.
+        for (i, v) in [(1, 1.0), (3, 3.0), (5, 4.0), (7, 2.0)] {
+            img.data[i * 2] = v;
+            img.data[i * 2 + 1] = 10.0 * v;
+        }
+        inpaint(&mut img, &[4]);
+        assert_eq!(&img.data[8..10], &[2.5, 25.0]);
+    }
+}

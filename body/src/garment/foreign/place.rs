@@ -331,3 +331,29 @@ pub fn fit_scale(p: &Placement, vertices: &[Vec3], body: &BodySurface) -> Placem
         ..best
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `p ↦ R_y(yaw) · s · (up(p) − centre) + translation`, worked by hand: a Z-up file point
+    /// (1, 2, 3) is (1, 3, −2) with Y up; less the centre (1, 1, 0) it is (0, 2, −2); scaled by 1.5,
+    /// (0, 3, −3); a quarter turn about +Y takes (x, y, z) to (z, y, −x): (−3, 3, 0); placed at
+    /// (0.5, 1, 0.25): (−2.5, 4, 0.25). (A placement that multiplied the translation in passed the
+    /// fitting tests: cargo-mutants, session 24.)
+    #[test]
+    fn a_placement_turns_scales_and_moves_as_its_formula_says() {
+        let pl = Placement {
+            up: UpAxis::Z,
+            yaw: std::f32::consts::FRAC_PI_2,
+            scale: 1.5,
+            centre: Vec3::new(1.0, 1.0, 0.0),
+            translation: Vec3::new(0.5, 1.0, 0.25),
+            score: 0.0,
+            runner_up: f32::INFINITY,
+        };
+        let got = pl.apply(Vec3::new(1.0, 2.0, 3.0));
+        assert!(got.distance(Vec3::new(-2.5, 4.0, 0.25)) < 1e-5, "{got}");
+        assert_eq!(pl.apply_all(&[Vec3::new(1.0, 2.0, 3.0)]), vec![got]);
+    }
+}
