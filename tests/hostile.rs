@@ -1201,7 +1201,8 @@ fn training_stopped_by_a_signal_keeps_its_checkpoint_and_resumes() {
         &vars,
     )));
     // Long enough that the last signal (2.8 s) still finds it running: 20 steps ended before it once
-    // the step ran on rayon's pool (session 24).
+    // the step got faster (session 24's training LayerNorm node, measured with the step on rayon's
+    // pool, an experiment not kept).
     const STEPS: usize = 100;
     let train = format!(
         "--quiet train --config small --levels 1 --batch 2 --steps {STEPS} --val-frames 2 --data $D/data --out $D/run"

@@ -180,8 +180,9 @@ fn host(t: FlexTensor) -> (Vec<f32>, [usize; 4]) {
     (floats(Tensor::<4>::from_primitive::<Flex>(t)), dims)
 }
 
-fn to_flex(v: Vec<f32>, shape: [usize; 4]) -> FlexTensor {
-    let t = Tensor::<4>::from_data(TensorData::new(v, shape), &Device::flex());
+/// Host floats (row-major) as a flex primitive of `shape`.
+pub(super) fn to_flex<const D: usize>(v: Vec<f32>, shape: [usize; D]) -> FlexTensor {
+    let t = Tensor::<D>::from_data(TensorData::new(v, shape), &Device::flex());
     t.try_into_primitive::<Flex>().expect("a flex tensor")
 }
 

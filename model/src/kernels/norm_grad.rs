@@ -27,9 +27,11 @@ use burn_autodiff::checkpoint::base::Checkpointer;
 use burn_autodiff::checkpoint::strategy::NoCheckpointing;
 use burn_autodiff::grads::Gradients;
 use burn_autodiff::ops::{Backward, Ops, OpsKind};
-use burn_flex::{Flex, FlexTensor};
+use burn_flex::Flex;
 use rayon::prelude::*;
 
+use super::conv_grad::to_flex;
+use super::dense_conv::Out;
 use super::fused_block::floats;
 use crate::backend::KernelPath;
 
@@ -56,8 +58,6 @@ pub(crate) enum Layout {
 struct Norm {
     batch: usize,
     c: usize,
-    /// Pixels per image, H·W.
-    hw: usize,
     h: usize,
     w: usize,
     eps: f32,
@@ -89,6 +89,13 @@ impl Isa {
             KernelPath::Avx2 => Isa::Avx2,
             _ => Isa::Portable,
         }
+    }
+}
+
+impl Norm {
+    /// Pixels per image, H·W.
+    fn hw(&self) -> usize {
+        self.h * self.w
     }
 }
 
@@ -132,7 +139,6 @@ pub(crate) fn channel_norm(norm: &LayerNorm, eps: f32, x: &Tensor<4>, layout: La
     let n = Norm {
         batch,
         c,
-        hw: h * w,
         h,
         w,
         eps,
@@ -158,32 +164,20 @@ pub(crate) fn channel_norm(norm: &LayerNorm, eps: f32, x: &Tensor<4>, layout: La
     Some(Tensor::from_primitive::<FlexAd>(out))
 }
 
-fn to_flex<const D: usize>(v: Vec<f32>, shape: [usize; D]) -> FlexTensor {
-    let t = Tensor::<D>::from_data(TensorData::new(v, shape), &Device::flex());
-    t.try_into_primitive::<Flex>().expect("a flex tensor")
-}
-
-/// A raw pointer that tasks writing disjoint ranges share.
-#[derive(Clone, Copy)]
-struct Out(*mut f32);
-// SAFETY: each task writes only its own tile's elements (see the callers).
-unsafe impl Send for Out {}
-unsafe impl Sync for Out {}
-
 /// The tiles of the whole batch: (image, first pixel, pixels), in order.
 fn tiles(n: &Norm) -> Vec<(usize, usize, usize)> {
-    let per = n.hw.div_ceil(TILE);
+    let per = n.hw().div_ceil(TILE);
     (0..n.batch * per)
         .map(|t| {
             let (b, j0) = (t / per, t % per * TILE);
-            (b, j0, TILE.min(n.hw - j0))
+            (b, j0, TILE.min(n.hw() - j0))
         })
         .collect()
 }
 
 /// y in `n.layout` from x `[B, C, H, W]`.
 fn forward(n: &Norm, x: &[f32]) -> Vec<f32> {
-    assert_eq!(x.len(), n.batch * n.c * n.hw, "input size");
+    assert_eq!(x.len(), n.batch * n.c * n.hw(), "input size");
     let mut y = vec![0.0f32; x.len()];
     let out = Out(y.as_mut_ptr());
     tiles(n).par_chunks(TILES_PER_TASK).for_each_init(
@@ -201,7 +195,7 @@ fn forward(n: &Norm, x: &[f32]) -> Vec<f32> {
 
 /// (dL/dx `[B, C, H, W]`, dL/dγ `[C]`, dL/dβ `[C]`) from x and g (in `n.layout`).
 fn backward(n: &Norm, x: &[f32], g: &[f32]) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
-    assert_eq!(x.len(), n.batch * n.c * n.hw, "input size");
+    assert_eq!(x.len(), n.batch * n.c * n.hw(), "input size");
     assert_eq!(g.len(), x.len(), "gradient size");
     let mut dx = vec![0.0f32; x.len()];
     let out = Out(dx.as_mut_ptr());
@@ -272,62 +266,36 @@ unsafe fn dispatch_backward(
     }
 }
 
+/// `$name` = `$body` compiled with `$feature` on: the same loops, vectorised by the compiler for that
+/// instruction set.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn tile_forward_avx2(n: &Norm, x: &[f32], out: Out, b: usize, j0: usize, len: usize, s: &mut [f32]) {
-    unsafe { tile_forward(n, x, out, b, j0, len, s) }
+macro_rules! with_feature {
+    ($name:ident, $feature:literal, $body:ident($($arg:ident: $ty:ty),*)) => {
+        #[target_feature(enable = $feature)]
+        #[allow(clippy::too_many_arguments)]
+        unsafe fn $name($($arg: $ty),*) {
+            unsafe { $body($($arg),*) }
+        }
+    };
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn tile_forward_avx512(n: &Norm, x: &[f32], out: Out, b: usize, j0: usize, len: usize, s: &mut [f32]) {
-    unsafe { tile_forward(n, x, out, b, j0, len, s) }
-}
-
+with_feature!(tile_forward_avx2, "avx2,fma", tile_forward(n: &Norm, x: &[f32], out: Out, b: usize, j0: usize, len: usize, s: &mut [f32]));
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn tile_backward_avx2(
-    n: &Norm,
-    x: &[f32],
-    g: &[f32],
-    out: Out,
-    b: usize,
-    j0: usize,
-    len: usize,
-    s: &mut [f32],
-    sums: &mut [f32],
-) {
-    unsafe { tile_backward(n, x, g, out, b, j0, len, s, sums) }
-}
-
+with_feature!(tile_forward_avx512, "avx512f", tile_forward(n: &Norm, x: &[f32], out: Out, b: usize, j0: usize, len: usize, s: &mut [f32]));
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn tile_backward_avx512(
-    n: &Norm,
-    x: &[f32],
-    g: &[f32],
-    out: Out,
-    b: usize,
-    j0: usize,
-    len: usize,
-    s: &mut [f32],
-    sums: &mut [f32],
-) {
-    unsafe { tile_backward(n, x, g, out, b, j0, len, s, sums) }
-}
+with_feature!(tile_backward_avx2, "avx2,fma", tile_backward(n: &Norm, x: &[f32], g: &[f32], out: Out, b: usize, j0: usize, len: usize, s: &mut [f32], sums: &mut [f32]));
+#[cfg(target_arch = "x86_64")]
+with_feature!(tile_backward_avx512, "avx512f", tile_backward(n: &Norm, x: &[f32], g: &[f32], out: Out, b: usize, j0: usize, len: usize, s: &mut [f32], sums: &mut [f32]));
 
 /// Per pixel of the tile: μ and r = 1 / √(σ² + ε) into `mean`, `rstd` (two passes over the channel
 /// rows, as burn's and PyTorch's norms, rather than E[x²] − μ², which cancels).
 #[inline(always)]
 fn stats(n: &Norm, x: &[f32], base: usize, len: usize, mean: &mut [f32; TILE], rstd: &mut [f32; TILE]) {
-    let inv_c = 1.0 / n.c as f32;
+    let (inv_c, hw) = (1.0 / n.c as f32, n.hw());
     *mean = [0.0; TILE];
     for ch in 0..n.c {
-        let row = &x[base + ch * n.hw..][..len];
+        let row = &x[base + ch * hw..][..len];
         for (m, &v) in mean.iter_mut().zip(row) {
             *m += v;
         }
@@ -335,7 +303,7 @@ fn stats(n: &Norm, x: &[f32], base: usize, len: usize, mean: &mut [f32; TILE], r
     mean.iter_mut().for_each(|m| *m *= inv_c);
     *rstd = [0.0; TILE];
     for ch in 0..n.c {
-        let row = &x[base + ch * n.hw..][..len];
+        let row = &x[base + ch * hw..][..len];
         for ((q, &m), &v) in rstd.iter_mut().zip(mean.iter()).zip(row) {
             let d = v - m;
             *q += d * d;
@@ -352,7 +320,7 @@ fn stats(n: &Norm, x: &[f32], base: usize, len: usize, mean: &mut [f32; TILE], r
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 unsafe fn tile_forward(n: &Norm, x: &[f32], out: Out, b: usize, j0: usize, len: usize, s: &mut [f32]) {
-    let (c, hw) = (n.c, n.hw);
+    let (c, hw) = (n.c, n.hw());
     let base = b * c * hw + j0;
     let mut mean = [0.0f32; TILE];
     let mut rstd = [0.0f32; TILE];
@@ -362,7 +330,7 @@ unsafe fn tile_forward(n: &Norm, x: &[f32], out: Out, b: usize, j0: usize, len: 
         let (gm, bt) = (n.gamma[ch], n.beta[ch]);
         // SAFETY: Nchw writes this tile's own row segment of y; Nhwc writes the scratch.
         let dst: &mut [f32] = match n.layout {
-            Layout::Nchw => unsafe { std::slice::from_raw_parts_mut(out.0.add(base + ch * hw), len) },
+            Layout::Nchw => unsafe { std::slice::from_raw_parts_mut(out.at(base + ch * hw), len) },
             Layout::Nhwc => &mut s[ch * TILE..ch * TILE + len],
         };
         for (((d, &v), &m), &r) in dst.iter_mut().zip(row).zip(&mean).zip(&rstd) {
@@ -372,7 +340,7 @@ unsafe fn tile_forward(n: &Norm, x: &[f32], out: Out, b: usize, j0: usize, len: 
     if n.layout == Layout::Nhwc {
         // y[b, j, c] for the tile's pixels j: one run of len·C floats.
         // SAFETY: the tile's pixels' channel rows of y, written by this task alone.
-        let dst = unsafe { std::slice::from_raw_parts_mut(out.0.add((b * hw + j0) * c), len * c) };
+        let dst = unsafe { std::slice::from_raw_parts_mut(out.at((b * hw + j0) * c), len * c) };
         for (j, px) in dst.chunks_exact_mut(c).enumerate() {
             for (ch, d) in px.iter_mut().enumerate() {
                 *d = s[ch * TILE + j];
@@ -400,7 +368,7 @@ unsafe fn tile_backward(
     s: &mut [f32],
     sums: &mut [f32],
 ) {
-    let (c, hw) = (n.c, n.hw);
+    let (c, hw) = (n.c, n.hw());
     let base = b * c * hw + j0;
     let inv_c = 1.0 / c as f32;
     let mut mean = [0.0f32; TILE];
@@ -449,7 +417,7 @@ unsafe fn tile_backward(
     }
     for ch in 0..c {
         // SAFETY: this tile's own row segment of dx.
-        let dst = unsafe { std::slice::from_raw_parts_mut(out.0.add(base + ch * hw), len) };
+        let dst = unsafe { std::slice::from_raw_parts_mut(out.at(base + ch * hw), len) };
         let xr = &xh[ch * TILE..ch * TILE + len];
         let hr = &hs[ch * TILE..ch * TILE + len];
         for j in 0..len {
@@ -585,7 +553,6 @@ mod tests {
             let n = |isa| Norm {
                 batch,
                 c,
-                hw: h * w,
                 h,
                 w,
                 eps: 1e-6,
